@@ -1,0 +1,43 @@
+# Shared by every data choice; a choice's file is merged over this one.
+name: null
+kind: null                 # synthetic | npz | scannet | s3dis
+root: null                 # a local copy of the dataset (or a folder of room .npz files)
+cache_dir: data_cache      # generated objects and rooms are cached here, keyed by their parameters
+categories: [chair, sofa, telephone, airplane, rifle, cabinet]
+objects:
+  source: procedural       # procedural | shapenet
+  shapenet_root: null      # ShapeNetCore v2 root (<synset>/<model>/models/model_normalized.obj)
+  per_class: {train: 1000, val: 100, test: 200}   # size of each split's object pool per class
+  n_surface: 100000        # surface samples (with normals) per object
+  n_near: 50000            # near-surface SDF samples, |d| <= near_band
+  n_uniform: 50000         # uniform SDF samples in [-uniform_extent, uniform_extent]^3
+  near_band: 0.1
+  uniform_extent: 0.55
+  mesh_resolution: 96      # marching-cubes grid for the exported mesh (pictures, ray casting)
+  partial:                 # partial views for the prior's input (DESIGN §2 stage 1)
+    n_points: 1024
+    min_views: 1
+    max_views: 12
+    image_size: 48         # rays per view = image_size^2
+    fov_deg: 50.0
+    distance: [1.6, 2.4]   # camera distance from the object centre
+    occlusion: true        # false: full surface (synthetic-room priors)
+  clutter:                 # EFEM-style augmentation of the prior's input
+    noise_std: 0.005
+    p_fragments: 0.7
+    max_fragment_ratio: 0.6
+    p_plane: 0.5
+    p_holes: 0.6
+    max_holes: 3
+    hole_radius: [0.05, 0.15]
+rooms:                     # synthetic room generation (appendix "Details of Our Synthetic Dataset")
+  n_points: 20000
+  min_objects: 4
+  max_objects: 8
+  object_size: 1.0          # every object's largest bbox extent in the room (authors: 0.25 x 4)
+  ground_long_side: [4.0, 5.0]
+  aspect: [0.6, 1.0]        # ground short/long side ratio
+  wall_height: 1.2
+  max_attempts: 1000        # placement attempts per object before the room is dropped
+  oversample: 2.0           # area-sample oversample x n_points, then farthest-point sampling
+scenes: {train: 4000, val: 200, test: 1000}   # rooms generated (synthetic) or scenes used (real)

@@ -1,0 +1,6 @@
+# Embedded default: procedural objects of the six synthetic classes and rooms built from them
+# (paper appendix "Details of Our Synthetic Dataset"). Merged over _base.yaml.
+name: synthetic
+kind: synthetic
+objects:
+  partial: {occlusion: false}   # synthetic-room priors see full surfaces, still cluttered

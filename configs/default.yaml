@@ -1,0 +1,20 @@
+# grabs configuration root. Group choices below can be replaced on the command line
+# (`data=scannet policy=pointnet experiment=quick`); any key can be overridden with a dotted
+# path (`rl.ppo.clip=0.2`). Unknown keys and choices are errors. Paper values are the defaults.
+defaults:
+  data: synthetic        # configs/data/*.yaml
+  prior: vae             # configs/prior/*.yaml
+  policy: transformer    # configs/policy/*.yaml
+  rl: ppo                # configs/rl/*.yaml
+  seg: mask3d            # configs/seg/*.yaml
+  experiment: paper      # configs/experiment/*.yaml — applied last, shrinks sizes only
+
+seed: 0                  # every entry point derives all randomness from this
+device: cpu              # cpu | cuda
+
+run:
+  root: runs             # run directories are created below this folder
+  name: null             # default: <stage>-<experiment>-s<seed>-<timestamp>
+  wandb: offline         # offline | online | disabled (no network by default)
+  wandb_project: grabs
+  progress: true         # tqdm progress bars

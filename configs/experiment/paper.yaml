@@ -1,0 +1,2 @@
+# Paper sizes: nothing is shrunk.
+{}

@@ -1,0 +1,35 @@
+# Stage 1 object-centric network (paper §3.2, appendix A). Shared by every prior kind.
+kind: null                 # vae | ae | diffusion
+encoder:                   # PointNet++ set abstraction + self-attention after each level
+  n_points: 1024           # input points per object
+  sa_npoints: [512, 128, 32]
+  sa_radii: [0.1, 0.2, 0.4]
+  sa_nsample: [32, 32, 32]
+  sa_widths: [64, 128, 256]
+  attention_heads: 4
+  out_dim: 256             # global feature (paper 128, authors 256)
+orientation:               # f_R: yaw + small pitch/roll
+  max_tilt_deg: 15.0
+  canonical_points_loss: true   # authors' extra term: mean L2 of canonicalised points
+  lr: 1.0e-4
+  batch_size: 32
+  epochs: 200
+latent_dim: 128
+decoder:                   # EFEM DecoderCat: pre-activation residual MLP over concat(z, xyz)
+  width: 256
+  n_blocks: 5
+sdf_loss:
+  n_queries: 5000
+  near_fraction: 0.9
+  far_error: 0.1           # errors >= this are weighted far_weight
+  far_weight: 0.5
+kl_weight: 1.0e-4
+lr: 1.0e-4
+grad_clip: 4.0
+batch_size: 32
+epochs: 400
+checkpoint_every: 10       # epochs
+mesh:
+  grid_resolution: 32      # marching cubes on [-1, 1]^3 (exact grid coordinates)
+  grid_extent: 1.0
+  n_surface_samples: 4096

@@ -1,0 +1,2 @@
+# GrabS-VAE: variational latent, z = mu at evaluation.
+kind: vae

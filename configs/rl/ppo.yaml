@@ -1,0 +1,34 @@
+# Stage 2 discovery: container agents trained with PPO, rewarded by the frozen prior.
+n_agents: 50               # blocks (= agents) per scene; authors use 10 on synthetic rooms
+block_radius: 2.0          # m, xy distance from the block anchor
+container:
+  init_radius: 1.5         # authors 1.5 (paper C_d = 2.0)
+  min_radius: 0.15
+  max_radius: 1.5
+  max_height: 1.8          # authors cap: 1.8 real, 1.05 synthetic
+  min_points: 50           # a move leaving <= this many points inside is rejected
+move_step: 0.3             # Δs
+resize_ratio: 0.75         # ×0.75 / ÷0.75
+max_steps: 8
+reward:
+  positive: 10.0
+  negative: -1.0
+  sdf_threshold: 0.02      # δ_d
+  chamfer_threshold: 0.10  # δ_c (0.14 ScanNet, 0.16 S3DIS, 0.10 synthetic)
+  reweight_rounds: true    # authors' two SDF re-weighting rounds
+  size_checks: true        # horizontal spread 0.15–0.6 m, height <= 1.8 m
+  superpoint_vote: true
+ppo:
+  clip: 0.2
+  gae_lambda: 0.5
+  gamma: 0.9
+  entropy_coef: 0.1
+  critic_coef: 1.0
+  lr: 1.0e-4
+  epochs: 4
+  minibatch_size: 64
+  drop_failed_fraction: 0.9  # drop 90% of failed trajectories when more than 10 remain
+iterations: 450
+masks:
+  merge_iou: 0.5
+  containment: 0.8

@@ -1,0 +1,68 @@
+"""Scalar logging: one CSV per stream in the run directory, mirrored to wandb when enabled."""
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+
+class RunLogger:
+    """`log("train", step, loss=0.3)` appends a row to `<run_dir>/train.csv`.
+
+    The first row of a stream fixes its columns. wandb (`run.wandb`: offline | online |
+    disabled) is imported only when enabled and writes under the run directory.
+    """
+
+    def __init__(self, run_dir: str | os.PathLike, cfg: DictConfig | None = None, mode: str = "disabled"):
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self._columns: dict[str, list[str]] = {}
+        self._wandb = None
+        if mode not in ("offline", "online", "disabled"):
+            raise ValueError(f"run.wandb must be offline, online or disabled, got {mode!r}")
+        if mode != "disabled":
+            import wandb
+
+            self._wandb = wandb.init(
+                project=cfg.run.wandb_project if cfg is not None else "grabs",
+                dir=str(self.run_dir),
+                mode=mode,
+                name=self.run_dir.name,
+                config=OmegaConf.to_container(cfg, resolve=True) if cfg is not None else None,
+            )
+
+    def log(self, stream: str, step: int, **scalars: Any) -> None:
+        row = {"step": int(step), **{k: _scalar(v) for k, v in scalars.items()}}
+        path = self.run_dir / f"{stream}.csv"
+        columns = self._columns.get(stream)
+        if columns is None:
+            columns = list(row)
+            self._columns[stream] = columns
+            new_file = not path.exists()
+            if not new_file:  # resuming: keep the existing header
+                with open(path, newline="") as fh:
+                    columns[:] = next(csv.reader(fh), columns)
+            with open(path, "a", newline="") as fh:
+                if new_file:
+                    csv.writer(fh).writerow(columns)
+        unknown = set(row) - set(columns)
+        if unknown:
+            raise ValueError(f"stream {stream!r} was started with columns {columns}; new keys {sorted(unknown)}")
+        with open(path, "a", newline="") as fh:
+            csv.DictWriter(fh, fieldnames=columns).writerow(row)
+        if self._wandb is not None:
+            self._wandb.log({f"{stream}/{k}": v for k, v in row.items() if k != "step"}, step=int(step))
+
+    def close(self) -> None:
+        if self._wandb is not None:
+            self._wandb.finish()
+            self._wandb = None
+
+
+def _scalar(value: Any) -> Any:
+    if hasattr(value, "item"):
+        return value.item()
+    return value
