@@ -1,0 +1,65 @@
+"""EFEM-style clutter for the prior's input: fragments of other objects, a floor or wall plane,
+ball-shaped holes and Gaussian noise (DESIGN §2 stage 1). Works on canonical-frame clouds."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _ball_crop(points: np.ndarray, rng: np.random.Generator, n: int) -> np.ndarray:
+    """The n points of `points` nearest to a random one of them: a compact fragment."""
+    centre = points[rng.integers(len(points))]
+    order = np.argsort(np.linalg.norm(points - centre, axis=1))
+    return points[order[: min(n, len(points))]]
+
+
+def add_clutter(points: np.ndarray, rng: np.random.Generator, others: list[np.ndarray], cfg) -> tuple[np.ndarray, np.ndarray]:
+    """Clutter an object cloud (N, 3) while keeping N points.
+
+    `others` are surface clouds of other objects (canonical frame); `cfg` is `data.objects.clutter`.
+    Returns the cluttered cloud (N, 3) and `is_object` (N,) bool, False where a point was added.
+    """
+    n = len(points)
+    pts = points.copy()
+    if rng.random() < cfg.p_holes:
+        for _ in range(int(rng.integers(1, cfg.max_holes + 1))):
+            centre = pts[rng.integers(len(pts))]
+            keep = np.linalg.norm(pts - centre, axis=1) > rng.uniform(*cfg.hole_radius)
+            if keep.sum() >= n // 4:  # never carve the object away
+                pts = pts[keep]
+        pts = pts[rng.choice(len(pts), size=n, replace=len(pts) < n)]
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    extra: list[np.ndarray] = []
+    budget = int(n * rng.uniform(0.0, cfg.max_fragment_ratio))
+    if others and rng.random() < cfg.p_fragments and budget > 0:
+        n_frag = int(rng.integers(1, 4))
+        for k in range(n_frag):
+            other = others[int(rng.integers(len(others)))]
+            other = other[rng.choice(len(other), size=min(len(other), n), replace=False)]  # match density
+            frag = _ball_crop(other, rng, max(1, budget // n_frag))
+            frag = frag - frag.mean(axis=0)
+            direction = rng.normal(size=2)
+            direction /= np.linalg.norm(direction)
+            reach = (hi[:2] - lo[:2]).max() / 2 + rng.uniform(0.0, 0.25)  # touching or near the object
+            frag = frag + np.array([*(direction * reach), rng.uniform(lo[2], hi[2])])
+            extra.append(frag)
+    if rng.random() < cfg.p_plane:
+        m = max(1, int(n * rng.uniform(0.05, 0.25)))
+        u, v = rng.uniform(-0.75, 0.75, m), rng.uniform(-0.75, 0.75, m)
+        if rng.random() < 0.5:  # floor under the object
+            plane = np.stack([u, v, np.full(m, lo[2])], axis=1)
+        else:  # a wall behind or beside it
+            axis = int(rng.integers(2))
+            side = hi[axis] if rng.random() < 0.5 else lo[axis]
+            plane = np.zeros((m, 3))
+            plane[:, axis] = side
+            plane[:, 1 - axis] = u
+            plane[:, 2] = lo[2] + (v + 0.75) / 1.5 * (hi[2] - lo[2] + 0.3)
+        extra.append(plane)
+    is_object = np.ones(n, dtype=bool)
+    if extra:
+        added = np.concatenate(extra)[: int(n * cfg.max_fragment_ratio) + n // 4]
+        slots = rng.choice(n, size=len(added), replace=False)
+        pts[slots] = added
+        is_object[slots] = False
+    pts = pts + rng.normal(scale=cfg.noise_std, size=pts.shape)
+    return pts.astype(np.float32), is_object
