@@ -16,8 +16,8 @@ BACKGROUND_RGB = (0.78, 0.78, 0.78)
 
 def instance_colors(instance: np.ndarray) -> np.ndarray:
     """(N,) instance ids -> (N, 3) RGB; id 0 (background) is light grey, others a fixed palette."""
-    palette = plt.get_cmap("tab20")(np.arange(20))[:, :3]
-    colors = palette[(np.asarray(instance) - 1) % 20]
+    palette = np.concatenate([plt.get_cmap("tab10")(np.arange(10)), plt.get_cmap("Dark2")(np.arange(8))])[:, :3]
+    colors = palette[(np.asarray(instance) - 1) % len(palette)]
     colors[np.asarray(instance) <= 0] = BACKGROUND_RGB
     return colors
 

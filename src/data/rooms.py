@@ -1,0 +1,162 @@
+"""Synthetic rooms (paper appendix "Details of Our Synthetic Dataset").
+
+4-8 objects, each scaled to unit size and rotated about z, placed one by one on a ground plane
+of aspect U(0.6, 1.0) without xy bounding-box overlap (at most 1000 attempts per object, else the
+room is dropped and drawn again from the next seed), four walls, surfaces sampled by area and
+reduced to exactly `n_points` by farthest-point sampling; xyz only. Train rooms use train-split
+objects, test rooms test-split objects.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+from omegaconf import OmegaConf
+from scipy.spatial import cKDTree
+
+from src.data.object_store import GENERATOR_VERSION, ObjectKey, ObjectStore, object_seed
+from src.data.primitives import rotation_zyx
+from src.data.procedural_classes import CATEGORY_IDS
+from src.data.scene import Scene
+from src.errors import GrabsError
+from src.seeding import make_rng
+
+MAX_ROOM_RETRIES = 100
+
+
+@dataclass
+class PlacedObject:
+    key: ObjectKey
+    shape: object
+    scale: float
+    yaw: float
+    translation: np.ndarray   # (3,) world position of the canonical origin
+    bbox_xy: np.ndarray       # (2, 2) min / max corner in xy
+
+    def to_local(self, points: np.ndarray) -> np.ndarray:
+        """World points (M, 3) -> canonical object frame."""
+        return (points - self.translation) @ rotation_zyx(self.yaw) / self.scale
+
+    def sdf(self, points: np.ndarray) -> np.ndarray:
+        return self.scale * self.shape.sdf(self.to_local(points))
+
+
+def room_params(data_cfg) -> dict:
+    """Everything that determines a room besides its seed (hashed into the cache check)."""
+    return {"version": GENERATOR_VERSION, "rooms": OmegaConf.to_container(data_cfg.rooms, resolve=True),
+            "categories": list(data_cfg.categories), "per_class": dict(data_cfg.objects.per_class)}
+
+
+def params_hash(params: dict, seed: int) -> str:
+    return hashlib.sha1(json.dumps({"seed": seed, **params}, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _overlaps(box: np.ndarray, others: list[np.ndarray]) -> bool:
+    return any((box[0] < o[1]).all() and (o[0] < box[1]).all() for o in others)
+
+
+def _place_objects(store: ObjectStore, rng: np.random.Generator, split: str, categories, rc,
+                   length: float, width: float) -> list[PlacedObject] | None:
+    n_objects = int(rng.integers(rc.min_objects, rc.max_objects + 1))
+    placed: list[PlacedObject] = []
+    margin = 0.02
+    for _ in range(n_objects):
+        key = ObjectKey(str(categories[int(rng.integers(len(categories)))]), split,
+                        int(rng.integers(store.per_class[split])))
+        shape = store.shape(key)
+        scale, yaw = float(rc.object_size), float(rng.uniform(-math.pi, math.pi))
+        pts, _ = shape.sample_surface(3000, make_rng(object_seed(store.seed, key), "footprint"))
+        world = scale * pts @ rotation_zyx(yaw).T
+        lo, hi = world.min(axis=0), world.max(axis=0)
+        half = (hi[:2] - lo[:2]) / 2
+        room_half = np.array([length / 2, width / 2]) - margin
+        if (half > room_half).any():
+            return None
+        for _attempt in range(int(rc.max_attempts)):
+            centre = rng.uniform(-room_half + half, room_half - half)
+            box = np.stack([centre - half, centre + half])
+            if not _overlaps(box, [p.bbox_xy for p in placed]):
+                break
+        else:
+            return None
+        translation = np.array([centre[0] - (lo[0] + hi[0]) / 2, centre[1] - (lo[1] + hi[1]) / 2, -lo[2]])
+        placed.append(PlacedObject(key, shape, scale, yaw, translation, box))
+    return placed
+
+
+def _background(rng, counts, length, width, height) -> list[np.ndarray]:
+    floor = np.stack([rng.uniform(-length / 2, length / 2, counts[0]), rng.uniform(-width / 2, width / 2, counts[0]),
+                      np.zeros(counts[0])], axis=1)
+    walls = [floor]
+    for k, (axis, side) in enumerate([(0, -1), (0, 1), (1, -1), (1, 1)]):
+        m = counts[1 + k]
+        along = length if axis == 1 else width  # a wall at x = ±L/2 runs along y
+        pts = np.zeros((m, 3))
+        pts[:, axis] = side * (length if axis == 0 else width) / 2
+        pts[:, 1 - axis] = rng.uniform(-along / 2, along / 2, m)
+        pts[:, 2] = rng.uniform(0, height, m)
+        walls.append(pts)
+    return walls
+
+
+def farthest_point_indices(points: np.ndarray, n: int) -> np.ndarray:
+    """Indices (n,) of a farthest-point subset (open3d's sampler, mapped back by exact lookup)."""
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+    picked = np.asarray(cloud.farthest_point_down_sample(int(n)).points)
+    _, idx = cKDTree(points).query(picked)
+    return np.asarray(idx, dtype=np.int64)
+
+
+def generate_room(store: ObjectStore, data_cfg, split: str, index: int) -> Scene:
+    """Room `index` of `split`, a pure function of (store seed, data config, split, index)."""
+    rc, categories = data_cfg.rooms, list(data_cfg.categories)
+    for retry in range(MAX_ROOM_RETRIES):
+        rng = make_rng(store.seed, "room", split, index, retry)
+        length = float(rng.uniform(*rc.ground_long_side))
+        width = float(length * rng.uniform(*rc.aspect))
+        placed = _place_objects(store, rng, split, categories, rc, length, width)
+        if placed is not None:
+            break
+    else:
+        raise GrabsError(f"room {split}/{index}: objects did not fit after {MAX_ROOM_RETRIES} rooms; enlarge data.rooms.ground_long_side")
+    height = float(rc.wall_height)
+    areas = [length * width, width * height, width * height, length * height, length * height]
+    areas += [p.scale**2 * p.shape.surface_area() for p in placed]
+    n_total = int(math.ceil(rc.oversample * rc.n_points))
+    counts = rng.multinomial(n_total, np.array(areas) / sum(areas))
+    background = np.concatenate(_background(rng, counts[:5], length, width, height))
+    for p in placed:  # drop floor points covered by an object's footprint
+        inside = (background[:, :2] >= p.bbox_xy[0]).all(1) & (background[:, :2] <= p.bbox_xy[1]).all(1)
+        if inside.any():
+            covered = np.zeros(len(background), dtype=bool)
+            covered[inside] = p.sdf(background[inside]) < 0.01 * p.scale
+            background = background[~covered]
+    clouds, inst, sem = [background], [np.zeros(len(background), np.int32)], [np.zeros(len(background), np.int32)]
+    for k, (p, m) in enumerate(zip(placed, counts[5:])):
+        local, _ = p.shape.sample_surface(max(int(m), 8), rng)
+        clouds.append(p.scale * local @ rotation_zyx(p.yaw).T + p.translation)
+        inst.append(np.full(len(local), k + 1, np.int32))
+        sem.append(np.full(len(local), CATEGORY_IDS[p.key.category], np.int32))
+    points, instance, semantic = np.concatenate(clouds), np.concatenate(inst), np.concatenate(sem)
+    if len(points) < rc.n_points:
+        raise GrabsError(f"room {split}/{index}: only {len(points)} samples for {rc.n_points} points; raise data.rooms.oversample")
+    order = rng.permutation(len(points))  # FPS starts at index 0: make that a random point
+    keep = order[farthest_point_indices(points[order], rc.n_points)]
+    points, instance, semantic = points[keep], instance[keep], semantic[keep]
+    objects = [{"instance": k + 1, "category": p.key.category, "category_id": CATEGORY_IDS[p.key.category],
+                "split": p.key.split, "index": p.key.index, "object_seed": object_seed(store.seed, p.key),
+                "variant": p.shape.variant, "scale": p.scale, "yaw": p.yaw, "translation": p.translation.tolist(),
+                "bbox_xy": p.bbox_xy.tolist(), "n_points": int((instance == k + 1).sum())} for k, p in enumerate(placed)]
+    meta = {"seed": store.seed, "split": split, "index": index, "retry": retry, "ground": [length, width],
+            "wall_height": height, "objects": objects, "params_hash": params_hash(room_params(data_cfg), store.seed)}
+    names = {0: "background", **{CATEGORY_IDS[c]: c for c in categories}}
+    return Scene(f"{split}_{index:05d}", points.astype(np.float32), instance, semantic, class_names=names, meta=meta)
+
+
+def room_path(out_dir: str | Path, split: str, index: int) -> Path:
+    return Path(out_dir) / split / f"{split}_{index:05d}.npz"
