@@ -24,12 +24,7 @@ class PartShape(Shape):
     params: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        corners = np.concatenate([p.corners() for p in self.parts])
-        lo, hi = corners.min(axis=0), corners.max(axis=0)
-        # the corner box is conservative for rotated parts: tighten with surface samples
-        rng = np.random.default_rng(0)
-        pts = np.concatenate([p.sample_surface(4000, rng)[0] for p in self.parts])
-        lo, hi = np.maximum(lo, pts.min(axis=0)), np.minimum(hi, pts.max(axis=0))
+        lo, hi = self._raw_aabb(np.eye(3))
         scale = 1.0 / float((hi - lo).max())
         offset = -scale * (lo + hi) / 2
         self.parts = [p.transformed(scale, offset) for p in self.parts]
@@ -44,11 +39,14 @@ class PartShape(Shape):
             np.minimum(d, part.sdf(points), out=d)
         return d
 
-    def _visible(self, points: np.ndarray, owner: int, tol: float = 1e-6) -> np.ndarray:
+    def _visible(self, points: np.ndarray, normals: np.ndarray, owner: int, step: float = 1e-4) -> np.ndarray:
+        """Samples of part `owner` on the union's outer surface: not inside another part, and
+        not on a face glued to another part (a small step outwards must leave the union)."""
+        ahead = points + step * normals
         keep = np.ones(len(points), dtype=bool)
         for j, part in enumerate(self.parts):
             if j != owner:
-                keep &= part.sdf(points) >= -tol
+                keep &= (part.sdf(points) >= -1e-6) & (part.sdf(ahead) > 0)
         return keep
 
     def sample_surface(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -61,7 +59,7 @@ class PartShape(Shape):
             for i in np.unique(owner):
                 k = int((owner == i).sum())
                 p, nrm = self.parts[i].sample_surface(k, rng)
-                keep = self._visible(p, i)
+                keep = self._visible(p, nrm, i)
                 points.append(p[keep])
                 normals.append(nrm[keep])
                 have += int(keep.sum())
@@ -75,16 +73,19 @@ class PartShape(Shape):
             rng = np.random.default_rng(1)
             visible = 0.0
             for i, part in enumerate(self.parts):
-                p, _ = part.sample_surface(2000, rng)
-                visible += part.area * self._visible(p, i).mean()
+                p, nrm = part.sample_surface(2000, rng)
+                visible += part.area * self._visible(p, nrm, i).mean()
             self._surface_area = float(visible)
         return self._surface_area
 
-    def bounds(self) -> np.ndarray:
-        """(2, 3) min and max corner of the canonical bounding box."""
-        rng = np.random.default_rng(2)
-        pts, _ = self.sample_surface(20000, rng)
-        return np.stack([pts.min(axis=0), pts.max(axis=0)])
+    def _raw_aabb(self, rotation: np.ndarray) -> np.ndarray:
+        boxes = np.stack([p.aabb(rotation) for p in self.parts])
+        return np.stack([boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)])
+
+    def bounds(self, rotation: np.ndarray | None = None) -> np.ndarray:
+        """Exact (2, 3) min/max corners of the canonical shape, optionally rotated about the origin
+        (the union's box is the union of its parts' exact boxes)."""
+        return self._raw_aabb(np.eye(3) if rotation is None else rotation)
 
     def mesh(self, resolution: int = 96) -> trimesh.Trimesh:
         from src.data.mesh_extraction import mesh_from_sdf

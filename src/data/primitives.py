@@ -36,7 +36,7 @@ def rotation_from_z(direction: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Primitive:
-    """Base class: subclasses give `_local_sdf`, `_local_sample`, `area` and `half_extents`."""
+    """Base class: subclasses give `_local_sdf`, `_local_sample`, `area`, `_half_span`, `transformed`."""
 
     origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
@@ -53,10 +53,13 @@ class Primitive:
         q, nrm = self._local_sample(n, rng)
         return q @ self.rotation.T + self.origin, nrm @ self.rotation.T
 
-    def corners(self) -> np.ndarray:
-        """The 8 corners (8, 3) of the local bounding box, in the parent frame."""
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-        return (signs * self.half_extents()) @ self.rotation.T + self.origin
+    def aabb(self, rotation: np.ndarray | None = None) -> np.ndarray:
+        """Exact (2, 3) min/max corners of the primitive after rotating it by `rotation` about the
+        parent origin (identity by default)."""
+        rotation = np.eye(3) if rotation is None else rotation
+        centre = rotation @ self.origin
+        half = self._half_span(rotation @ self.rotation)
+        return np.stack([centre - half, centre + half])
 
     def transformed(self, scale: float, offset: np.ndarray) -> "Primitive":
         """This primitive after p -> scale * p + offset (uniform scale keeps the SDF exact)."""
@@ -73,7 +76,8 @@ class Primitive:
     def area(self) -> float:
         raise NotImplementedError
 
-    def half_extents(self) -> np.ndarray:
+    def _half_span(self, axes: np.ndarray) -> np.ndarray:
+        """Half extent along each parent axis when the local axes are the columns of `axes`."""
         raise NotImplementedError
 
 
@@ -93,8 +97,8 @@ class Box(Primitive):
         hx, hy, hz = self.half
         return 8.0 * (hx * hy + hy * hz + hx * hz)
 
-    def half_extents(self) -> np.ndarray:
-        return np.asarray(self.half, dtype=float)
+    def _half_span(self, axes):
+        return np.abs(axes) @ np.asarray(self.half, dtype=float)
 
     def _local_sample(self, n, rng):
         h = np.asarray(self.half, dtype=float)
@@ -129,8 +133,9 @@ class Cylinder(Primitive):
     def area(self) -> float:
         return 2 * math.pi * self.radius * (2 * self.half_height) + 2 * math.pi * self.radius**2
 
-    def half_extents(self):
-        return np.array([self.radius, self.radius, self.half_height])
+    def _half_span(self, axes):
+        along = np.abs(axes[:, 2])
+        return self.radius * np.sqrt(np.clip(1.0 - along**2, 0.0, 1.0)) + self.half_height * along
 
     def _local_sample(self, n, rng):
         side = 2 * math.pi * self.radius * 2 * self.half_height
@@ -170,8 +175,8 @@ class Capsule(Primitive):
     def area(self) -> float:
         return 2 * math.pi * self.radius * 2 * self.half_length + 4 * math.pi * self.radius**2
 
-    def half_extents(self):
-        return np.array([self.radius, self.radius, self.half_length + self.radius])
+    def _half_span(self, axes):
+        return self.half_length * np.abs(axes[:, 2]) + self.radius
 
     def _local_sample(self, n, rng):
         side = 2 * math.pi * self.radius * 2 * self.half_length

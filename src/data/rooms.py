@@ -70,9 +70,7 @@ def _place_objects(store: ObjectStore, rng: np.random.Generator, split: str, cat
                         int(rng.integers(store.per_class[split])))
         shape = store.shape(key)
         scale, yaw = float(rc.object_size), float(rng.uniform(-math.pi, math.pi))
-        pts, _ = shape.sample_surface(3000, make_rng(object_seed(store.seed, key), "footprint"))
-        world = scale * pts @ rotation_zyx(yaw).T
-        lo, hi = world.min(axis=0), world.max(axis=0)
+        lo, hi = scale * shape.bounds(rotation_zyx(yaw))
         half = (hi[:2] - lo[:2]) / 2
         room_half = np.array([length / 2, width / 2]) - margin
         if (half > room_half).any():

@@ -6,6 +6,7 @@ Each annotation file is one instance; semantic ids are 1-based in the usual 13-c
 from __future__ import annotations
 
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,9 @@ _FILE = re.compile(r"^(?P<cls>[a-zA-Z]+)_(?P<k>\d+)\.txt$")
 
 def _read_annotation(path: Path) -> np.ndarray:
     try:
-        data = np.loadtxt(path, dtype=np.float64, ndmin=2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data": reported below
+            data = np.loadtxt(path, dtype=np.float64, ndmin=2)
     except ValueError as exc:
         raise GrabsError(f"{path}: malformed line ({exc})") from None
     if data.size == 0:

@@ -1,0 +1,101 @@
+"""Data-generation throughput: objects per second and rooms per second on this machine.
+
+  python benchmarks/bench_data.py [--objects 12] [--rooms 10] [--out results/bench]
+
+Writes `data.json` and `data.md` (the table the README shows). Times are wall clock on a warm
+process; each row's count is in the table so the rate can be checked.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from src.atomic import write_json, write_text  # noqa: E402
+from src.config import load_config  # noqa: E402
+from src.data.object_store import ObjectKey, ObjectStore, compute_samples, object_seed  # noqa: E402
+from src.data.procedural_classes import CATEGORIES  # noqa: E402
+from src.data.rooms import farthest_point_indices, generate_room  # noqa: E402
+from src.seeding import make_rng  # noqa: E402
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    return f"{platform.system()} {cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def time_objects(experiment: str, n_per_class: int) -> dict:
+    cfg = load_config([f"experiment={experiment}"]).data
+    store = ObjectStore(cfg, 0)
+    oc = cfg.objects
+    keys = [ObjectKey(c, "train", i) for c in CATEGORIES for i in range(n_per_class)]
+    t0 = time.perf_counter()
+    shapes = [store.shape(k) for k in keys]
+    t_shape = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for k, shape in zip(keys, shapes):
+        compute_samples(shape, make_rng(object_seed(0, k), "samples"), oc.n_surface, oc.n_near, oc.n_uniform,
+                        oc.near_band, oc.uniform_extent, oc.mesh_resolution)
+    t_samples = time.perf_counter() - t0
+    return {"experiment": experiment, "objects": len(keys), "n_surface": int(oc.n_surface),
+            "n_near": int(oc.n_near), "n_uniform": int(oc.n_uniform), "mesh_resolution": int(oc.mesh_resolution),
+            "shape_seconds": t_shape, "samples_seconds": t_samples,
+            "shapes_per_second": len(keys) / t_shape, "objects_per_second": len(keys) / (t_shape + t_samples)}
+
+
+def time_rooms(n: int) -> dict:
+    cfg = load_config([]).data  # paper rooms: 20000 points, 4-8 objects
+    store = ObjectStore(cfg, 0)
+    generate_room(store, cfg, "train", 10_000)  # warm-up
+    t0 = time.perf_counter()
+    rooms = [generate_room(store, cfg, "train", i) for i in range(n)]
+    seconds = time.perf_counter() - t0
+    # the farthest-point reduction alone, on the same oversampled size
+    import numpy as np
+
+    pts = np.random.default_rng(0).uniform(size=(int(cfg.rooms.oversample * cfg.rooms.n_points), 3))
+    t0 = time.perf_counter()
+    farthest_point_indices(pts, cfg.rooms.n_points)
+    fps = time.perf_counter() - t0
+    return {"rooms": n, "n_points": int(cfg.rooms.n_points), "seconds": seconds, "rooms_per_second": n / seconds,
+            "mean_objects": float(np.mean([len(r.meta["objects"]) for r in rooms])), "fps_seconds_per_room": fps,
+            "fps_share": fps / (seconds / n)}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--objects", type=int, default=4, help="objects per class")
+    p.add_argument("--rooms", type=int, default=10)
+    p.add_argument("--out", default="results/bench")
+    args = p.parse_args()
+    objects = [time_objects(e, args.objects) for e in ("quick", "paper")]
+    rooms = time_rooms(args.rooms)
+    result = {"machine": machine(), "objects": objects, "rooms": rooms}
+    lines = [f"Machine: {result['machine']}", "",
+             "| what | count | sizes | seconds | per second |", "|---|---|---|---|---|"]
+    for o in objects:
+        sizes = f"{o['n_surface']} surface, {o['n_near']}+{o['n_uniform']} SDF, mesh {o['mesh_resolution']}^3"
+        lines.append(f"| objects with samples (`experiment={o['experiment']}`) | {o['objects']} | {sizes} | "
+                     f"{o['shape_seconds'] + o['samples_seconds']:.1f} | {o['objects_per_second']:.2f} |")
+    o = objects[0]
+    lines.append(f"| object shapes only (primitives) | {o['objects']} | - | {o['shape_seconds']:.2f} | {o['shapes_per_second']:.0f} |")
+    lines.append(f"| rooms (paper settings) | {rooms['rooms']} | {rooms['n_points']} points, {rooms['mean_objects']:.1f} objects avg | "
+                 f"{rooms['seconds']:.1f} | {rooms['rooms_per_second']:.2f} |")
+    lines.append("")
+    lines.append(f"Farthest-point reduction is {100 * rooms['fps_share']:.0f}% of a room's time "
+                 f"({rooms['fps_seconds_per_room']:.2f} s per room).")
+    out = Path(args.out)
+    write_json(out / "data.json", result)
+    write_text(out / "data.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"\nwrote {out / 'data.json'} and {out / 'data.md'}")
+
+
+if __name__ == "__main__":
+    main()

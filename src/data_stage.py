@@ -1,0 +1,54 @@
+"""The `data` stage: fill the object cache, generate the synthetic rooms, draw pictures."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig
+
+from src.atomic import write_json
+from src.data.generate import generate_objects, generate_rooms
+from src.data.object_store import ObjectStore
+from src.data.render import render_gallery, render_scene
+from src.data.rooms import params_hash, room_params
+from src.data.scene import load_scene
+from src.errors import GrabsError
+from src.run_logger import RunLogger
+
+
+def rooms_dir(cfg: DictConfig) -> Path:
+    """Where the synthetic rooms of this data config live: keyed by their generation parameters."""
+    return Path(cfg.data.cache_dir) / "rooms" / params_hash(room_params(cfg.data), int(cfg.seed))
+
+
+def run_data_stage(cfg: DictConfig, run_dir: Path) -> dict:
+    if cfg.data.kind != "synthetic":
+        raise GrabsError(f"the data stage generates synthetic data; data.kind is '{cfg.data.kind}' (use data=synthetic)")
+    logger = RunLogger(run_dir, cfg, mode=cfg.run.wandb)
+    seed, progress = int(cfg.seed), bool(cfg.run.progress)
+    summary: dict = {"rooms_dir": str(rooms_dir(cfg)), "cache_dir": str(cfg.data.cache_dir)}
+    t0 = time.perf_counter()
+    keys = generate_objects(cfg.data, seed, "train", int(cfg.data.objects.per_class.train), list(cfg.data.categories),
+                            cfg.data.cache_dir, progress=progress)
+    summary["objects"] = len(keys)
+    summary["objects_seconds"] = time.perf_counter() - t0
+    logger.log("data", 0, objects=len(keys), seconds=summary["objects_seconds"])
+    for step, split in enumerate(("train", "val", "test"), start=1):
+        t0 = time.perf_counter()
+        paths = generate_rooms(cfg.data, seed, split, int(cfg.data.scenes[split]), rooms_dir(cfg), progress=progress)
+        summary[f"rooms_{split}"] = len(paths)
+        summary[f"rooms_{split}_seconds"] = time.perf_counter() - t0
+        logger.log("data", step, objects=len(paths), seconds=summary[f"rooms_{split}_seconds"])
+    test_rooms = sorted((rooms_dir(cfg) / "test").glob("*.npz"))[:3]
+    for path in test_rooms:
+        scene = load_scene(path)
+        render_scene(scene.points, scene.instance, run_dir / f"{scene.scene_id}.png", title=scene.scene_id)
+    store = ObjectStore(cfg.data, seed, cfg.data.cache_dir)
+    rng = np.random.default_rng(seed)
+    shown = [k for c in cfg.data.categories for k in keys if k.category == c][:: max(1, len(keys) // 24)][:24]
+    clouds = [store.samples(k).surface[rng.choice(len(store.samples(k).surface), 2500)] for k in shown]
+    render_gallery(clouds, [f"{k.name}\n{store.shape(k).variant}" for k in shown], run_dir / "objects.png")
+    write_json(run_dir / "data_summary.json", summary)
+    logger.close()
+    return summary

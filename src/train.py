@@ -1,0 +1,50 @@
+"""`python -m src.train STAGE [overrides...]` — dispatch only.
+
+  python -m src.train data experiment=demo                 # objects, rooms and pictures
+  python -m src.train data policy=pointnet rl.ppo.clip=0.2 experiment=smoke --print-config
+
+Each run gets a run directory under `run.root` with the resolved `config.yaml`, CSV logs and
+checkpoints. Stages are added here as they are built.
+"""
+from __future__ import annotations
+
+import argparse
+
+from src.config import config_to_yaml, load_config
+from src.errors import GrabsError, run_cli
+from src.run_dir import create_run_dir
+from src.seeding import seed_everything
+
+
+def _data(cfg, run_dir):
+    from src.data_stage import run_data_stage
+
+    return run_data_stage(cfg, run_dir)
+
+
+STAGES = {"data": _data}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m src.train", description="Train a stage of the GrabS pipeline.")
+    p.add_argument("stage", help=f"one of: {', '.join(STAGES)}")
+    p.add_argument("overrides", nargs="*", help="group choices and dotted overrides, e.g. experiment=smoke rl.ppo.clip=0.2")
+    p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    args = p.parse_args(argv)
+    if args.stage not in STAGES:
+        raise GrabsError(f"unknown stage '{args.stage}'; available: {', '.join(STAGES)}")
+    cfg = load_config(args.overrides)
+    if args.print_config:
+        print(config_to_yaml(cfg), end="")
+        return 0
+    seed_everything(int(cfg.seed))
+    run_dir = create_run_dir(cfg, args.stage)
+    print(f"run directory: {run_dir}")
+    result = STAGES[args.stage](cfg, run_dir)
+    for key, value in (result or {}).items():
+        print(f"  {key}: {value:.2f}" if isinstance(value, float) else f"  {key}: {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    run_cli(main)

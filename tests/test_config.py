@@ -1,0 +1,87 @@
+import subprocess
+import sys
+
+import pytest
+from omegaconf import OmegaConf
+
+from src.config import group_choices, load_config
+from src.errors import GrabsError
+from src.run_dir import create_run_dir
+from src.run_logger import RunLogger
+
+
+def test_defaults_are_paper_values():
+    cfg = load_config()
+    assert cfg.choices.policy == "transformer" and cfg.choices.experiment == "paper"
+    assert cfg.rl.ppo.clip == 0.2 and cfg.rl.ppo.gae_lambda == 0.5 and cfg.rl.ppo.gamma == 0.9
+    assert cfg.rl.ppo.entropy_coef == 0.1 and cfg.rl.max_steps == 8 and cfg.rl.n_agents == 50
+    assert cfg.data.rooms.n_points == 20000 and cfg.data.rooms.max_attempts == 1000
+    assert cfg.prior.kl_weight == 1.0e-4 and cfg.prior.decoder.n_blocks == 5
+
+
+def test_group_choice_and_dotted_override():
+    cfg = load_config(["policy=pointnet", "rl.ppo.clip=0.3", "experiment=smoke"])
+    assert cfg.policy.kind == "pointnet" and cfg.rl.ppo.clip == 0.3
+    assert cfg.data.rooms.n_points == 4000  # from experiment=smoke
+    assert cfg.rl.ppo.gamma == 0.9  # the experiment never touches the method
+
+
+def test_group_base_is_merged():
+    cfg = load_config(["data=scannet"])
+    assert cfg.data.kind == "scannet" and cfg.data.objects.source == "shapenet"
+    assert cfg.data.objects.n_surface == 100000  # inherited from data/_base.yaml
+
+
+def test_experiment_applies_to_every_data_choice():
+    for data in group_choices("data"):
+        for exp in group_choices("experiment"):
+            load_config([f"data={data}", f"experiment={exp}"])
+
+
+@pytest.mark.parametrize("tokens, message", [
+    (["rl.ppo.clipp=0.2"], "unknown config key 'rl.ppo.clipp'; valid keys under 'rl.ppo': clip"),
+    (["policy=foo"], "unknown choice 'foo' for config group 'policy'; valid: pointnet, random, transformer"),
+    (["polcy=pointnet"], "unknown config key 'polcy'"),
+    (["rl.ppo.clip=abc"], "expects a value like 0.2"),
+    (["rl.ppo"], "not of the form key=value"),
+    (["rl.ppo.clip.x=1"], "is a value, not a group of keys"),
+])
+def test_bad_overrides_fail_with_one_line(tokens, message):
+    with pytest.raises(GrabsError) as info:
+        load_config(tokens)
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_config_is_read_only():
+    cfg = load_config()
+    with pytest.raises(Exception):
+        cfg.seed = 3
+
+
+def test_run_dir_and_csv_logger(tmp_path):
+    cfg = load_config(["experiment=smoke", f"run.root={tmp_path}", "run.name=r1"])
+    run_dir = create_run_dir(cfg, "data")
+    assert OmegaConf.load(run_dir / "config.yaml").choices.experiment == "smoke"
+    log = RunLogger(run_dir, cfg, mode="disabled")
+    log.log("train", 0, loss=1.5, acc=0.1)
+    log.log("train", 1, loss=1.0, acc=0.2)
+    with pytest.raises(ValueError):
+        log.log("train", 2, other=1)
+    # a resumed run appends under the existing header
+    RunLogger(run_dir, cfg).log("train", 2, loss=0.5, acc=0.3)
+    rows = (run_dir / "train.csv").read_text().splitlines()
+    assert rows == ["step,loss,acc", "0,1.5,0.1", "1,1.0,0.2", "2,0.5,0.3"]
+
+
+def test_cli_print_config_and_errors():
+    ok = subprocess.run([sys.executable, "-m", "src.train", "data", "policy=pointnet", "rl.ppo.clip=0.25",
+                         "experiment=smoke", "--print-config"], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    printed = OmegaConf.create(ok.stdout)
+    assert printed.rl.ppo.clip == 0.25 and printed.policy.kind == "pointnet"
+    bad = subprocess.run([sys.executable, "-m", "src.train", "data", "rl.ppo.clipp=0.2"], capture_output=True, text=True)
+    assert bad.returncode == 2
+    assert bad.stderr.strip().startswith("error: command line: unknown config key 'rl.ppo.clipp'")
+    assert len(bad.stderr.strip().splitlines()) == 1
+    stage = subprocess.run([sys.executable, "-m", "src.train", "nope"], capture_output=True, text=True)
+    assert stage.returncode == 2 and "available: data" in stage.stderr
