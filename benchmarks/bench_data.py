@@ -50,19 +50,27 @@ def time_objects(experiment: str, n_per_class: int) -> dict:
 
 
 def time_rooms(n: int) -> dict:
+    import numpy as np
+
+    from src.data import rooms as rooms_module
+
     cfg = load_config([]).data  # paper rooms: 20000 points, 4-8 objects
     store = ObjectStore(cfg, 0)
     generate_room(store, cfg, "train", 10_000)  # warm-up
+    fps_time = [0.0]
+
+    def timed_fps(points, k):  # the farthest-point reduction's share, timed inside the same rooms
+        t = time.perf_counter()
+        out = farthest_point_indices(points, k)
+        fps_time[0] += time.perf_counter() - t
+        return out
+
+    rooms_module.farthest_point_indices = timed_fps
     t0 = time.perf_counter()
     rooms = [generate_room(store, cfg, "train", i) for i in range(n)]
     seconds = time.perf_counter() - t0
-    # the farthest-point reduction alone, on the same oversampled size
-    import numpy as np
-
-    pts = np.random.default_rng(0).uniform(size=(int(cfg.rooms.oversample * cfg.rooms.n_points), 3))
-    t0 = time.perf_counter()
-    farthest_point_indices(pts, cfg.rooms.n_points)
-    fps = time.perf_counter() - t0
+    rooms_module.farthest_point_indices = farthest_point_indices
+    fps = fps_time[0] / n
     return {"rooms": n, "n_points": int(cfg.rooms.n_points), "seconds": seconds, "rooms_per_second": n / seconds,
             "mean_objects": float(np.mean([len(r.meta["objects"]) for r in rooms])), "fps_seconds_per_room": fps,
             "fps_share": fps / (seconds / n)}

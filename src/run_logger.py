@@ -24,6 +24,7 @@ class RunLogger:
         if mode not in ("offline", "online", "disabled"):
             raise ValueError(f"run.wandb must be offline, online or disabled, got {mode!r}")
         if mode != "disabled":
+            os.environ.setdefault("WANDB_SILENT", "true")
             import wandb
 
             self._wandb = wandb.init(

@@ -39,7 +39,9 @@ def render_scene(points: np.ndarray, instance: np.ndarray, out: str | os.PathLik
     colors = instance_colors(instance)
     fig = plt.figure(figsize=(12, 6), dpi=110)
     ax = fig.add_subplot(1, 2, 1, projection="3d")
-    ax.scatter(points[:, 0], points[:, 1], points[:, 2], c=colors, s=point_size, linewidths=0)
+    bg = np.asarray(instance) <= 0  # background faint, so walls do not hide the objects
+    ax.scatter(*points[bg].T, color=(0.5, 0.5, 0.5), s=point_size * 0.6, alpha=0.35, linewidths=0)
+    ax.scatter(*points[~bg].T, c=colors[~bg], s=point_size * 1.5, linewidths=0)
     _set_equal(ax, points)
     ax.view_init(elev=35, azim=-60)
     ax.set_axis_off()
