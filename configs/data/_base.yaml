@@ -40,4 +40,7 @@ rooms:                     # synthetic room generation (appendix "Details of Our
   wall_height: 1.2
   max_attempts: 1000        # placement attempts per object before the room is dropped
   oversample: 2.0           # area-sample oversample x n_points, then farthest-point sampling
+  # which object pool each room split draws from; the paper builds training rooms from
+  # ShapeNet's *val* objects (so the prior never saw them): object_splits.train=val follows it
+  object_splits: {train: train, val: val, test: test}
 scenes: {train: 4000, val: 200, test: 1000}   # rooms generated (synthetic) or scenes used (real)

@@ -117,7 +117,7 @@ def generate_room(store: ObjectStore, data_cfg, split: str, index: int) -> Scene
         rng = make_rng(store.seed, "room", split, index, retry)
         length = float(rng.uniform(*rc.ground_long_side))
         width = float(length * rng.uniform(*rc.aspect))
-        placed = _place_objects(store, rng, split, categories, rc, length, width)
+        placed = _place_objects(store, rng, str(rc.object_splits[split]), categories, rc, length, width)
         if placed is not None:
             break
     else:

@@ -69,3 +69,9 @@ def test_objects_have_unit_size(test_rooms):
 
         local = (pts - np.array(o["translation"])) @ rotation_zyx(o["yaw"])
         assert (local.max(0) - local.min(0)).max() <= 1.0 + 1e-5
+
+
+def test_rooms_can_draw_from_another_object_pool():
+    cfg = load_config(["data.rooms.object_splits.train=val"])  # the paper's choice for training rooms
+    room = generate_room(ObjectStore(cfg.data, 0), cfg.data, "train", 0)
+    assert {o["split"] for o in room.meta["objects"]} == {"val"}
