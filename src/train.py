@@ -1,6 +1,7 @@
 """`python -m src.train STAGE [overrides...]` — dispatch only.
 
   python -m src.train data experiment=demo                 # objects, rooms and pictures
+  python -m src.train prior prior=vae experiment=quick     # f_R, then f_G (resume: same run.name)
   python -m src.train data policy=pointnet rl.ppo.clip=0.2 experiment=smoke --print-config
 
 Each run gets a run directory under `run.root` with the resolved `config.yaml`, CSV logs and
@@ -22,7 +23,13 @@ def _data(cfg, run_dir):
     return run_data_stage(cfg, run_dir)
 
 
-STAGES = {"data": _data}
+def _prior(cfg, run_dir):
+    from src.prior_loop import train_prior
+
+    return train_prior(cfg, run_dir)
+
+
+STAGES = {"data": _data, "prior": _prior}
 
 
 def main(argv: list[str] | None = None) -> int:

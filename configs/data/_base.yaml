@@ -2,6 +2,7 @@
 name: null
 kind: null                 # synthetic | npz | scannet | s3dis
 root: null                 # a local copy of the dataset (or a folder of room .npz files)
+chamfer_threshold: 0.10    # δ_c of the objectness verdict (authors: 0.10 synthetic, 0.14 ScanNet, 0.16 S3DIS)
 cache_dir: data_cache      # generated objects and rooms are cached here, keyed by their parameters
 categories: [chair, sofa, telephone, airplane, rifle, cabinet]
 objects:

@@ -4,5 +4,6 @@ kind: s3dis
 root: null                 # folder holding Area_1 ... Area_6
 areas: [1, 2, 3, 4, 5, 6]
 categories: [chair]
+chamfer_threshold: 0.16
 objects: {source: shapenet}
 scenes: {train: 0, val: 0, test: 272}

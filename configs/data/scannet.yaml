@@ -4,5 +4,6 @@ kind: scannet
 root: null                 # folder holding scans/ (and scannetv2-labels.combined.tsv)
 label_map: null            # default: <root>/scannetv2-labels.combined.tsv
 categories: [chair]
+chamfer_threshold: 0.14
 objects: {source: shapenet}
 scenes: {train: 1201, val: 312, test: 312}

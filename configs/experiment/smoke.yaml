@@ -12,3 +12,15 @@ data:
     partial: {n_points: 256, image_size: 24}
   rooms: {n_points: 4000}
   scenes: {train: 3, val: 1, test: 2}
+prior:
+  encoder: {n_points: 128, sa_npoints: [32, 8], sa_radii: [0.2, 0.4], sa_nsample: [8, 8], sa_widths: [16, 32], out_dim: 32}
+  orientation: {iterations: 2, batch_size: 4, hidden: 16}
+  latent_dim: 16
+  decoder: {width: 32, n_blocks: 2}
+  sdf_loss: {n_queries: 256}
+  iterations: 2
+  batch_size: 4
+  checkpoint_every: 1
+  log_every: 1
+  mesh: {grid_resolution: 16, n_surface_samples: 512}
+  evaluation: {objects_per_class: 1, non_objects_per_kind: 1}

@@ -11,9 +11,10 @@ encoder:                   # PointNet++ set abstraction + self-attention after e
 orientation:               # f_R: yaw + small pitch/roll
   max_tilt_deg: 15.0
   canonical_points_loss: true   # authors' extra term: mean L2 of canonicalised points
+  hidden: 128
   lr: 1.0e-4
   batch_size: 32
-  epochs: 200
+  iterations: 100000       # our choice: the paper reports 8 GPU hours, not a step count
 latent_dim: 128
 decoder:                   # EFEM DecoderCat: pre-activation residual MLP over concat(z, xyz)
   width: 256
@@ -27,9 +28,29 @@ kl_weight: 1.0e-4
 lr: 1.0e-4
 grad_clip: 4.0
 batch_size: 32
-epochs: 400
-checkpoint_every: 10       # epochs
+iterations: 200000         # our choice: the paper reports 21 GPU hours for f_G, not a step count
+checkpoint_every: 500      # iterations between atomic checkpoints
+log_every: 50
+stages: [orientation, generative]   # diffusion appends its own stage
+diffusion:                 # used by prior=diffusion only
+  timesteps: 1000
+  beta_start: 1.0e-4
+  beta_end: 0.02
+  predict: x0
+  denoiser_width: 512
+  denoiser_layers: 3
+  time_embedding_dim: 128
+  ddim_steps: 20
+  lr: 1.0e-4
+  iterations: 100000       # our choice (trained on top of the frozen VAE)
 mesh:
   grid_resolution: 32      # marching cubes on [-1, 1]^3 (exact grid coordinates)
   grid_extent: 1.0
   n_surface_samples: 4096
+objectness:                # the reward test (DESIGN §2, steps 1-4) used to judge the prior
+  sdf_threshold: 0.02      # δ_d (δ_c depends on the data: data.chamfer_threshold)
+  reweight_rounds: true    # two rounds: exp(-5|sdf|) cut 0.2, then exp(-20|sdf|) cut 0.15
+  min_candidate_points: 50
+evaluation:
+  objects_per_class: 20    # held-out test objects per class
+  non_objects_per_kind: 20

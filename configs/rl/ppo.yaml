@@ -10,12 +10,9 @@ container:
 move_step: 0.3             # Δs
 resize_ratio: 0.75         # ×0.75 / ÷0.75
 max_steps: 8
-reward:
+reward:                    # the verdict itself: prior.objectness and data.chamfer_threshold
   positive: 10.0
   negative: -1.0
-  sdf_threshold: 0.02      # δ_d
-  chamfer_threshold: 0.10  # δ_c (0.14 ScanNet, 0.16 S3DIS, 0.10 synthetic)
-  reweight_rounds: true    # authors' two SDF re-weighting rounds
   size_checks: true        # horizontal spread 0.15–0.6 m, height <= 1.8 m
   superpoint_vote: true
 ppo:

@@ -27,9 +27,15 @@ def mesh_from_sdf(sdf: Callable[[np.ndarray], np.ndarray], resolution: int = 96,
 
     Raises ValueError when the level set does not cross the grid (nothing to extract).
     """
-    points, spacing = grid_points(resolution, extent)
+    points, _ = grid_points(resolution, extent)
     values = np.concatenate([sdf(points[i:i + chunk]) for i in range(0, len(points), chunk)])
-    volume = values.reshape(resolution, resolution, resolution)
+    return mesh_from_volume(values.reshape(resolution, resolution, resolution), extent, level)
+
+
+def mesh_from_volume(volume: np.ndarray, extent: float, level: float = 0.0) -> trimesh.Trimesh:
+    """Mesh of an SDF volume (R, R, R) sampled on `grid_points(R, extent)` (i, j, k = x, y, z)."""
+    resolution = volume.shape[0]
+    spacing = 2.0 * extent / (resolution - 1)
     if not (volume.min() < level < volume.max()):
         raise ValueError(f"the SDF does not cross level {level} inside [-{extent}, {extent}]^3")
     verts, faces, normals, _ = measure.marching_cubes(volume, level=level, spacing=(spacing,) * 3)

@@ -1,0 +1,1 @@
+"""Stage 1: the object-centric network — orientation estimator f_R and generative SDF prior f_G."""

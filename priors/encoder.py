@@ -1,0 +1,83 @@
+"""PointNet++ set abstraction with a self-attention layer after each level, pooled to a vector."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from torch import nn
+
+from priors.point_ops import ball_query, farthest_point_sample, gather
+
+
+def mlp(dims: Sequence[int], last_act: bool = True) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(len(dims) - 1):
+        layers.append(nn.Linear(dims[i], dims[i + 1]))
+        if i < len(dims) - 2 or last_act:
+            layers.append(nn.ReLU(inplace=True))
+    return nn.Sequential(*layers)
+
+
+class SetAbstraction(nn.Module):
+    """FPS centroids -> ball-query groups -> shared 3-layer MLP on (offset / radius, features) -> max."""
+
+    def __init__(self, npoint: int, radius: float, nsample: int, in_dim: int, width: int):
+        super().__init__()
+        self.npoint, self.radius, self.nsample = npoint, radius, nsample
+        self.mlp = mlp([in_dim + 3, width // 2, width // 2, width])
+
+    def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None, valid: torch.Tensor | None = None):
+        """xyz (B, N, 3), feats (B, N, C) or None -> centroids (B, M, 3), features (B, M, width)."""
+        m = min(self.npoint, xyz.shape[1])
+        centre_idx = farthest_point_sample(xyz, m, valid)
+        centres = gather(xyz, centre_idx)                                # (B, M, 3)
+        group_idx = ball_query(xyz, centres, self.radius, self.nsample, valid)  # (B, M, K)
+        offsets = (gather(xyz, group_idx) - centres.unsqueeze(2)) / self.radius  # (B, M, K, 3)
+        grouped = offsets if feats is None else torch.cat([offsets, gather(feats, group_idx)], dim=-1)
+        return centres, self.mlp(grouped).max(dim=2).values
+
+
+class AttentionBlock(nn.Module):
+    """Pre-norm self-attention + feed-forward over the centroids of one level."""
+
+    def __init__(self, dim: int, heads: int):
+        super().__init__()
+        self.norm1, self.norm2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
+        self.attn = nn.MultiheadAttention(dim, heads, batch_first=True)
+        self.ffn = mlp([dim, 2 * dim, dim], last_act=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:  # (B, M, C)
+        h = self.norm1(x)
+        x = x + self.attn(h, h, h, need_weights=False)[0]
+        return x + self.ffn(self.norm2(x))
+
+
+class PointEncoder(nn.Module):
+    """Point cloud (B, N, 3) -> global feature (B, out_dim)."""
+
+    def __init__(self, sa_npoints: Sequence[int], sa_radii: Sequence[float], sa_nsample: Sequence[int],
+                 sa_widths: Sequence[int], attention_heads: int, out_dim: int, **_unused):
+        super().__init__()
+        if not len(sa_npoints) == len(sa_radii) == len(sa_nsample) == len(sa_widths):
+            raise ValueError("sa_npoints, sa_radii, sa_nsample and sa_widths must have the same length")
+        self.levels = nn.ModuleList()
+        self.attention = nn.ModuleList()
+        in_dim = 0
+        for npoint, radius, nsample, width in zip(sa_npoints, sa_radii, sa_nsample, sa_widths):
+            self.levels.append(SetAbstraction(npoint, radius, nsample, in_dim, width))
+            self.attention.append(AttentionBlock(width, attention_heads))
+            in_dim = width
+        self.head = mlp([in_dim, out_dim, out_dim], last_act=False)
+        self.out_dim = out_dim
+
+    @classmethod
+    def from_config(cls, cfg) -> "PointEncoder":
+        return cls(**{k: (list(v) if hasattr(v, "__len__") and not isinstance(v, str) else v) for k, v in cfg.items()})
+
+    def forward(self, xyz: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
+        feats = None
+        for level, attention in zip(self.levels, self.attention):
+            xyz, feats = level(xyz, feats, valid)
+            feats = attention(feats)
+            valid = None  # centroids are always real points
+        return self.head(feats.max(dim=1).values)

@@ -1,0 +1,53 @@
+"""Generative prior f_G: point encoder -> latent (VAE or deterministic AE) -> SDF decoder."""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from priors.encoder import PointEncoder
+from priors.sdf_decoder import SDFDecoder
+
+
+class ShapePrior(nn.Module):
+    """`kind="vae"`: mu, log sigma^2 and a sampled z (z = mu at eval); `kind="ae"`: z = mu."""
+
+    def __init__(self, encoder: PointEncoder, latent_dim: int, width: int, n_blocks: int, kind: str = "vae"):
+        super().__init__()
+        if kind not in ("vae", "ae"):
+            raise ValueError(f"ShapePrior kind must be vae or ae, got {kind!r}")
+        self.kind, self.latent_dim = kind, latent_dim
+        self.encoder = encoder
+        self.to_latent = nn.Linear(encoder.out_dim, 2 * latent_dim if kind == "vae" else latent_dim)
+        self.decoder = SDFDecoder(latent_dim, width, n_blocks)
+
+    def encode(self, points: torch.Tensor, valid: torch.Tensor | None = None):
+        """points (B, N, 3) canonical and centred -> (mu (B, L), logvar (B, L) or None)."""
+        h = self.to_latent(self.encoder(points, valid))
+        if self.kind == "ae":
+            return h, None
+        mu, logvar = h.chunk(2, dim=-1)
+        return mu, logvar.clamp(-10.0, 10.0)
+
+    def latent(self, points: torch.Tensor, valid: torch.Tensor | None = None, sample: bool = False) -> torch.Tensor:
+        mu, logvar = self.encode(points, valid)
+        if sample and logvar is not None:
+            return mu + torch.randn_like(mu) * (0.5 * logvar).exp()
+        return mu
+
+    def sdf(self, z: torch.Tensor, queries: torch.Tensor) -> torch.Tensor:
+        """z (B, L), queries (B, Q, 3) -> (B, Q)."""
+        return self.decoder(z, queries)
+
+
+def sdf_loss(pred: torch.Tensor, target: torch.Tensor, far_error: float = 0.1, far_weight: float = 0.5) -> torch.Tensor:
+    """L1 on SDF values; errors of at least `far_error` count `far_weight` times."""
+    err = (pred - target).abs()
+    weight = torch.where(err >= far_error, torch.full_like(err, far_weight), torch.ones_like(err))
+    return (weight * err).mean()
+
+
+def kl_divergence(mu: torch.Tensor, logvar: torch.Tensor | None) -> torch.Tensor:
+    """KL(N(mu, sigma^2) || N(0, I)), averaged over the batch; 0 for a deterministic latent."""
+    if logvar is None:
+        return mu.new_zeros(())
+    return (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp()).sum(-1)).mean()

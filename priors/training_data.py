@@ -1,0 +1,83 @@
+"""Stage-1 training batches: cluttered (partial or full) object clouds, random rotations, SDF queries.
+
+For each object: an input cloud (ray-cast partial views, or surface samples where
+`data.objects.partial.occlusion` is false), cluttered EFEM-style, centred at its mean; the observed
+input is that cloud rotated by random angles about its centre. SDF queries are expressed in the
+same centred canonical frame, so f_G learns to complete the shape from where the points are.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from src.data.clutter import add_clutter
+from src.data.object_store import ObjectKey, ObjectSamples, ObjectStore
+from src.data.partial_views import ViewRenderer, partial_point_cloud
+from priors.rotation import random_angles, rotate
+
+
+class PriorBatchSampler:
+    """Draws batches from the objects of one split; object samples are cached in memory."""
+
+    def __init__(self, data_cfg, prior_cfg, seed: int, split: str = "train", cache_dir=None,
+                 n_objects_per_class: int | None = None):
+        self.data_cfg, self.prior_cfg = data_cfg, prior_cfg
+        self.store = ObjectStore(data_cfg, seed, cache_dir)
+        n = n_objects_per_class if n_objects_per_class is not None else self.store.per_class[split]
+        self.keys = [ObjectKey(c, split, i) for c in data_cfg.categories for i in range(n)]
+        self._samples: dict[ObjectKey, ObjectSamples] = {}
+        self._renderers: dict[ObjectKey, ViewRenderer] = {}
+
+    def samples(self, key: ObjectKey) -> ObjectSamples:
+        if key not in self._samples:
+            self._samples[key] = self.store.samples(key)
+        return self._samples[key]
+
+    def input_cloud(self, key: ObjectKey, rng: np.random.Generator, clutter: bool = True):
+        """One canonical input cloud (N, 3) and its is-object mask (N,)."""
+        pc, n = self.data_cfg.objects.partial, int(self.prior_cfg.encoder.n_points)
+        s = self.samples(key)
+        if pc.occlusion:
+            if key not in self._renderers:
+                self._renderers[key] = ViewRenderer(s.mesh_vertices, s.mesh_faces)
+            cloud = partial_point_cloud(self._renderers[key], rng, n, int(pc.min_views), int(pc.max_views),
+                                        int(pc.image_size), float(pc.fov_deg), tuple(pc.distance))
+        else:
+            cloud = s.surface[rng.choice(len(s.surface), n, replace=False)]
+        if not clutter:
+            return cloud.astype(np.float32), np.ones(n, dtype=bool)
+        others = [self.samples(self.keys[int(i)]).surface for i in rng.choice(len(self.keys), 2)]
+        return add_clutter(cloud, rng, others, self.data_cfg.objects.clutter)
+
+    def queries(self, key: ObjectKey, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """SDF queries (Q, 3) and values (Q,) in the canonical frame: near-surface and uniform."""
+        sl, s = self.prior_cfg.sdf_loss, self.samples(key)
+        q = int(sl.n_queries)
+        n_near = int(round(q * float(sl.near_fraction)))
+        i = rng.choice(len(s.near_points), n_near, replace=len(s.near_points) < n_near)
+        j = rng.choice(len(s.uniform_points), q - n_near, replace=len(s.uniform_points) < q - n_near)
+        return (np.concatenate([s.near_points[i], s.uniform_points[j]]),
+                np.concatenate([s.near_sdf[i], s.uniform_sdf[j]]))
+
+    def batch(self, b: int, rng: np.random.Generator, generator: torch.Generator, with_sdf: bool = True) -> dict:
+        """A batch dict: observed (B, N, 3), canonical (B, N, 3), angles (B, 3), is_object (B, N),
+        and with `with_sdf` queries (B, Q, 3), sdf (B, Q), both centred like the inputs."""
+        keys = [self.keys[int(i)] for i in rng.choice(len(self.keys), b)]
+        clouds, masks, queries, sdfs = [], [], [], []
+        for key in keys:
+            cloud, is_object = self.input_cloud(key, rng)
+            centre = cloud.mean(axis=0)
+            clouds.append(cloud - centre)
+            masks.append(is_object)
+            if with_sdf:
+                q, d = self.queries(key, rng)
+                queries.append(q - centre)
+                sdfs.append(d)
+        canonical = torch.from_numpy(np.stack(clouds)).float()
+        angles = random_angles(b, generator, float(self.prior_cfg.orientation.max_tilt_deg))
+        out = {"observed": rotate(canonical, angles), "canonical": canonical, "angles": angles,
+               "is_object": torch.from_numpy(np.stack(masks))}
+        if with_sdf:
+            out["queries"] = torch.from_numpy(np.stack(queries)).float()
+            out["sdf"] = torch.from_numpy(np.stack(sdfs)).float()
+        return out

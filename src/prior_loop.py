@@ -1,0 +1,152 @@
+"""Stage-1 training: f_R, then f_G on f_R-canonicalised inputs, then (diffusion) the latent denoiser.
+
+Each stage checkpoints atomically every `prior.checkpoint_every` iterations into the run
+directory and resumes from there when the same run (`run.name=`) is started again. The final
+bundle `checkpoints/prior.pt` holds every trained network and the config that built them.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from priors.build import build_diffusion, build_orientation, build_shape_prior
+from priors.orientation import orientation_loss
+from priors.rotation import canonicalise, euler_to_matrix, wrap_angle
+from priors.shape_prior import kl_divergence, sdf_loss
+from priors.training_data import PriorBatchSampler
+from src.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.errors import GrabsError
+from src.run_logger import RunLogger
+from src.seeding import derive_seed
+
+PRIOR_FORMAT = "grabs-prior"
+STAGES = ("orientation", "generative", "diffusion")
+
+
+def _stage_settings(cfg: DictConfig, stage: str) -> tuple[int, float, int]:
+    p = cfg.prior
+    if stage == "orientation":
+        return int(p.orientation.iterations), float(p.orientation.lr), int(p.orientation.batch_size)
+    if stage == "generative":
+        return int(p.iterations), float(p.lr), int(p.batch_size)
+    return int(p.diffusion.iterations), float(p.diffusion.lr), int(p.batch_size)
+
+
+def _to_frame_of(queries: torch.Tensor, true_angles: torch.Tensor, pred_angles: torch.Tensor) -> torch.Tensor:
+    """Queries (B, Q, 3) of the true canonical frame, expressed in the f_R-canonicalised frame."""
+    r_true, r_pred = euler_to_matrix(true_angles), euler_to_matrix(pred_angles)
+    return queries @ (r_pred.transpose(-1, -2) @ r_true).transpose(-1, -2)
+
+
+class PriorTrainer:
+    """Owns the networks, the sampler and the stage loops of one run directory."""
+
+    def __init__(self, cfg: DictConfig, run_dir: Path):
+        self.cfg, self.run_dir = cfg, Path(run_dir)
+        self.ckpt_dir = self.run_dir / "checkpoints"
+        self.sampler = PriorBatchSampler(cfg.data, cfg.prior, int(cfg.seed), "train", cfg.data.cache_dir)
+        self.orientation = build_orientation(cfg.prior)
+        self.shape_prior = build_shape_prior(cfg.prior)
+        self.diffusion = build_diffusion(cfg.prior) if cfg.prior.kind == "diffusion" else None
+        self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
+
+    def model_of(self, stage: str) -> torch.nn.Module:
+        return {"orientation": self.orientation, "generative": self.shape_prior, "diffusion": self.diffusion}[stage]
+
+    # one optimisation step's loss per stage --------------------------------------------------
+    def _loss(self, stage: str, batch: dict, generator: torch.Generator) -> tuple[torch.Tensor, dict]:
+        p = self.cfg.prior
+        if stage == "orientation":
+            pred = self.orientation(batch["observed"])
+            loss = orientation_loss(pred, batch["angles"], batch["observed"] if p.orientation.canonical_points_loss else None)
+            yaw = wrap_angle(pred[:, 0] - batch["angles"][:, 0]).abs().rad2deg().median()
+            return loss, {"loss": loss.item(), "median_yaw_error_deg": yaw.item()}
+        with torch.no_grad():
+            pred_angles = self.orientation(batch["observed"])
+            inputs = canonicalise(batch["observed"], pred_angles)
+        if stage == "generative":
+            mu, logvar = self.shape_prior.encode(inputs)
+            z = mu if logvar is None else mu + torch.randn(mu.shape, generator=generator) * (0.5 * logvar).exp()
+            queries = _to_frame_of(batch["queries"], batch["angles"], pred_angles)
+            l_sdf = sdf_loss(self.shape_prior.sdf(z, queries), batch["sdf"], float(p.sdf_loss.far_error), float(p.sdf_loss.far_weight))
+            kl = kl_divergence(mu, logvar)
+            loss = l_sdf + float(p.kl_weight) * kl
+            return loss, {"loss": loss.item(), "sdf_l1": l_sdf.item(), "kl": kl.item()}
+        with torch.no_grad():
+            z0 = self.shape_prior.latent(inputs)
+        loss = self.diffusion.loss(z0, inputs, generator)
+        return loss, {"loss": loss.item()}
+
+    # the loop -----------------------------------------------------------------------------------
+    def train_stage(self, stage: str) -> dict:
+        if stage == "diffusion" and self.diffusion is None:
+            raise GrabsError("the diffusion stage needs prior=diffusion")
+        model = self.model_of(stage)
+        iterations, lr, batch_size = _stage_settings(self.cfg, stage)
+        optimiser = torch.optim.Adam(model.parameters(), lr=lr)
+        rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "prior", stage))
+        generator = torch.Generator().manual_seed(derive_seed(int(self.cfg.seed), "prior-torch", stage))
+        path = self.ckpt_dir / f"{stage}.pt"
+        start = 0
+        if path.exists():  # resume
+            state = load_checkpoint(path, f"{PRIOR_FORMAT}-stage")
+            load_weights(model, state["model"], path, stage)
+            optimiser.load_state_dict(state["optimiser"])
+            rng.bit_generator.state = state["numpy_rng"]
+            generator.set_state(state["torch_rng"])
+            start = int(state["iteration"])
+        for other in STAGES[: STAGES.index(stage)]:  # earlier stages are frozen inputs
+            if self.model_of(other) is not None:
+                self.model_of(other).eval().requires_grad_(False)
+        model.train().requires_grad_(True)
+        every, log_every = int(self.cfg.prior.checkpoint_every), int(self.cfg.prior.log_every)
+        metrics: dict = {}
+        t0 = time.perf_counter()
+        bar = tqdm(range(start, iterations), desc=f"prior/{stage}", disable=not self.cfg.run.progress,
+                   initial=start, total=iterations)
+        for it in bar:
+            batch = self.sampler.batch(batch_size, rng, generator, with_sdf=stage == "generative")
+            loss, metrics = self._loss(stage, batch, generator)
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), float(self.cfg.prior.grad_clip))
+            optimiser.step()
+            if (it + 1) % log_every == 0 or it + 1 == iterations:
+                self.logger.log(stage, it + 1, **metrics)
+                bar.set_postfix(loss=f"{metrics['loss']:.4f}")
+            if (it + 1) % every == 0 or it + 1 == iterations:
+                save_checkpoint(path, {"format": f"{PRIOR_FORMAT}-stage", "stage": stage, "iteration": it + 1,
+                                       "model": model.state_dict(), "optimiser": optimiser.state_dict(),
+                                       "numpy_rng": rng.bit_generator.state, "torch_rng": generator.get_state()})
+        if start >= iterations and path.exists():
+            load_weights(model, load_checkpoint(path, f"{PRIOR_FORMAT}-stage")["model"], path, stage)
+        model.eval()
+        return {"iterations": iterations, "resumed_from": start, "seconds": time.perf_counter() - t0, **metrics}
+
+    def bundle(self) -> Path:
+        """Write `checkpoints/prior.pt`: every network plus the config sections that built them."""
+        payload = {"format": PRIOR_FORMAT, "version": 1, "kind": str(self.cfg.prior.kind),
+                   "prior_cfg": OmegaConf.to_container(self.cfg.prior, resolve=True),
+                   "data_cfg": OmegaConf.to_container(self.cfg.data, resolve=True), "seed": int(self.cfg.seed),
+                   "orientation": self.orientation.state_dict(), "shape_prior": self.shape_prior.state_dict(),
+                   "diffusion": None if self.diffusion is None else self.diffusion.state_dict()}
+        return save_checkpoint(self.ckpt_dir / "prior.pt", payload)
+
+
+def train_prior(cfg: DictConfig, run_dir: Path) -> dict:
+    """Train the configured stages (`prior.stages`) in order and write the bundle."""
+    trainer = PriorTrainer(cfg, run_dir)
+    summary: dict = {}
+    for stage in cfg.prior.stages:
+        if stage not in STAGES:
+            raise GrabsError(f"unknown prior stage '{stage}'; valid: {', '.join(STAGES)}")
+        result = trainer.train_stage(stage)
+        summary.update({f"{stage}_{k}": v for k, v in result.items()})
+    summary["checkpoint"] = str(trainer.bundle())
+    trainer.logger.close()
+    return summary
