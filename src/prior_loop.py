@@ -50,6 +50,7 @@ class PriorTrainer:
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.ckpt_dir = self.run_dir / "checkpoints"
         self.sampler = PriorBatchSampler(cfg.data, cfg.prior, int(cfg.seed), "train", cfg.data.cache_dir)
+        torch.manual_seed(derive_seed(int(cfg.seed), "prior-init"))  # same seed, same initial weights
         self.orientation = build_orientation(cfg.prior)
         self.shape_prior = build_shape_prior(cfg.prior)
         self.diffusion = build_diffusion(cfg.prior) if cfg.prior.kind == "diffusion" else None

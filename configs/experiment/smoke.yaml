@@ -22,5 +22,6 @@ prior:
   batch_size: 4
   checkpoint_every: 1
   log_every: 1
+  diffusion: {iterations: 2, denoiser_width: 32, time_embedding_dim: 16, ddim_steps: 3}
   mesh: {grid_resolution: 16, n_surface_samples: 512}
   evaluation: {objects_per_class: 1, non_objects_per_kind: 1}

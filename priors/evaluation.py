@@ -1,0 +1,149 @@
+"""Evaluate a trained prior bundle on held-out test objects (`python -m src.evaluate prior CKPT`).
+
+Per class: median and 90th-percentile yaw error of f_R on rotated, cluttered inputs; two-sided
+Chamfer of reconstructions (inputs in the true canonical pose) from full surfaces and from
+cluttered inputs; and the objectness verdict's acceptance rate. For non-objects (floor/wall,
+two objects, half an object, a mixed scene crop): the verdict's acceptance rate.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from priors.build import build_diffusion, build_orientation, build_shape_prior
+from priors.non_objects import NON_OBJECT_KINDS, floor_or_wall, half_object, scene_crop, two_objects
+from priors.objectness import ObjectnessJudge
+from priors.reconstruction import chamfer_distance, reconstruct_surface
+from priors.rotation import random_angles, rotate, wrap_angle
+from priors.training_data import PriorBatchSampler
+from src.atomic import write_json, write_text
+from src.checkpoint import load_checkpoint, load_weights
+from src.data.object_store import ObjectKey
+from src.data.render import render_gallery
+from src.errors import GrabsError
+from src.seeding import derive_seed
+
+
+def load_prior_bundle(path: str | Path) -> dict:
+    """Networks and configs of a `checkpoints/prior.pt` bundle (or of a run directory holding one)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "checkpoints" / "prior.pt"
+    payload = load_checkpoint(path, "grabs-prior")
+    try:
+        prior_cfg, data_cfg = OmegaConf.create(payload["prior_cfg"]), OmegaConf.create(payload["data_cfg"])
+    except KeyError as exc:
+        raise GrabsError(f"{path}: prior bundle lacks {exc}") from None
+    orientation, shape_prior = build_orientation(prior_cfg), build_shape_prior(prior_cfg)
+    load_weights(orientation, payload["orientation"], path, "orientation")
+    load_weights(shape_prior, payload["shape_prior"], path, "shape prior")
+    diffusion = None
+    if payload.get("diffusion") is not None:
+        diffusion = build_diffusion(prior_cfg)
+        load_weights(diffusion, payload["diffusion"], path, "diffusion")
+        diffusion.eval()
+    return {"path": path, "prior_cfg": prior_cfg, "data_cfg": data_cfg, "seed": int(payload["seed"]),
+            "kind": payload["kind"], "orientation": orientation.eval(), "shape_prior": shape_prior.eval(),
+            "diffusion": diffusion}
+
+
+def _percentile(values, q):
+    return float(np.percentile(values, q)) if len(values) else float("nan")
+
+
+@torch.no_grad()
+def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = None, non_objects_per_kind: int | None = None,
+                   cache_dir: str | None = None, progress: bool = True) -> dict:
+    prior_cfg, data_cfg, seed = bundle["prior_cfg"], bundle["data_cfg"], bundle["seed"]
+    n_obj = int(objects_per_class or prior_cfg.evaluation.objects_per_class)
+    n_non = int(non_objects_per_kind or prior_cfg.evaluation.non_objects_per_kind)
+    sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, "test", cache_dir or data_cfg.cache_dir, n_objects_per_class=n_obj)
+    judge = ObjectnessJudge.from_config(bundle["orientation"], bundle["shape_prior"], prior_cfg,
+                                        float(data_cfg.chamfer_threshold), bundle["diffusion"])
+    rng = np.random.default_rng(derive_seed(seed, "prior-eval"))
+    gen = torch.Generator().manual_seed(derive_seed(seed, "prior-eval-torch"))
+    n_points, mesh = int(prior_cfg.encoder.n_points), prior_cfg.mesh
+    per_class: dict = {}
+    gallery, titles = [], []
+
+    def recon_cd(cloud: np.ndarray, truth: np.ndarray) -> float:
+        centre = cloud.mean(axis=0)
+        z = judge._latent(torch.from_numpy(cloud - centre).float()[None], 0)[0]
+        surface = reconstruct_surface(bundle["shape_prior"], z, int(mesh.grid_resolution), float(mesh.grid_extent),
+                                      int(mesh.n_surface_samples))
+        return (float("inf"), None) if surface is None else (chamfer_distance(surface + centre, truth), surface + centre)
+
+    bar = tqdm(total=len(sampler.keys), desc="prior/eval objects", disable=not progress)
+    for category in data_cfg.categories:
+        yaw, cd_full, cd_clutter, accepted = [], [], [], []
+        for i in range(n_obj):
+            key = ObjectKey(str(category), "test", i)
+            truth = sampler.samples(key).surface
+            truth = truth[rng.choice(len(truth), min(len(truth), 5000), replace=False)]
+            cloud, _ = sampler.input_cloud(key, rng)
+            angles = random_angles(1, gen, float(prior_cfg.orientation.max_tilt_deg))
+            observed = rotate(torch.from_numpy(cloud - cloud.mean(0)).float()[None], angles)
+            pred = bundle["orientation"](observed)
+            yaw.append(math.degrees(abs(float(wrap_angle(pred[0, 0] - angles[0, 0])))))
+            full = truth[rng.choice(len(truth), n_points, replace=False)]
+            cd_full.append(recon_cd(full, truth)[0])
+            cd, surface = recon_cd(cloud, truth)
+            cd_clutter.append(cd)
+            accepted.append(judge(observed[0].numpy(), seed=i).positive)
+            if i == 0 and surface is not None:
+                gallery += [cloud, surface]
+                titles += [f"{category}: cluttered input", f"{category}: reconstruction (CD {cd:.3f})"]
+            bar.update()
+        per_class[str(category)] = {"median_yaw_error_deg": _percentile(yaw, 50), "p90_yaw_error_deg": _percentile(yaw, 90),
+                                    "chamfer_full": _percentile(cd_full, 50), "chamfer_cluttered": _percentile(cd_clutter, 50),
+                                    "accept_rate": float(np.mean(accepted)), "n": n_obj}
+    bar.close()
+    non: dict = {}
+    keys = sampler.keys
+    for kind in tqdm(NON_OBJECT_KINDS, desc="prior/eval non-objects", disable=not progress):
+        verdicts = []
+        for i in range(n_non):
+            if kind == "floor_or_wall":
+                pts = floor_or_wall(rng, n_points)
+            elif kind == "two_objects":
+                pts = two_objects(sampler.store, keys, rng, n_points)
+            elif kind == "half_object":
+                pts = half_object(sampler.store, keys, rng, n_points)
+            else:
+                pts = scene_crop(sampler.store, data_cfg, rng, n_points, i)
+            yaw = rng.uniform(-math.pi, math.pi)
+            rot = np.array([[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])
+            verdicts.append(judge(pts @ rot.T, seed=i).positive)
+        non[kind] = {"accept_rate": float(np.mean(verdicts)), "n": n_non}
+    all_yaw = [v["median_yaw_error_deg"] for v in per_class.values()]
+    summary = {"checkpoint": str(bundle["path"]), "kind": bundle["kind"], "per_class": per_class, "non_objects": non,
+               "objects_accept_rate": float(np.mean([v["accept_rate"] for v in per_class.values()])),
+               "non_objects_accept_rate": float(np.mean([v["accept_rate"] for v in non.values()])),
+               "median_of_class_median_yaw_deg": float(np.median(all_yaw)),
+               "chamfer_threshold": float(data_cfg.chamfer_threshold)}
+    out_dir = Path(out_dir)
+    write_json(out_dir / "prior_eval.json", summary)
+    write_text(out_dir / "prior_eval.md", format_prior_table(summary) + "\n")
+    if gallery:
+        render_gallery(gallery, titles, out_dir / "prior_eval.png", columns=4)
+    return summary
+
+
+def format_prior_table(summary: dict) -> str:
+    lines = [f"Prior `{summary['kind']}` ({summary['checkpoint']}), δ_c = {summary['chamfer_threshold']}", "",
+             "| class | median yaw err (°) | p90 yaw err (°) | CD full | CD cluttered | accepted |",
+             "|---|---|---|---|---|---|"]
+    for c, v in summary["per_class"].items():
+        lines.append(f"| {c} | {v['median_yaw_error_deg']:.1f} | {v['p90_yaw_error_deg']:.1f} | {v['chamfer_full']:.3f} | "
+                     f"{v['chamfer_cluttered']:.3f} | {100 * v['accept_rate']:.0f}% |")
+    lines += ["", "| non-object | accepted |", "|---|---|"]
+    for k, v in summary["non_objects"].items():
+        lines.append(f"| {k} | {100 * v['accept_rate']:.0f}% |")
+    lines.append(f"\nObjects accepted: {100 * summary['objects_accept_rate']:.0f}%; non-objects accepted: "
+                 f"{100 * summary['non_objects_accept_rate']:.0f}%")
+    return "\n".join(lines)

@@ -1,0 +1,36 @@
+"""`python -m src.evaluate WHAT ...` — evaluation entry points.
+
+  python -m src.evaluate prior runs/quick-vae/checkpoints/prior.pt [--out DIR] [--objects-per-class N]
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from src.errors import run_cli
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m src.evaluate", description="Evaluate a trained component.")
+    sub = p.add_subparsers(dest="what", required=True)
+    prior = sub.add_parser("prior", help="orientation error, reconstructions and the objectness verdict")
+    prior.add_argument("checkpoint", help="a prior bundle (checkpoints/prior.pt) or its run directory")
+    prior.add_argument("--out", default=None, help="output folder (default: <run>/eval)")
+    prior.add_argument("--objects-per-class", type=int, default=None)
+    prior.add_argument("--non-objects-per-kind", type=int, default=None)
+    prior.add_argument("--cache-dir", default=None, help="object cache (default: the training run's data.cache_dir)")
+    prior.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    from priors.evaluation import evaluate_prior, format_prior_table, load_prior_bundle
+
+    bundle = load_prior_bundle(args.checkpoint)
+    out = Path(args.out) if args.out else bundle["path"].parent.parent / "eval"
+    summary = evaluate_prior(bundle, out, args.objects_per_class, args.non_objects_per_kind, args.cache_dir,
+                             progress=not args.no_progress)
+    print(format_prior_table(summary))
+    print(f"\nwrote {out / 'prior_eval.json'}, {out / 'prior_eval.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    run_cli(main)

@@ -1,0 +1,94 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from priors.build import build_diffusion, build_orientation, build_shape_prior
+from priors.diffusion import time_embedding
+from priors.objectness import ObjectnessJudge
+from priors.orientation import orientation_loss
+from priors.reconstruction import chamfer_distance, reconstruct_surface, sdf_volume
+from priors.shape_prior import kl_divergence, sdf_loss
+
+
+def test_shapes(smoke_cfg):
+    p = smoke_cfg.prior
+    x = torch.rand(3, int(p.encoder.n_points), 3) - 0.5
+    f_r, f_g, diff = build_orientation(p), build_shape_prior(p), build_diffusion(p)
+    angles = f_r(x)
+    assert angles.shape == (3, 3) and angles.abs().max() <= math.pi
+    mu, logvar = f_g.encode(x)
+    assert mu.shape == logvar.shape == (3, int(p.latent_dim))
+    assert f_g.sdf(mu, torch.rand(3, 17, 3)).shape == (3, 17)
+    assert diff.sample(x, steps=3).shape == (3, int(p.latent_dim))
+    assert diff.loss(mu.detach(), x).ndim == 0
+    assert time_embedding(torch.tensor([0.0, 1.0]), 8).shape == (2, 8)
+
+
+def test_ae_is_deterministic(smoke_cfg):
+    from src.config import load_config
+
+    cfg = load_config(["experiment=smoke", "prior=ae"])
+    f_g = build_shape_prior(cfg.prior)
+    x = torch.rand(2, 64, 3)
+    mu, logvar = f_g.encode(x)
+    assert logvar is None and torch.equal(f_g.latent(x, sample=True), mu)
+    assert kl_divergence(mu, logvar) == 0 and cfg.prior.kl_weight == 0.0
+
+
+def test_losses_are_zero_when_perfect():
+    t = torch.rand(4, 10)
+    assert sdf_loss(t, t) == 0
+    a = torch.rand(2, 3)
+    assert orientation_loss(a, a, torch.rand(2, 5, 3)).item() == pytest.approx(0.0, abs=1e-6)
+    # wrapped: -179° vs 179° is a 2° error, not 358°
+    err = orientation_loss(torch.tensor([[math.radians(179), 0, 0]]), torch.tensor([[math.radians(-179), 0, 0]]))
+    assert err.item() == pytest.approx(math.radians(2) / 3, abs=1e-5)
+    assert kl_divergence(torch.zeros(2, 4), torch.zeros(2, 4)) == 0
+    # far errors count half
+    assert sdf_loss(torch.tensor([0.2]), torch.tensor([0.0])).item() == pytest.approx(0.1)
+
+
+class SpherePrior(torch.nn.Module):
+    """A stand-in prior whose every latent decodes to a sphere of radius 0.3."""
+
+    def latent(self, points, valid=None, sample=False):
+        return torch.zeros(points.shape[0], 1)
+
+    def sdf(self, z, queries):
+        return queries.norm(dim=-1) - 0.3
+
+
+class IdentityOrientation(torch.nn.Module):
+    def forward(self, points, valid=None):
+        return torch.zeros(points.shape[0], 3)
+
+
+def test_reconstruction_grid_is_exact():
+    vol = sdf_volume(SpherePrior(), torch.zeros(1), resolution=9, extent=1.0)
+    axis = np.linspace(-1, 1, 9)
+    assert vol[4, 4, 4] == pytest.approx(-0.3) and vol[8, 4, 4] == pytest.approx(axis[8] - 0.3)
+    assert vol[2, 6, 4] == pytest.approx(math.hypot(axis[2], axis[6]) - 0.3, abs=1e-6)
+    surface = reconstruct_surface(SpherePrior(), torch.zeros(1), 33, 1.0, 2000)
+    assert np.abs(np.linalg.norm(surface, axis=1) - 0.3).max() < 0.01
+
+
+def test_objectness_accepts_the_shape_and_rejects_others():
+    judge = ObjectnessJudge(IdentityOrientation(), SpherePrior(), sdf_threshold=0.02, chamfer_threshold=0.05,
+                            grid_resolution=33, grid_extent=1.0, n_surface_samples=2000)
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(800, 3))
+    sphere = 0.3 * d / np.linalg.norm(d, axis=1, keepdims=True) + [2.0, 1.0, 0.0]  # anywhere in the scene
+    v = judge(sphere)
+    assert v.positive and v.mask.all() and v.chamfer < 0.02 and v.score == pytest.approx(10 - v.chamfer)
+    plane = np.stack([rng.uniform(-0.5, 0.5, 800), rng.uniform(-0.5, 0.5, 800), np.zeros(800)], 1)
+    assert not judge(plane).positive
+    half = sphere[sphere[:, 0] > 2.0]  # a hemisphere: the full sphere is far from it
+    assert not judge(half).positive
+
+
+def test_chamfer_distance():
+    a = np.zeros((1, 3))
+    b = np.array([[1.0, 0, 0], [0, 2.0, 0]])
+    assert chamfer_distance(a, b) == pytest.approx(0.5 * (1.0 + 1.5))

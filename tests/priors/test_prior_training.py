@@ -1,0 +1,78 @@
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from priors.evaluation import load_prior_bundle
+from src.config import load_config
+from src.errors import GrabsError
+from src.prior_loop import PriorTrainer, train_prior
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("cache"))
+
+
+@pytest.mark.parametrize("kind", ["vae", "ae", "diffusion"])
+def test_smoke_training_of_every_prior_kind(kind, tmp_path, cache):
+    cfg = load_config([f"prior={kind}", "experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r"])
+    trainer = PriorTrainer(cfg, tmp_path / "r")
+    before = {k: v.clone() for k, v in trainer.shape_prior.state_dict().items()}
+    summary = train_prior(cfg, tmp_path / "r")
+    assert summary["orientation_iterations"] == 2 and summary["generative_iterations"] == 2
+    assert ("diffusion_iterations" in summary) == (kind == "diffusion")
+    bundle = load_prior_bundle(tmp_path / "r")
+    assert bundle["kind"] == kind and (bundle["diffusion"] is not None) == (kind == "diffusion")
+    after = bundle["shape_prior"].state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in before)  # training changed the weights
+    assert (tmp_path / "r" / "orientation.csv").exists() and (tmp_path / "r" / "generative.csv").exists()
+
+
+def test_resume_continues_from_the_checkpoint(tmp_path, cache):
+    base = ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r", "prior.stages=[orientation]"]
+    train_prior(load_config(base), tmp_path / "r")
+    summary = train_prior(load_config(base + ["prior.orientation.iterations=4"]), tmp_path / "r")
+    assert summary["orientation_resumed_from"] == 2 and summary["orientation_iterations"] == 4
+    rows = (tmp_path / "r" / "orientation.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows] == ["step", "1", "2", "3", "4"]
+
+
+def test_resume_is_deterministic(tmp_path, cache):
+    args = ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "prior.stages=[orientation]",
+            "prior.orientation.iterations=4"]
+    train_prior(load_config(args + ["run.name=straight"]), tmp_path / "straight")
+    train_prior(load_config(args + ["run.name=split", "prior.orientation.iterations=2"]), tmp_path / "split")
+    train_prior(load_config(args + ["run.name=split"]), tmp_path / "split")
+    a = torch.load(tmp_path / "straight" / "checkpoints" / "orientation.pt", weights_only=False)["model"]
+    b = torch.load(tmp_path / "split" / "checkpoints" / "orientation.pt", weights_only=False)["model"]
+    assert all(torch.allclose(a[k], b[k]) for k in a)
+
+
+def test_corrupt_and_mismatched_checkpoints(tmp_path, cache):
+    cfg = load_config(["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r"])
+    train_prior(cfg, tmp_path / "r")
+    bundle = tmp_path / "r" / "checkpoints" / "prior.pt"
+    payload = torch.load(bundle, weights_only=False)
+    payload["prior_cfg"]["decoder"]["width"] = 48  # the weights were built with width 32
+    torch.save(payload, tmp_path / "mismatch.pt")
+    with pytest.raises(GrabsError, match=r"mismatch.pt: shape prior weight '.*' has shape"):
+        load_prior_bundle(tmp_path / "mismatch.pt")
+    (tmp_path / "corrupt.pt").write_bytes(bundle.read_bytes()[:200])
+    with pytest.raises(GrabsError, match="corrupt.pt: corrupt checkpoint"):
+        load_prior_bundle(tmp_path / "corrupt.pt")
+    with pytest.raises(GrabsError, match="checkpoint format is 'grabs-prior-stage'"):
+        load_prior_bundle(tmp_path / "r" / "checkpoints" / "orientation.pt")
+    res = subprocess.run([sys.executable, "-m", "src.evaluate", "prior", str(tmp_path / "corrupt.pt")],
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and res.stderr.startswith("error: ") and "corrupt checkpoint" in res.stderr
+
+
+def test_evaluate_cli_writes_table(tmp_path, cache):
+    cfg = load_config(["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r"])
+    train_prior(cfg, tmp_path / "r")
+    res = subprocess.run([sys.executable, "-m", "src.evaluate", "prior", str(tmp_path / "r"), "--no-progress",
+                          "--cache-dir", cache], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert "| chair |" in res.stdout and (tmp_path / "r" / "eval" / "prior_eval.json").exists()
