@@ -9,11 +9,15 @@ from torch import nn
 from priors.point_ops import ball_query, farthest_point_sample, gather
 
 
-def mlp(dims: Sequence[int], last_act: bool = True) -> nn.Sequential:
+def mlp(dims: Sequence[int], last_act: bool = True, norm: bool = False) -> nn.Sequential:
+    """Linear layers with ReLU between them; `norm` adds LayerNorm before each ReLU (it keeps the
+    signal from fading through the stacked point MLPs; BatchNorm would couple samples)."""
     layers: list[nn.Module] = []
     for i in range(len(dims) - 1):
         layers.append(nn.Linear(dims[i], dims[i + 1]))
         if i < len(dims) - 2 or last_act:
+            if norm:
+                layers.append(nn.LayerNorm(dims[i + 1]))
             layers.append(nn.ReLU(inplace=True))
     return nn.Sequential(*layers)
 
@@ -24,7 +28,7 @@ class SetAbstraction(nn.Module):
     def __init__(self, npoint: int, radius: float, nsample: int, in_dim: int, width: int):
         super().__init__()
         self.npoint, self.radius, self.nsample = npoint, radius, nsample
-        self.mlp = mlp([in_dim + 3, width // 2, width // 2, width])
+        self.mlp = mlp([in_dim + 3, width // 2, width // 2, width], norm=True)
 
     def forward(self, xyz: torch.Tensor, feats: torch.Tensor | None, valid: torch.Tensor | None = None):
         """xyz (B, N, 3), feats (B, N, C) or None -> centroids (B, M, 3), features (B, M, width)."""
@@ -67,7 +71,7 @@ class PointEncoder(nn.Module):
             self.levels.append(SetAbstraction(npoint, radius, nsample, in_dim, width))
             self.attention.append(AttentionBlock(width, attention_heads))
             in_dim = width
-        self.head = mlp([in_dim, out_dim, out_dim], last_act=False)
+        self.head = mlp([in_dim, out_dim, out_dim], last_act=False, norm=True)
         self.out_dim = out_dim
 
     @classmethod

@@ -16,16 +16,33 @@ class OrientationNet(nn.Module):
         self.encoder = encoder
         self.head = mlp([encoder.out_dim, hidden, 6], last_act=False)
 
+    def sin_cos(self, points: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
+        """points (B, N, 3), centred -> unnormalised (sin, cos) per angle (B, 3, 2)."""
+        return self.head(self.encoder(points, valid)).reshape(-1, 3, 2)
+
     def forward(self, points: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
         """points (B, N, 3), centred -> angles (B, 3) in [-pi, pi)."""
-        sc = self.head(self.encoder(points, valid)).reshape(-1, 3, 2)
-        return torch.atan2(sc[..., 0], sc[..., 1])
+        return angles_from_sin_cos(self.sin_cos(points, valid))
 
 
-def orientation_loss(pred: torch.Tensor, target: torch.Tensor, points: torch.Tensor | None = None) -> torch.Tensor:
-    """L1 on wrapped angle differences (B, 3); with `points` (B, N, 3, observed) adds the mean L2
-    distance between the points canonicalised by the true and by the predicted angles."""
-    loss = wrap_angle(pred - target).abs().mean()
+def angles_from_sin_cos(sc: torch.Tensor) -> torch.Tensor:
+    return torch.atan2(sc[..., 0], sc[..., 1])
+
+
+def orientation_loss(sc: torch.Tensor, target: torch.Tensor, points: torch.Tensor | None = None,
+                     l1_weight: float = 1.0) -> torch.Tensor:
+    """Loss of predicted (sin, cos) pairs sc (B, 3, 2) against target angles (B, 3).
+
+    `l1_weight` x L1 on the wrapped angle differences (the paper's loss) plus the squared error of
+    the (sin, cos) pairs. Measured here: the wrapped L1 of atan2 outputs, alone or at weight 1,
+    stalls at a constant prediction even when overfitting one batch (its gradient is badly
+    conditioned while the pairs are near zero); at weight 0.1 beside the vector term it fits. Both
+    terms vanish at the optimum. With `points` (B, N, 3, observed) it adds the authors' term: the mean
+    L2 distance between the points canonicalised by the true and by the predicted angles.
+    """
+    pred = angles_from_sin_cos(sc)
+    target_sc = torch.stack([target.sin(), target.cos()], dim=-1)
+    loss = l1_weight * wrap_angle(pred - target).abs().mean() + (sc - target_sc).pow(2).sum(-1).mean()
     if points is not None:
         loss = loss + (canonicalise(points, pred) - canonicalise(points, target)).norm(dim=-1).mean()
     return loss

@@ -15,7 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from priors.build import build_diffusion, build_orientation, build_shape_prior
-from priors.orientation import orientation_loss
+from priors.orientation import angles_from_sin_cos, orientation_loss
 from priors.rotation import canonicalise, euler_to_matrix, wrap_angle
 from priors.shape_prior import kl_divergence, sdf_loss
 from priors.training_data import PriorBatchSampler
@@ -63,8 +63,10 @@ class PriorTrainer:
     def _loss(self, stage: str, batch: dict, generator: torch.Generator) -> tuple[torch.Tensor, dict]:
         p = self.cfg.prior
         if stage == "orientation":
-            pred = self.orientation(batch["observed"])
-            loss = orientation_loss(pred, batch["angles"], batch["observed"] if p.orientation.canonical_points_loss else None)
+            sc = self.orientation.sin_cos(batch["observed"])
+            pred = angles_from_sin_cos(sc)
+            loss = orientation_loss(sc, batch["angles"], batch["observed"] if p.orientation.canonical_points_loss else None,
+                                    float(p.orientation.l1_weight))
             yaw = wrap_angle(pred[:, 0] - batch["angles"][:, 0]).abs().rad2deg().median()
             return loss, {"loss": loss.item(), "median_yaw_error_deg": yaw.item()}
         with torch.no_grad():

@@ -11,6 +11,7 @@ encoder:                   # PointNet++ set abstraction + self-attention after e
 orientation:               # f_R: yaw + small pitch/roll
   max_tilt_deg: 15.0
   canonical_points_loss: true   # authors' extra term: mean L2 of canonicalised points
+  l1_weight: 0.1           # weight of the wrapped-angle L1 beside the (sin, cos) error (see priors/orientation.py)
   hidden: 128
   lr: 1.0e-4
   batch_size: 32

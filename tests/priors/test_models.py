@@ -41,10 +41,13 @@ def test_losses_are_zero_when_perfect():
     t = torch.rand(4, 10)
     assert sdf_loss(t, t) == 0
     a = torch.rand(2, 3)
-    assert orientation_loss(a, a, torch.rand(2, 5, 3)).item() == pytest.approx(0.0, abs=1e-6)
-    # wrapped: -179° vs 179° is a 2° error, not 358°
-    err = orientation_loss(torch.tensor([[math.radians(179), 0, 0]]), torch.tensor([[math.radians(-179), 0, 0]]))
-    assert err.item() == pytest.approx(math.radians(2) / 3, abs=1e-5)
+    sc = torch.stack([a.sin(), a.cos()], dim=-1)
+    assert orientation_loss(sc, a, torch.rand(2, 5, 3)).item() == pytest.approx(0.0, abs=1e-6)
+    # wrapped: -179° vs 179° is a 2° error, not 358° (plus the small (sin, cos) distance)
+    p, t = torch.tensor([[math.radians(179), 0, 0]]), torch.tensor([[math.radians(-179), 0, 0]])
+    err = orientation_loss(torch.stack([p.sin(), p.cos()], -1), t)
+    chord2 = (2 * math.sin(math.radians(1))) ** 2
+    assert err.item() == pytest.approx(math.radians(2) / 3 + chord2 / 3, abs=1e-5)
     assert kl_divergence(torch.zeros(2, 4), torch.zeros(2, 4)) == 0
     # far errors count half
     assert sdf_loss(torch.tensor([0.2]), torch.tensor([0.0])).item() == pytest.approx(0.1)
@@ -92,3 +95,25 @@ def test_chamfer_distance():
     a = np.zeros((1, 3))
     b = np.array([[1.0, 0, 0], [0, 2.0, 0]])
     assert chamfer_distance(a, b) == pytest.approx(0.5 * (1.0 + 1.5))
+
+
+def test_orientation_net_can_fit_a_batch(smoke_cfg):
+    """The loss gives a usable signal: f_R memorises the yaw of a fixed batch of rotated objects."""
+    from priors.rotation import random_angles, rotate, wrap_angle
+    from src.data.object_store import ObjectKey, make_shape
+
+    torch.manual_seed(0)
+    f_r = build_orientation(smoke_cfg.prior)
+    rng = np.random.default_rng(0)
+    clouds = [make_shape(0, ObjectKey("chair", "train", i)).sample_surface(128, rng)[0] for i in range(8)]
+    canonical = torch.tensor(np.stack(clouds), dtype=torch.float32)
+    angles = random_angles(8, torch.Generator().manual_seed(0), 0.0)
+    observed = rotate(canonical - canonical.mean(1, keepdim=True), angles)
+    opt = torch.optim.Adam(f_r.parameters(), lr=3e-3)
+    for _ in range(400):
+        loss = orientation_loss(f_r.sin_cos(observed), angles, l1_weight=0.1)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    err = wrap_angle(f_r(observed)[:, 0] - angles[:, 0]).abs().rad2deg()
+    assert err.median() < 10.0
