@@ -66,11 +66,14 @@ class PointEncoder(nn.Module):
             raise ValueError("sa_npoints, sa_radii, sa_nsample and sa_widths must have the same length")
         self.levels = nn.ModuleList()
         self.attention = nn.ModuleList()
-        in_dim = 0
+        in_dim = 3  # the first level groups absolute coordinates too: where a patch is matters
         for npoint, radius, nsample, width in zip(sa_npoints, sa_radii, sa_nsample, sa_widths):
             self.levels.append(SetAbstraction(npoint, radius, nsample, in_dim, width))
             self.attention.append(AttentionBlock(width, attention_heads))
             in_dim = width
+        # PointNet++'s final "group all": each centroid's feature with its absolute position, so the
+        # pooled vector knows where local shapes sit (what orientation needs)
+        self.group_all = mlp([in_dim + 3, in_dim, in_dim], norm=True)
         self.head = mlp([in_dim, out_dim, out_dim], last_act=False, norm=True)
         self.out_dim = out_dim
 
@@ -79,9 +82,9 @@ class PointEncoder(nn.Module):
         return cls(**{k: (list(v) if hasattr(v, "__len__") and not isinstance(v, str) else v) for k, v in cfg.items()})
 
     def forward(self, xyz: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
-        feats = None
+        feats = xyz
         for level, attention in zip(self.levels, self.attention):
             xyz, feats = level(xyz, feats, valid)
             feats = attention(feats)
             valid = None  # centroids are always real points
-        return self.head(feats.max(dim=1).values)
+        return self.head(self.group_all(torch.cat([xyz, feats], dim=-1)).max(dim=1).values)
