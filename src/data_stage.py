@@ -11,15 +11,14 @@ from src.atomic import write_json
 from src.data.generate import generate_objects, generate_rooms
 from src.data.object_store import ObjectStore
 from src.data.render import render_gallery, render_scene
-from src.data.rooms import params_hash, room_params
+from src.data.rooms import synthetic_rooms_dir
 from src.data.scene import load_scene
 from src.errors import GrabsError
 from src.run_logger import RunLogger
 
 
 def rooms_dir(cfg: DictConfig) -> Path:
-    """Where the synthetic rooms of this data config live: keyed by their generation parameters."""
-    return Path(cfg.data.cache_dir) / "rooms" / params_hash(room_params(cfg.data), int(cfg.seed))
+    return synthetic_rooms_dir(cfg.data, int(cfg.seed))
 
 
 def run_data_stage(cfg: DictConfig, run_dir: Path) -> dict:

@@ -2,7 +2,7 @@
 
   python -m src.data rooms --split train --n 4000 --out data/rooms [experiment=quick ...]
   python -m src.data objects --split train --n 20 --out data_cache [--picture objects.png]
-  python -m src.data show data/rooms/train/train_00000.npz --out room.png
+  python -m src.data show data/rooms/train/train_00000.npz --out room.png   (or a ScanNet / S3DIS scene)
 
 Trailing `key=value` tokens are config overrides (see configs/); `--seed` defaults to `seed`.
 """
@@ -31,8 +31,9 @@ def _parser() -> argparse.ArgumentParser:
     objects.add_argument("--categories", default=None, help="comma-separated, e.g. chair,sofa (default: data.categories)")
     objects.add_argument("--out", default=None, help="cache folder (default: data.cache_dir)")
     objects.add_argument("--picture", default=None, help="also save a PNG gallery of the objects")
-    show = sub.add_parser("show", help="render a room .npz coloured by instance")
-    show.add_argument("room", help="a room .npz file")
+    show = sub.add_parser("show", help="render a scene coloured by instance")
+    show.add_argument("room", help="a room .npz, a ScanNet scene folder or _vh_clean_2.ply, or an S3DIS room folder")
+    show.add_argument("--label-map", default=None, help="ScanNet scannetv2-labels.combined.tsv (labelled scenes)")
     show.add_argument("--out", required=True, help="PNG file to write")
     for s in (rooms, objects):
         s.add_argument("--seed", type=int, default=None, help="default: the config's seed")
@@ -43,10 +44,10 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "show":
+        from src.data.loaders import load_any_scene
         from src.data.render import render_scene
-        from src.data.scene import load_scene
 
-        scene = load_scene(args.room)
+        scene = load_any_scene(args.room, args.label_map)
         out = render_scene(scene.points, scene.instance, args.out, title=scene.scene_id)
         print(f"wrote {out}")
         return 0

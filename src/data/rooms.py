@@ -156,5 +156,10 @@ def generate_room(store: ObjectStore, data_cfg, split: str, index: int) -> Scene
     return Scene(f"{split}_{index:05d}", points.astype(np.float32), instance, semantic, class_names=names, meta=meta)
 
 
+def synthetic_rooms_dir(data_cfg, seed: int) -> Path:
+    """Where generated rooms of this data config live: keyed by their generation parameters."""
+    return Path(data_cfg.cache_dir) / "rooms" / params_hash(room_params(data_cfg), int(seed))
+
+
 def room_path(out_dir: str | Path, split: str, index: int) -> Path:
     return Path(out_dir) / split / f"{split}_{index:05d}.npz"

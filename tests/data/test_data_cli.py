@@ -49,3 +49,14 @@ def test_train_data_stage(tmp_path):
     assert summary["rooms_train"] == 3 and summary["rooms_test"] == 2 and summary["objects"] == 24
     assert (run / "objects.png").exists() and (run / "test_00000.png").exists() and (run / "config.yaml").exists()
     assert (run / "data.csv").read_text().startswith("step,objects,seconds")
+
+
+def test_generated_rooms_are_found_through_the_config(tmp_path):
+    from src.config import load_config
+    from src.data.datasets import iter_scenes
+
+    res = _run("src.train", "data", "experiment=smoke", f"run.root={tmp_path / 'runs'}", "run.name=r",
+               f"data.cache_dir={tmp_path / 'cache'}")
+    assert res.returncode == 0, res.stderr
+    cfg = load_config(["experiment=smoke", f"data.cache_dir={tmp_path / 'cache'}"])
+    assert [s.scene_id for s in iter_scenes(cfg.data, "test")] == ["test_00000", "test_00001"]

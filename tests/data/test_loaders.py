@@ -174,3 +174,34 @@ def test_load_any_scene_rejects_unknown(tmp_path):
         load_any_scene(tmp_path / "nothing")
     with pytest.raises(GrabsError, match="not a room .npz"):
         load_any_scene(tmp_path)
+
+
+def test_scenes_from_config(scannet_root, tmp_path):
+    from src.config import load_config
+    from src.data.datasets import iter_scenes
+
+    root, _, _ = scannet_root
+    cfg = load_config(["data=scannet", f"data.root={root}"])
+    [scene] = list(iter_scenes(cfg.data, "val"))
+    assert scene.scene_id == "scene0000_00" and (scene.semantic == 5).sum() == 10
+    (root / "scannetv2_val.txt").write_text("scene0707_00\n")
+    assert list(iter_scenes(cfg.data, "val")) == []
+    s3dis = _write_s3dis(tmp_path / "s3dis", ["chair", "floor"])
+    cfg = load_config(["data=s3dis", f"data.root={tmp_path / 's3dis'}", "data.areas=[1]"])
+    assert [s.scene_id for s in iter_scenes(cfg.data, "test")] == ["Area_1_office_1"]
+    with pytest.raises(GrabsError, match="data.root is None: set it to your local scannet copy"):
+        list(iter_scenes(load_config(["data=scannet"]).data, "val"))
+    with pytest.raises(GrabsError, match="no generated train rooms"):
+        list(iter_scenes(load_config([f"data.cache_dir={tmp_path / 'empty'}"]).data, "train"))
+
+
+def test_show_renders_a_scannet_scene(scannet_root, tmp_path):
+    import subprocess
+    import sys
+
+    root, _, _ = scannet_root
+    res = subprocess.run([sys.executable, "-m", "src.data", "show", str(root / "scans" / "scene0000_00"), "--label-map",
+                          str(root / "scannetv2-labels.combined.tsv"), "--out", str(tmp_path / "s.png")],
+                         capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "s.png").exists()

@@ -1,0 +1,62 @@
+"""Scenes of a split, from whatever the `data` config points at.
+
+  kind=synthetic : generated rooms (cached under data.cache_dir, see src/data_stage.py)
+  kind=npz       : <data.root>/<split>/*.npz room files
+  kind=scannet   : <data.root>/scans/<scene>/ with data.label_map (default: <root>/scannetv2-labels.combined.tsv);
+                   an optional <data.root>/scannetv2_<split>.txt lists the split's scenes
+  kind=s3dis     : <data.root>/Area_<N>/<room>/ for N in data.areas
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterator
+
+from src.data.loaders import list_s3dis_rooms, list_scannet_scenes, load_s3dis_room, load_scannet_scene
+from src.data.scene import Scene, load_scene
+from src.errors import GrabsError
+
+
+def scene_sources(data_cfg, split: str, seed: int = 0) -> list[Path]:
+    """The files or folders of the split's scenes, sorted; a wrong root is a one-line error."""
+    kind, root = data_cfg.kind, data_cfg.root
+    if kind == "synthetic":
+        from src.data.rooms import synthetic_rooms_dir
+
+        folder = synthetic_rooms_dir(data_cfg, seed) / split
+        if not folder.is_dir():
+            raise GrabsError(f"no generated {split} rooms in {folder}; run `python -m src.train data` first")
+        return sorted(folder.glob("*.npz"))
+    if root is None or not Path(root).is_dir():
+        raise GrabsError(f"data.root is {root!r}: set it to your local {kind} copy (data.root=/path/to/{kind})")
+    root = Path(root)
+    if kind == "npz":
+        files = sorted((root / split).glob("*.npz"))
+        if not files:
+            raise GrabsError(f"no .npz rooms in {root / split}")
+        return files
+    if kind == "scannet":
+        scenes = list_scannet_scenes(root)
+        listing = root / f"scannetv2_{split}.txt"
+        if listing.exists():
+            wanted = set(listing.read_text().split())
+            scenes = [s for s in scenes if s.name in wanted]
+        return scenes
+    if kind == "s3dis":
+        return list_s3dis_rooms(root, list(data_cfg.areas))
+    raise GrabsError(f"unknown data.kind '{kind}'; valid: synthetic, npz, scannet, s3dis")
+
+
+def load_source(data_cfg, source: Path) -> Scene:
+    if data_cfg.kind in ("synthetic", "npz"):
+        return load_scene(source)
+    if data_cfg.kind == "scannet":
+        label_map = data_cfg.label_map or Path(data_cfg.root) / "scannetv2-labels.combined.tsv"
+        return load_scannet_scene(source, label_map)
+    return load_s3dis_room(source)
+
+
+def iter_scenes(data_cfg, split: str, seed: int = 0, limit: int | None = None) -> Iterator[Scene]:
+    """Scenes of `split` (at most `limit`, default `data.scenes[split]`)."""
+    limit = int(data_cfg.scenes[split]) if limit is None else limit
+    for source in scene_sources(data_cfg, split, seed)[:limit]:
+        yield load_source(data_cfg, source)
