@@ -53,7 +53,9 @@ def load_prior_bundle(path: str | Path) -> dict:
 
 
 def _percentile(values, q):
-    return float(np.percentile(values, q)) if len(values) else float("nan")
+    """Percentile of the finite values (a reconstruction with no zero crossing counts as inf)."""
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.percentile(finite, q)) if finite else float("nan")
 
 
 @torch.no_grad()
@@ -101,6 +103,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
             bar.update()
         per_class[str(category)] = {"median_yaw_error_deg": _percentile(yaw, 50), "p90_yaw_error_deg": _percentile(yaw, 90),
                                     "chamfer_full": _percentile(cd_full, 50), "chamfer_cluttered": _percentile(cd_clutter, 50),
+                                    "reconstruction_failed": float(np.mean([not np.isfinite(v) for v in cd_full + cd_clutter])),
                                     "accept_rate": float(np.mean(accepted)), "n": n_obj}
     bar.close()
     non: dict = {}
@@ -136,11 +139,11 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
 
 def format_prior_table(summary: dict) -> str:
     lines = [f"Prior `{summary['kind']}` ({summary['checkpoint']}), δ_c = {summary['chamfer_threshold']}", "",
-             "| class | median yaw err (°) | p90 yaw err (°) | CD full | CD cluttered | accepted |",
-             "|---|---|---|---|---|---|"]
+             "| class | median yaw err (°) | p90 yaw err (°) | CD full | CD cluttered | no surface | accepted |",
+             "|---|---|---|---|---|---|---|"]
     for c, v in summary["per_class"].items():
         lines.append(f"| {c} | {v['median_yaw_error_deg']:.1f} | {v['p90_yaw_error_deg']:.1f} | {v['chamfer_full']:.3f} | "
-                     f"{v['chamfer_cluttered']:.3f} | {100 * v['accept_rate']:.0f}% |")
+                     f"{v['chamfer_cluttered']:.3f} | {100 * v['reconstruction_failed']:.0f}% | {100 * v['accept_rate']:.0f}% |")
     lines += ["", "| non-object | accepted |", "|---|---|"]
     for k, v in summary["non_objects"].items():
         lines.append(f"| {k} | {100 * v['accept_rate']:.0f}% |")
