@@ -4,13 +4,12 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import numpy as np
 from omegaconf import DictConfig
 
 from src.atomic import write_json
-from src.data.generate import generate_objects, generate_rooms
+from src.data.generate import generate_objects, generate_rooms, save_object_gallery
 from src.data.object_store import ObjectStore
-from src.data.render import render_gallery, render_scene
+from src.data.render import render_scene
 from src.data.rooms import synthetic_rooms_dir
 from src.data.scene import load_scene
 from src.errors import GrabsError
@@ -43,11 +42,7 @@ def run_data_stage(cfg: DictConfig, run_dir: Path) -> dict:
     for path in test_rooms:
         scene = load_scene(path)
         render_scene(scene.points, scene.instance, run_dir / f"{scene.scene_id}.png", title=scene.scene_id)
-    store = ObjectStore(cfg.data, seed, cfg.data.cache_dir)
-    rng = np.random.default_rng(seed)
-    shown = [k for c in cfg.data.categories for k in keys if k.category == c][:: max(1, len(keys) // 24)][:24]
-    clouds = [store.samples(k).surface[rng.choice(len(store.samples(k).surface), 2500)] for k in shown]
-    render_gallery(clouds, [f"{k.name}\n{store.shape(k).variant}" for k in shown], run_dir / "objects.png")
+    save_object_gallery(ObjectStore(cfg.data, seed, cfg.data.cache_dir), keys, run_dir / "objects.png", seed=seed)
     write_json(run_dir / "data_summary.json", summary)
     logger.close()
     return summary

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
 
 from src.config import load_config
 from src.errors import GrabsError, run_cli
@@ -69,14 +68,10 @@ def main(argv: list[str] | None = None) -> int:
     keys = generate_objects(cfg.data, seed, args.split, args.n, categories, cache, progress=cfg.run.progress)
     print(f"{len(keys)} {args.split} objects cached in {cache}")
     if args.picture:
-        from src.data.render import render_gallery
+        from src.data.generate import save_object_gallery
 
-        store = ObjectStore(cfg.data, seed, cache)
-        rng = np.random.default_rng(seed)
-        shown = [k for c in categories for k in keys if k.category == c][:: max(1, args.n // 4)][:36]
-        clouds = [store.samples(k).surface[rng.choice(len(store.samples(k).surface), 3000)] for k in shown]
-        titles = [f"{k.name} {store.shape(k).variant}" for k in shown]
-        print(f"wrote {render_gallery(clouds, titles, args.picture)}")
+        out = save_object_gallery(ObjectStore(cfg.data, seed, cache), keys, args.picture, max_shown=36, seed=seed)
+        print(f"wrote {out}")
     return 0
 
 

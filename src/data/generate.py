@@ -54,3 +54,17 @@ def scene_summary(scene: Scene) -> str:
     objs = scene.meta.get("objects", [])
     names = ", ".join(o["category"] for o in objs) if objs else f"{len(np.unique(scene.instance[scene.instance > 0]))} instances"
     return f"{scene.scene_id}: {scene.num_points} points; {names}"
+
+
+def save_object_gallery(store: ObjectStore, keys: list[ObjectKey], out: str | Path, max_shown: int = 24,
+                        n_points: int = 2500, seed: int = 0) -> Path:
+    """PNG of up to `max_shown` cached objects spread evenly over `keys` (titled name and variant)."""
+    from src.data.render import render_gallery
+
+    rng = np.random.default_rng(seed)
+    shown = keys[:: max(1, len(keys) // max_shown)][:max_shown]
+    clouds = []
+    for key in shown:
+        surface = store.samples(key).surface
+        clouds.append(surface[rng.choice(len(surface), min(n_points, len(surface)), replace=False)])
+    return render_gallery(clouds, [f"{k.name}\n{store.shape(k).variant}" for k in shown], out)
