@@ -14,7 +14,9 @@ def build_orientation(prior_cfg) -> OrientationNet:
 def build_shape_prior(prior_cfg) -> ShapePrior:
     kind = "ae" if prior_cfg.kind == "ae" else "vae"  # the diffusion variant sits on a VAE
     return ShapePrior(PointEncoder.from_config(prior_cfg.encoder), int(prior_cfg.latent_dim),
-                      int(prior_cfg.decoder.width), int(prior_cfg.decoder.n_blocks), kind=kind)
+                      int(prior_cfg.decoder.width), int(prior_cfg.decoder.n_blocks), kind=kind,
+                      fourier_frequencies=int(prior_cfg.decoder.fourier_frequencies),
+                      latent_scale=float(prior_cfg.decoder.latent_scale))
 
 
 def build_diffusion(prior_cfg) -> LatentDiffusion:

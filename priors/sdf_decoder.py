@@ -1,6 +1,8 @@
 """EFEM-style "DecoderCat": an MLP over concat(z, xyz) with pre-activation residual blocks."""
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -14,16 +16,36 @@ class ResidualBlock(nn.Module):
         return x + self.fc2(torch.relu(self.fc1(torch.relu(x))))
 
 
-class SDFDecoder(nn.Module):
-    """(z (B, L), queries (B, Q, 3)) -> signed distance (B, Q); no output clamp."""
+def fourier_features(xyz: torch.Tensor, n_frequencies: int) -> torch.Tensor:
+    """xyz (..., 3) -> (..., 3 + 6 n_frequencies): xyz, then sin and cos of 2^k pi xyz, k < n."""
+    if n_frequencies == 0:
+        return xyz
+    scales = math.pi * 2.0 ** torch.arange(n_frequencies, dtype=xyz.dtype, device=xyz.device)
+    angles = (xyz.unsqueeze(-1) * scales).flatten(-2)                # (..., 3 n)
+    return torch.cat([xyz, angles.sin(), angles.cos()], dim=-1)
 
-    def __init__(self, latent_dim: int, width: int = 256, n_blocks: int = 5):
+
+class SDFDecoder(nn.Module):
+    """(z (B, L), queries (B, Q, 3)) -> signed distance (B, Q); no output clamp.
+
+    `fourier_frequencies` > 0 feeds a Fourier encoding of xyz instead of raw xyz (our option,
+    not the paper's): a ReLU MLP on raw coordinates learns sharp SDFs very slowly (spectral
+    bias), which matters on a CPU budget. 0 is the paper's decoder.
+    `latent_scale` multiplies z before the concatenation (1 = paper). An encoder's z has unit-size
+    entries in 128 dimensions against 3 small coordinates, so at initialisation the first layer
+    sees almost only z; measured here, with scale 1 the decoder could not even overfit one batch in
+    300 steps, with 0.1 it could (DeepSDF starts its codes near zero for the same reason).
+    """
+
+    def __init__(self, latent_dim: int, width: int = 256, n_blocks: int = 5, fourier_frequencies: int = 0,
+                 latent_scale: float = 1.0):
         super().__init__()
-        self.inp = nn.Linear(latent_dim + 3, width)
+        self.fourier_frequencies, self.latent_scale = int(fourier_frequencies), float(latent_scale)
+        self.inp = nn.Linear(latent_dim + 3 + 6 * self.fourier_frequencies, width)
         self.blocks = nn.Sequential(*[ResidualBlock(width) for _ in range(n_blocks)])
         self.out = nn.Linear(width, 1)
 
     def forward(self, z: torch.Tensor, queries: torch.Tensor) -> torch.Tensor:
-        zq = z.unsqueeze(1).expand(-1, queries.shape[1], -1)
-        h = self.blocks(self.inp(torch.cat([zq, queries], dim=-1)))
-        return self.out(torch.relu(h)).squeeze(-1)
+        zq = (self.latent_scale * z).unsqueeze(1).expand(-1, queries.shape[1], -1)
+        h = self.inp(torch.cat([zq, fourier_features(queries, self.fourier_frequencies)], dim=-1))
+        return self.out(torch.relu(self.blocks(h))).squeeze(-1)

@@ -11,14 +11,15 @@ from priors.sdf_decoder import SDFDecoder
 class ShapePrior(nn.Module):
     """`kind="vae"`: mu, log sigma^2 and a sampled z (z = mu at eval); `kind="ae"`: z = mu."""
 
-    def __init__(self, encoder: PointEncoder, latent_dim: int, width: int, n_blocks: int, kind: str = "vae"):
+    def __init__(self, encoder: PointEncoder, latent_dim: int, width: int, n_blocks: int, kind: str = "vae",
+                 fourier_frequencies: int = 0, latent_scale: float = 1.0):
         super().__init__()
         if kind not in ("vae", "ae"):
             raise ValueError(f"ShapePrior kind must be vae or ae, got {kind!r}")
         self.kind, self.latent_dim = kind, latent_dim
         self.encoder = encoder
         self.to_latent = nn.Linear(encoder.out_dim, 2 * latent_dim if kind == "vae" else latent_dim)
-        self.decoder = SDFDecoder(latent_dim, width, n_blocks)
+        self.decoder = SDFDecoder(latent_dim, width, n_blocks, fourier_frequencies, latent_scale)
 
     def encode(self, points: torch.Tensor, valid: torch.Tensor | None = None):
         """points (B, N, 3) canonical and centred -> (mu (B, L), logvar (B, L) or None)."""

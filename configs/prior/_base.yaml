@@ -20,6 +20,8 @@ latent_dim: 128
 decoder:                   # EFEM DecoderCat: pre-activation residual MLP over concat(z, xyz)
   width: 256
   n_blocks: 5
+  fourier_frequencies: 0    # our option: > 0 encodes xyz with sin/cos of 2^k pi xyz (0 = paper)
+  latent_scale: 1.0         # our option: z is multiplied by this before the decoder (1 = paper)
 sdf_loss:
   n_queries: 5000
   near_fraction: 0.9

@@ -1,0 +1,268 @@
+"""Mask3D head, Hungarian matcher, set criterion and post-processing."""
+import itertools
+from pathlib import Path
+
+import pytest
+import torch
+import torch.nn.functional as F
+from omegaconf import OmegaConf
+
+from segmentation.criterion import SetCriterion
+from segmentation.mask3d_head import Mask3DHead
+from segmentation.matcher import hungarian_match, match_cost
+from segmentation.postprocess import postprocess
+from src.errors import GrabsError
+
+SEG_CFG = Path(__file__).resolve().parents[2] / "configs" / "seg" / "mask3d.yaml"
+BIG = 20.0  # a "confident" logit: sigmoid/softmax errors ~ e^-20
+
+
+def small_head(**kw):
+    args = dict(hidden_dim=32, n_queries=6, n_heads=4, ffn_dim=64, n_layers=2, max_attention_points=128)
+    args.update(kw)
+    return Mask3DHead(16, **args)
+
+
+def scenes(sizes, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return ([torch.randn(n, 16, generator=g) for n in sizes], [torch.rand(n, 3, generator=g) * 4 for n in sizes])
+
+
+# ---------------------------------------------------------------- head
+
+@pytest.mark.parametrize("query_init", ["learned", "fps"])
+def test_head_shapes_on_ragged_batch(query_init):
+    torch.manual_seed(0)
+    head = small_head(query_init=query_init)
+    sizes = [300, 40, 1000]  # below and above max_attention_points (128): padded key sets
+    out = head(*scenes(sizes))
+    assert out["class_logits"].shape == (3, 6, 2)
+    assert [m.shape for m in out["mask_logits"]] == [(6, n) for n in sizes]
+    assert len(out["aux"]) == 2  # before layer 1 and after layer 1; the final is after layer 2
+    for aux in out["aux"]:
+        assert aux["class_logits"].shape == (3, 6, 2)
+        assert [m.shape for m in aux["mask_logits"]] == [(6, n) for n in sizes]
+        assert "aux" not in aux
+
+
+def test_head_eval_is_deterministic_and_translation_invariant():
+    torch.manual_seed(0)
+    head = small_head().eval()
+    feats, xyz = scenes([500, 300])
+    with torch.no_grad():
+        a, b = head(feats, xyz), head(feats, xyz)
+        c = head(feats, [p + torch.tensor([10.0, -3.0, 1.0]) for p in xyz])  # scenes are box-normalised
+    for x, y, z in zip(a["mask_logits"], b["mask_logits"], c["mask_logits"]):
+        assert torch.equal(x, y)
+        torch.testing.assert_close(x, z, atol=1e-4, rtol=1e-4)
+
+
+@pytest.mark.parametrize("query_init", ["learned", "fps"])
+def test_gradients_reach_all_parameters(query_init):
+    torch.manual_seed(0)
+    head = small_head(query_init=query_init, n_layers=1).train()
+    out = head(*scenes([200, 150]))
+    total = sum(o["class_logits"].sum() + sum(m.sum() for m in o["mask_logits"]) for o in [out] + out["aux"])
+    total.backward()
+    for name, p in head.named_parameters():
+        assert p.grad is not None and p.grad.abs().sum() > 0, name
+
+
+def test_fps_queries_with_fewer_points_than_queries():
+    head = small_head(query_init="fps", n_queries=8)
+    out = head(*scenes([5, 30]))
+    assert [m.shape for m in out["mask_logits"]] == [(8, 5), (8, 30)]
+    assert torch.isfinite(out["class_logits"]).all()
+
+
+def test_head_rejects_bad_input():
+    head = small_head()
+    with pytest.raises(GrabsError):
+        head([torch.randn(10, 16)], [torch.randn(9, 3)])
+    with pytest.raises(GrabsError):
+        Mask3DHead(16, query_init="random")
+
+
+def test_from_config_reads_project_config():
+    cfg = OmegaConf.load(SEG_CFG)
+    head = Mask3DHead.from_config(cfg.head, feat_dim=int(cfg.backbone.out_dim))
+    assert head.n_queries == 50 and len(head.layers) == 1
+    crit = SetCriterion.from_config(cfg.loss)
+    assert (crit.class_weight, crit.bce_weight, crit.dice_weight, crit.no_object_weight) == (2.0, 5.0, 2.0, 0.1)
+
+
+# ---------------------------------------------------------------- matcher
+
+def naive_cost(cls, masks, tgt, cw=2.0, bw=5.0, dw=2.0):
+    q, t = masks.shape[0], tgt.shape[0]
+    cost = torch.zeros(q, t)
+    for i in range(q):
+        p = masks[i].sigmoid()
+        for j in range(t):
+            y = tgt[j].float()
+            bce = F.binary_cross_entropy_with_logits(masks[i], y)
+            dice = 1 - (2 * (p * y).sum() + 1) / (p.sum() + y.sum() + 1)
+            cost[i, j] = -cw * cls[i].softmax(-1)[0] + bw * bce + dw * dice
+    return cost
+
+
+def brute_force(cost):
+    """Minimum total cost over all injective assignments of min(Q, T) pairs, and that assignment."""
+    q, t = cost.shape
+    best, pairs = float("inf"), set()
+    if q >= t:
+        options = ((perm, range(t)) for perm in itertools.permutations(range(q), t))
+    else:
+        options = ((range(q), perm) for perm in itertools.permutations(range(t), q))
+    for rows, cols in options:
+        c = sum(float(cost[r, k]) for r, k in zip(rows, cols))
+        if c < best:
+            best, pairs = c, set(zip(rows, cols))
+    return best, pairs
+
+
+def test_matcher_equals_brute_force():
+    g = torch.Generator().manual_seed(0)
+    cases = [(q, t, rep) for q in range(1, 6) for t in range(5) for rep in range(5)]  # T = 0 and T > Q too
+    for q, t, rep in cases:
+        n = 8 + 3 * rep
+        cls = torch.randn(q, 2, generator=g) * 2
+        masks = torch.randn(q, n, generator=g) * 3
+        tgt = torch.rand(t, n, generator=g) > 0.5
+        cost = match_cost(cls, masks, tgt)
+        torch.testing.assert_close(cost, naive_cost(cls, masks, tgt), atol=1e-5, rtol=1e-5)
+        pi, ti = hungarian_match(cls, masks, tgt)
+        assert pi.dtype == ti.dtype == torch.long and len(pi) == len(ti) == min(q, t)
+        if t == 0:
+            continue
+        best, pairs = brute_force(cost)
+        assert float(cost[pi, ti].sum()) == pytest.approx(best, abs=1e-5)
+        assert set(zip(pi.tolist(), ti.tolist())) == pairs
+
+
+def test_matcher_point_subset_and_bad_shapes():
+    cls, masks, tgt = torch.randn(4, 2), torch.randn(4, 500), torch.rand(3, 500) > 0.5
+    pi, ti = hungarian_match(cls, masks, tgt, num_points=50, generator=torch.Generator().manual_seed(1))
+    assert len(set(pi.tolist())) == len(set(ti.tolist())) == 3
+    with pytest.raises(GrabsError):
+        hungarian_match(cls, masks, torch.zeros(3, 499, dtype=torch.bool))
+
+
+# ---------------------------------------------------------------- criterion
+
+def perfect_outputs(targets, q, assign):
+    """Head-like outputs: query assign[i][j] predicts target j of scene i exactly, others no-object."""
+    cls, masks = torch.zeros(len(targets), q, 2), []
+    cls[..., 0], cls[..., 1] = -BIG, BIG
+    for i, tgt in enumerate(targets):
+        m = torch.full((q, tgt.shape[1]), -BIG)
+        for j, k in enumerate(assign[i]):
+            m[k] = torch.where(tgt[j], BIG, -BIG)
+            cls[i, k] = torch.tensor([BIG, -BIG])
+        masks.append(m)
+    stage = {"class_logits": cls, "mask_logits": masks}
+    return {**stage, "aux": [{"class_logits": cls.clone(), "mask_logits": [m.clone() for m in masks]}]}
+
+
+def two_scene_targets():
+    g = torch.Generator().manual_seed(3)
+    lab = torch.randint(0, 4, (300,), generator=g)  # 3 objects + background
+    return [torch.stack([lab == k for k in (1, 2, 3)]), torch.zeros(0, 120, dtype=torch.bool)]
+
+
+def test_criterion_near_zero_for_perfect_predictions():
+    targets = two_scene_targets()
+    losses = SetCriterion()(perfect_outputs(targets, 5, [[4, 0, 2], []]), targets)
+    expected = {"loss", "loss_ce", "loss_bce", "loss_dice", "loss_ce_aux0", "loss_bce_aux0", "loss_dice_aux0"}
+    assert set(losses) == expected
+    for k, v in losses.items():
+        assert v.ndim == 0 and float(v) < 1e-3, k
+
+
+def test_criterion_large_for_wrong_predictions():
+    targets = two_scene_targets()
+    crit = SetCriterion()
+    wrong_masks = perfect_outputs(targets, 5, [[4, 0, 2], []])
+    for m in wrong_masks["mask_logits"] + wrong_masks["aux"][0]["mask_logits"]:
+        m.neg_()  # every mask inverted
+    wrong_class = perfect_outputs(targets, 5, [[4, 0, 2], []])
+    wrong_class["class_logits"].neg_()
+    wrong_class["aux"][0]["class_logits"].neg_()
+    a, b = crit(wrong_masks, targets), crit(wrong_class, targets)
+    assert float(a["loss_bce"]) > 1 and float(a["loss_dice"]) > 0.3 and float(a["loss"]) > 5
+    assert float(b["loss_ce"]) > 1 and float(b["loss_bce"]) < 1e-3
+
+
+def test_criterion_gradient_flows_and_handles_empty_and_excess_targets():
+    torch.manual_seed(0)
+    head = small_head(n_queries=3, n_layers=1)
+    feats, xyz = scenes([200, 150, 100])
+    g = torch.Generator().manual_seed(0)
+    targets = [torch.rand(5, 200, generator=g) > 0.7,  # T > Q: only 3 get matched
+               torch.zeros(0, 150, dtype=torch.bool),
+               torch.rand(2, 100, generator=g) > 0.5]
+    losses = SetCriterion()(head(feats, xyz), targets)
+    assert torch.isfinite(losses["loss"])
+    losses["loss"].backward()
+    for name, p in head.named_parameters():
+        assert p.grad is not None and torch.isfinite(p.grad).all(), name
+    assert head.class_head.weight.grad.abs().sum() > 0 and head.mask_feats[0].weight.grad.abs().sum() > 0
+    # a batch with no targets at all: CE only, still differentiable
+    head.zero_grad()
+    empty = SetCriterion()(head(feats, xyz), [torch.zeros(0, n, dtype=torch.bool) for n in (200, 150, 100)])
+    assert float(empty["loss_bce"].detach()) == 0 and float(empty["loss_dice"].detach()) == 0
+    empty["loss"].backward()
+    assert head.class_head.weight.grad.abs().sum() > 0
+
+
+def test_head_and_criterion_overfit_one_scene():
+    torch.manual_seed(0)
+    head = small_head(n_queries=4, n_layers=1)
+    feats, xyz = scenes([200])
+    targets = [torch.stack([xyz[0][:, 0] < 1.5, xyz[0][:, 0] > 2.5])]
+    crit, opt = SetCriterion(), torch.optim.AdamW(head.parameters(), lr=3e-3)
+    first = None
+    for _ in range(150):
+        loss = crit(head(feats, xyz), targets)["loss"]
+        first = first if first is not None else float(loss.detach())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss.detach()) < 0.2 * first
+    with torch.no_grad():
+        out = head.eval()(feats, xyz)
+    masks, scores = postprocess(out["class_logits"][0], out["mask_logits"][0], min_points=10)
+    assert len(masks) == 2
+    ious = (masks[:, None] & targets[0][None]).sum(-1) / (masks[:, None] | targets[0][None]).sum(-1)
+    assert ious.max(1).values.min() > 0.9
+
+
+# ---------------------------------------------------------------- postprocess
+
+def test_postprocess_filters_and_orders():
+    n = 200
+    cls = torch.tensor([[3.0, 0.0], [2.0, 0.0], [0.0, 3.0], [4.0, 0.0], [1.0, 0.0]])
+    masks = torch.full((5, n), -5.0)
+    masks[0, :150] = 1.0     # object, 150 points, moderate confidence
+    masks[1, :120] = 5.0     # object, 120 points, confident
+    masks[2, :180] = 5.0     # no-object: dropped however good its mask
+    masks[3, :99] = 5.0      # 99 points: below min_points
+    masks[4, 50:150] = 5.0   # exactly 100 points: kept (>= min_points)
+    out_masks, scores = postprocess(cls, masks, mask_threshold=0.5, min_points=100)
+    assert out_masks.shape == (3, n) and out_masks.dtype == torch.bool and scores.shape == (3,)
+    assert torch.all(scores[:-1] >= scores[1:])
+    assert sorted(int(m.sum()) for m in out_masks) == [100, 120, 150]
+    p_obj = cls.softmax(-1)[:, 0]
+    expected = sorted([float(torch.sigmoid(torch.tensor(1.0)) * p_obj[0]),
+                       float(torch.sigmoid(torch.tensor(5.0)) * p_obj[1]),
+                       float(torch.sigmoid(torch.tensor(5.0)) * p_obj[4])], reverse=True)
+    torch.testing.assert_close(scores, torch.tensor(expected))
+    # min_points = 0 keeps query 3 but never an empty mask
+    masks[0] = -5.0
+    out_masks, scores = postprocess(cls, masks, min_points=0)
+    assert sorted(int(m.sum()) for m in out_masks) == [99, 100, 120]
+
+
+def test_postprocess_empty():
+    masks, scores = postprocess(torch.tensor([[0.0, 2.0]] * 3), torch.randn(3, 50))
+    assert masks.shape == (0, 50) and masks.dtype == torch.bool and scores.shape == (0,)
