@@ -16,7 +16,8 @@ def build_shape_prior(prior_cfg) -> ShapePrior:
     return ShapePrior(PointEncoder.from_config(prior_cfg.encoder), int(prior_cfg.latent_dim),
                       int(prior_cfg.decoder.width), int(prior_cfg.decoder.n_blocks), kind=kind,
                       fourier_frequencies=int(prior_cfg.decoder.fourier_frequencies),
-                      latent_scale=float(prior_cfg.decoder.latent_scale))
+                      latent_scale=float(prior_cfg.decoder.latent_scale),
+                      logvar_init=None if prior_cfg.get("logvar_init") is None else float(prior_cfg.logvar_init))
 
 
 def build_diffusion(prior_cfg) -> LatentDiffusion:

@@ -12,7 +12,7 @@ class ShapePrior(nn.Module):
     """`kind="vae"`: mu, log sigma^2 and a sampled z (z = mu at eval); `kind="ae"`: z = mu."""
 
     def __init__(self, encoder: PointEncoder, latent_dim: int, width: int, n_blocks: int, kind: str = "vae",
-                 fourier_frequencies: int = 0, latent_scale: float = 1.0):
+                 fourier_frequencies: int = 0, latent_scale: float = 1.0, logvar_init: float | None = None):
         super().__init__()
         if kind not in ("vae", "ae"):
             raise ValueError(f"ShapePrior kind must be vae or ae, got {kind!r}")
@@ -20,6 +20,12 @@ class ShapePrior(nn.Module):
         self.encoder = encoder
         self.to_latent = nn.Linear(encoder.out_dim, 2 * latent_dim if kind == "vae" else latent_dim)
         self.decoder = SDFDecoder(latent_dim, width, n_blocks, fourier_frequencies, latent_scale)
+        if logvar_init is not None and kind == "vae":
+            # our option (None = PyTorch's default init, as the paper): start with log sigma^2 =
+            # logvar_init for every input, so early samples of z are not pure noise
+            with torch.no_grad():
+                self.to_latent.weight[latent_dim:].zero_()
+                self.to_latent.bias[latent_dim:].fill_(float(logvar_init))
 
     def encode(self, points: torch.Tensor, valid: torch.Tensor | None = None):
         """points (B, N, 3) canonical and centred -> (mu (B, L), logvar (B, L) or None)."""

@@ -2,6 +2,7 @@
 
   python -m src.train data experiment=demo                 # objects, rooms and pictures
   python -m src.train prior prior=vae experiment=quick     # f_R, then f_G (resume: same run.name)
+  python -m src.train seg seg.targets=gt experiment=quick  # segmentation branch (gt = supervised upper bound)
   python -m src.train data policy=pointnet rl.ppo.clip=0.2 experiment=smoke --print-config
 
 Each run gets a run directory under `run.root` with the resolved `config.yaml`, CSV logs and
@@ -29,7 +30,13 @@ def _prior(cfg, run_dir):
     return train_prior(cfg, run_dir)
 
 
-STAGES = {"data": _data, "prior": _prior}
+def _seg(cfg, run_dir):
+    from src.seg_loop import train_seg
+
+    return train_seg(cfg, run_dir)
+
+
+STAGES = {"data": _data, "prior": _prior, "seg": _seg}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -49,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"run directory: {run_dir}")
     result = STAGES[args.stage](cfg, run_dir)
     for key, value in (result or {}).items():
-        print(f"  {key}: {value:.2f}" if isinstance(value, float) else f"  {key}: {value}")
+        print(f"  {key}: {value:.4g}" if isinstance(value, float) else f"  {key}: {value}")
     return 0
 
 

@@ -44,4 +44,8 @@ rooms:                     # synthetic room generation (appendix "Details of Our
   # which object pool each room split draws from; the paper builds training rooms from
   # ShapeNet's *val* objects (so the prior never saw them): object_splits.train=val follows it
   object_splits: {train: train, val: val, test: test}
+segmentation:              # dataset defaults the seg config refers to when its value is null
+  n_queries: 50
+  min_points: 100
+  eval_class_ids: null     # null = class agnostic (all instances); [id, ...] = those classes only (chair mode)
 scenes: {train: 4000, val: 200, test: 1000}   # rooms generated (synthetic) or scenes used (real)

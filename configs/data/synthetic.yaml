@@ -4,3 +4,4 @@ name: synthetic
 kind: synthetic
 objects:
   partial: {occlusion: false}   # synthetic-room priors see full surfaces, still cluttered
+segmentation: {n_queries: 10, min_points: 0}   # authors' settings for the synthetic rooms

@@ -25,3 +25,8 @@ prior:
   diffusion: {iterations: 2, denoiser_width: 32, time_embedding_dim: 16, ddim_steps: 3}
   mesh: {grid_resolution: 16, n_surface_samples: 512}
   evaluation: {objects_per_class: 1, non_objects_per_kind: 1}
+seg:
+  backbone: {widths: [8, 16], out_dim: 16}
+  head: {hidden_dim: 16, n_heads: 2, ffn_dim: 32, max_attention_points: 256}
+  batch_size: 2
+  epochs: 2

@@ -28,6 +28,7 @@ sdf_loss:
   far_error: 0.1           # errors >= this are weighted far_weight
   far_weight: 0.5
 kl_weight: 1.0e-4
+logvar_init: null          # our option: initial log sigma^2 of the VAE posterior (null = PyTorch init, paper)
 lr: 1.0e-4
 grad_clip: 4.0
 batch_size: 32

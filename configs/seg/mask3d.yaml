@@ -1,15 +1,21 @@
 # Segmentation branch (Mask3D head over the shared sparse U-Net backbone), trained on pseudo masks.
 targets: pseudo            # pseudo | gt (gt = supervised upper bound, labelled as such)
+pseudo_masks: null         # pseudo-mask store written by `train rl` (default: runs/<run.name of rl>/pseudo_masks)
 backbone:
   voxel_size: 0.05         # m
   widths: [32, 64, 128, 256, 256]
   out_dim: 128
+  blocks_per_level: 1      # residual blocks per encoder level
+  norm: layer              # layer | batch (LayerNorm keeps scenes of a batch independent)
   backend: torch           # torch (CPU-capable) | spconv (GPU)
 head:
-  n_queries: 50            # 10 for synthetic rooms
+  n_queries: null          # null = the dataset's data.segmentation.n_queries (50 real scans, 10 synthetic)
+  hidden_dim: 128
   n_heads: 8
   ffn_dim: 1024
   n_layers: 1
+  query_init: learned      # learned | fps
+  max_attention_points: 2048   # cross-attention sees a random subset this large; masks cover all points
 loss:
   class_weight: 2.0
   bce_weight: 5.0
@@ -17,13 +23,19 @@ loss:
   no_object_weight: 0.1
 lr: 1.0e-4
 weight_decay: 0.0
+schedule: constant         # constant | onecycle (linear warm-up 5%, cosine decay to 0)
 batch_size: 8
 epochs: 450
+grad_clip: 1.0
+checkpoint_every: 1        # epochs between atomic checkpoints
 inference:
   mask_threshold: 0.5
-  min_points: 100          # 0 for synthetic rooms
+  min_points: null         # null = the dataset's data.segmentation.min_points (100 real, 0 synthetic)
 augment:
   z_rotation: true
   flips: true
   scale: [0.9, 1.1]
   xy_shift: 0.5
+evaluation:
+  split: test
+  min_points: 100          # ScanNet protocol: smaller predictions and GT instances are dropped

@@ -1,0 +1,72 @@
+"""Evaluate a segmentation network on a split with the ScanNet instance AP (src/metrics.py).
+
+Class-agnostic where `data.segmentation.eval_class_ids` is null (synthetic rooms: every object
+instance pooled, walls and floor void), chair mode where it lists the chair id (ScanNet, S3DIS).
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from segmentation.model import SegmentationModel
+from src.atomic import write_json, write_text
+from src.checkpoint import load_checkpoint, load_weights
+from src.data.datasets import iter_scenes
+from src.metrics import InstanceEvaluator, format_table
+
+SEG_FORMAT = "grabs-seg"
+
+
+def load_seg_bundle(path: str | Path) -> tuple[SegmentationModel, dict]:
+    """A `checkpoints/seg.pt` (or its run directory) -> (model in eval mode, payload)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "checkpoints" / "seg.pt"
+    payload = load_checkpoint(path, SEG_FORMAT)
+    seg_cfg, data_cfg = OmegaConf.create(payload["seg_cfg"]), OmegaConf.create(payload["data_cfg"])
+    model = SegmentationModel.from_config(seg_cfg, data_cfg)
+    load_weights(model, payload["model"], path, "segmentation")
+    payload["path"] = path
+    return model.eval(), payload
+
+
+def evaluator_for(data_cfg, min_points: int) -> InstanceEvaluator:
+    class_ids = data_cfg.segmentation.eval_class_ids
+    return InstanceEvaluator(class_ids=None if class_ids is None else list(class_ids), min_points=min_points,
+                             void_semantic_ids=(0,) if class_ids is None else ())
+
+
+def evaluate_model(model: SegmentationModel, data_cfg, split: str, seed: int, min_points: int = 100,
+                   limit: int | None = None, progress: bool = True) -> dict:
+    """Segment every scene of `split`; returns the metrics plus timing (seconds per scene)."""
+    evaluator = evaluator_for(data_cfg, min_points)
+    seconds = []
+    scenes = list(iter_scenes(data_cfg, split, seed, limit))
+    for scene in tqdm(scenes, desc=f"evaluate {split}", disable=not progress):
+        t0 = time.perf_counter()
+        masks, scores = model.segment(torch.from_numpy(scene.points))
+        seconds.append(time.perf_counter() - t0)
+        evaluator.add(masks.numpy(), scores.numpy(), scene.instance, scene.semantic)
+    result = evaluator.compute()
+    result.update(split=split, scenes=len(scenes), mode="class-agnostic" if data_cfg.segmentation.eval_class_ids is None
+                  else f"classes {list(data_cfg.segmentation.eval_class_ids)}",
+                  seconds_per_scene_median=float(np.median(seconds)) if seconds else float("nan"))
+    return result
+
+
+def write_seg_eval(result: dict, out_stem: Path, method: str) -> tuple[Path, Path]:
+    """Write `<out_stem>.json` (all numbers) and `<out_stem>.md` (the table); returns both paths."""
+    out_stem = Path(out_stem)
+    out_stem.parent.mkdir(parents=True, exist_ok=True)
+    payload = {"method": method, **{k: v for k, v in result.items() if k != "per_threshold"},
+               "per_threshold": {str(k): v for k, v in result.get("per_threshold", {}).items()}}
+    json_path, md_path = out_stem.with_suffix(".json"), out_stem.with_suffix(".md")
+    write_json(json_path, payload)
+    write_text(md_path, f"{result['split']} split, {result['scenes']} scenes, {result['mode']}\n\n"
+                        + format_table({method: result}) + "\n")
+    return json_path, md_path

@@ -1,0 +1,183 @@
+"""`python -m src.train seg`: the segmentation branch trained on pseudo masks (or, labelled as the
+supervised upper bound, on ground-truth instances with `seg.targets=gt`).
+
+Pseudo masks come from the store `train rl` writes (src/pseudo_masks.py); the store is re-read
+before every epoch, so training picks up masks added while RL is still running. Scenes without
+any mask are skipped. Checkpoints are written atomically every `seg.checkpoint_every` epochs
+and a run started again with the same `run.name` resumes from the last one. The final bundle
+is `checkpoints/seg.pt`; the test split is evaluated at the end (`seg_eval.{json,md}`).
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from segmentation.augment import augment_points
+from segmentation.criterion import SetCriterion
+from segmentation.model import SegmentationModel
+from src.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.data.datasets import iter_scenes
+from src.data.scene import Scene
+from src.errors import GrabsError
+from src.pseudo_masks import PseudoMaskStore
+from src.run_logger import RunLogger
+from src.seeding import derive_seed
+from src.seg_eval import SEG_FORMAT, evaluate_model, write_seg_eval
+
+
+def gt_instance_masks(scene: Scene, class_ids=None) -> np.ndarray:
+    """Ground-truth instances of a scene as masks (T, N) bool (instance > 0; only `class_ids` if given)."""
+    ids = np.unique(scene.instance[scene.instance > 0])
+    masks = scene.instance[None, :] == ids[:, None]
+    if class_ids is not None and len(ids):
+        # an instance's class is the majority semantic of its points
+        major = np.array([np.bincount(scene.semantic[m]).argmax() for m in masks])
+        masks = masks[np.isin(major, list(class_ids))]
+    return masks
+
+
+def pseudo_store_path(cfg: DictConfig) -> Path:
+    if cfg.seg.pseudo_masks is None:
+        raise GrabsError("seg.targets=pseudo needs seg.pseudo_masks=<the pseudo_masks folder of a `train rl` run> "
+                         "(or seg.targets=gt for the supervised upper bound)")
+    return Path(cfg.seg.pseudo_masks)
+
+
+def lr_factor(schedule: str, step: int, total: int) -> float:
+    """Multiplier of the base LR: constant, or onecycle (5% linear warm-up, then cosine to 0)."""
+    if schedule == "constant":
+        return 1.0
+    if schedule == "onecycle":
+        warm = max(1, int(0.05 * total))
+        if step < warm:
+            return (step + 1) / warm
+        return 0.5 * (1.0 + math.cos(math.pi * min(1.0, (step - warm) / max(1, total - warm))))
+    raise GrabsError(f"unknown seg.schedule '{schedule}'; valid: constant, onecycle")
+
+
+class SegTrainer:
+    """Owns the model, the optimiser, the scenes and the targets of one run directory."""
+
+    def __init__(self, cfg: DictConfig, run_dir: Path):
+        self.cfg, self.run_dir = cfg, Path(run_dir)
+        self.ckpt_dir = self.run_dir / "checkpoints"
+        s = cfg.seg
+        if s.targets not in ("pseudo", "gt"):
+            raise GrabsError(f"seg.targets must be pseudo or gt, got {s.targets!r}")
+        self.scenes = list(iter_scenes(cfg.data, "train", int(cfg.seed)))
+        if not self.scenes:
+            raise GrabsError("no training scenes")
+        self.store = PseudoMaskStore(pseudo_store_path(cfg)) if s.targets == "pseudo" else None
+        torch.manual_seed(derive_seed(int(cfg.seed), "seg-init"))
+        self.model = SegmentationModel.from_config(s, cfg.data)
+        self.criterion = SetCriterion.from_config(s.loss)
+        self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=float(s.lr), weight_decay=float(s.weight_decay))
+        self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
+
+    def targets(self) -> dict[str, np.ndarray]:
+        """scene_id -> target masks (T, N) bool for every scene that has any (re-read each epoch)."""
+        out = {}
+        class_ids = self.cfg.data.segmentation.eval_class_ids
+        for scene in self.scenes:
+            if self.store is None:
+                masks = gt_instance_masks(scene, class_ids)
+            else:
+                masks, _ = self.store.load(scene.scene_id)
+                if len(masks) and masks.shape[1] != scene.num_points:
+                    raise GrabsError(f"pseudo masks of {scene.scene_id} cover {masks.shape[1]} points, "
+                                     f"the scene has {scene.num_points}")
+            if len(masks):
+                out[scene.scene_id] = masks
+        return out
+
+    def _save(self, epoch: int, step: int) -> None:
+        save_checkpoint(self.ckpt_dir / "seg_last.pt", {
+            "format": f"{SEG_FORMAT}-state", "epoch": epoch, "step": step, "model": self.model.state_dict(),
+            "optimiser": self.optimiser.state_dict()})
+
+    def _resume(self) -> tuple[int, int]:
+        path = self.ckpt_dir / "seg_last.pt"
+        if not path.exists():
+            return 0, 0
+        state = load_checkpoint(path, f"{SEG_FORMAT}-state")
+        load_weights(self.model, state["model"], path, "segmentation")
+        self.optimiser.load_state_dict(state["optimiser"])
+        return int(state["epoch"]), int(state["step"])
+
+    def train(self) -> dict:
+        s = self.cfg.seg
+        epochs, bs = int(s.epochs), int(s.batch_size)
+        steps_per_epoch = math.ceil(len(self.scenes) / bs)  # an upper bound when some scenes lack masks
+        total = epochs * steps_per_epoch
+        start_epoch, step = self._resume()
+        by_id = {sc.scene_id: sc for sc in self.scenes}
+        metrics: dict = {}
+        t_start = time.perf_counter()
+        bar = tqdm(range(start_epoch, epochs), desc="seg", disable=not self.cfg.run.progress,
+                   initial=start_epoch, total=epochs)
+        for epoch in bar:
+            rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "seg-epoch", epoch))
+            # the head draws its attention subsets from torch's global generator: seeding it per
+            # epoch makes a resumed run identical to an uninterrupted one
+            torch.manual_seed(derive_seed(int(self.cfg.seed), "seg-epoch-torch", epoch))
+            targets = self.targets()
+            if not targets:
+                raise GrabsError("no scene has a pseudo mask yet; let `train rl` run longer")
+            order = [sorted(targets)[i] for i in rng.permutation(len(targets))]
+            self.model.train()
+            t0, losses, n_seen = time.perf_counter(), [], 0
+            for b in range(0, len(order), bs):
+                ids = order[b:b + bs]
+                points = [torch.from_numpy(augment_points(by_id[i].points, rng, s.augment)) for i in ids]
+                tgt = [torch.from_numpy(targets[i]) for i in ids]
+                for group in self.optimiser.param_groups:
+                    group["lr"] = float(s.lr) * lr_factor(str(s.schedule), step, total)
+                loss = self.criterion(self.model(points), tgt)
+                self.optimiser.zero_grad(set_to_none=True)
+                loss["loss"].backward()
+                torch.nn.utils.clip_grad_norm_(self.model.parameters(), float(s.grad_clip))
+                self.optimiser.step()
+                losses.append({k: v.item() for k, v in loss.items() if k in ("loss", "loss_ce", "loss_bce", "loss_dice")})
+                n_seen += len(ids)
+                step += 1
+            seconds = time.perf_counter() - t0
+            metrics = {k: float(np.mean([l[k] for l in losses])) for k in losses[0]}
+            metrics.update(scenes=len(targets), masks=int(sum(len(m) for m in targets.values())),
+                           scenes_per_second=n_seen / seconds, lr=self.optimiser.param_groups[0]["lr"])
+            self.logger.log("seg", epoch + 1, **metrics)
+            bar.set_postfix(loss=f"{metrics['loss']:.3f}")
+            if (epoch + 1) % int(s.checkpoint_every) == 0 or epoch + 1 == epochs:
+                self._save(epoch + 1, step)
+        if start_epoch >= epochs:
+            metrics["resumed_finished"] = 1
+        return {"epochs": epochs, "resumed_from_epoch": start_epoch, "train_seconds": time.perf_counter() - t_start,
+                **metrics}
+
+    def bundle(self) -> Path:
+        """`checkpoints/seg.pt`: the model weights and the config sections that built it."""
+        return save_checkpoint(self.ckpt_dir / "seg.pt", {
+            "format": SEG_FORMAT, "version": 1, "targets": str(self.cfg.seg.targets),
+            "seg_cfg": OmegaConf.to_container(self.cfg.seg, resolve=True),
+            "data_cfg": OmegaConf.to_container(self.cfg.data, resolve=True), "seed": int(self.cfg.seed),
+            "model": self.model.state_dict()})
+
+
+def train_seg(cfg: DictConfig, run_dir: Path) -> dict:
+    """Train, write the bundle, evaluate on `seg.evaluation.split`."""
+    trainer = SegTrainer(cfg, run_dir)
+    summary = trainer.train()
+    summary["checkpoint"] = str(trainer.bundle())
+    label = "supervised upper bound (GT targets)" if cfg.seg.targets == "gt" else "pseudo masks"
+    result = evaluate_model(trainer.model, cfg.data, str(cfg.seg.evaluation.split), int(cfg.seed),
+                            int(cfg.seg.evaluation.min_points), progress=bool(cfg.run.progress))
+    write_seg_eval(result, run_dir / "seg_eval", f"seg ({label})")
+    trainer.logger.log("seg_eval", int(cfg.seg.epochs), **{k: result[k] for k in ("AP", "AP50", "AP25")})
+    trainer.logger.close()
+    summary.update({k: result[k] for k in ("AP", "AP50", "AP25")})
+    return summary

@@ -1,0 +1,65 @@
+import numpy as np
+import pytest
+
+from src.errors import GrabsError
+from src.pseudo_masks import PseudoMaskStore, merge_mask
+
+
+def _mask(n, idx):
+    m = np.zeros(n, dtype=bool)
+    m[list(idx)] = True
+    return m
+
+
+def test_merge_rules():
+    n = 100
+    masks, scores = np.zeros((0, n), dtype=bool), np.zeros(0, np.float32)
+    masks, scores, kept = merge_mask(masks, scores, _mask(n, range(0, 40)), 9.0)
+    assert kept and len(scores) == 1
+    # IoU 30/50 = 0.6 >= 0.5 with a lower score: rejected; with a higher score: replaces it
+    masks, scores, kept = merge_mask(masks, scores, _mask(n, range(10, 50)), 8.0)
+    assert not kept and scores.tolist() == [9.0]
+    masks, scores, kept = merge_mask(masks, scores, _mask(n, range(10, 50)), 9.5)
+    assert kept and scores.tolist() == [9.5] and masks[0, 45] and not masks[0, 5]
+    # disjoint: added
+    masks, scores, kept = merge_mask(masks, scores, _mask(n, range(60, 70)), 7.0)
+    assert kept and len(scores) == 2
+    # a small mask > 80% inside a stored one (IoU < 0.5): dropped
+    masks, scores, kept = merge_mask(masks, scores, _mask(n, range(10, 20)), 9.9)
+    assert not kept and len(scores) == 2
+    # a large mask containing a stored small one: the small one goes, the large one stays
+    masks, scores, kept = merge_mask(masks, scores, _mask(n, range(55, 95)), 6.0)
+    assert kept and sorted(scores.tolist()) == [6.0, 9.5]
+    # an empty mask is never stored
+    assert not merge_mask(masks, scores, np.zeros(n, bool), 10.0)[2]
+
+
+def test_store_persists_and_reloads(tmp_path):
+    store = PseudoMaskStore(tmp_path / "pm", create=True)
+    assert store.scene_ids() == [] and store.load("room_1")[0].shape == (0, 0)
+    assert store.add("room_1", 1000, np.arange(100, 300), 9.2)            # point indices
+    assert store.add("room_1", 1000, _mask(1000, range(500, 700)), 8.1)   # or a bool mask
+    assert not store.add("room_1", 1000, np.arange(110, 300), 9.0)       # same object, lower score
+    reopened = PseudoMaskStore(tmp_path / "pm")
+    masks, scores = reopened.load("room_1")
+    assert masks.shape == (2, 1000) and masks.sum(1).tolist() == [200, 200]
+    assert np.allclose(scores, [9.2, 8.1]) and reopened.scene_ids() == ["room_1"] and reopened.count() == 2
+    assert not list((tmp_path / "pm" / "scenes").glob("*.tmp*"))  # atomic writes leave no temporaries
+
+
+def test_store_errors(tmp_path):
+    with pytest.raises(GrabsError, match="not a pseudo-mask store"):
+        PseudoMaskStore(tmp_path / "missing")
+    store = PseudoMaskStore(tmp_path / "pm", create=True)
+    with pytest.raises(GrabsError, match=r"indices outside \[0, 10\)"):
+        store.add("s", 10, np.array([3, 12]), 9.0)
+    with pytest.raises(GrabsError, match="expected \\(10,\\)"):
+        store.add("s", 10, np.zeros(11, bool), 9.0)
+    with pytest.raises(GrabsError, match="cannot name a file"):
+        store.add("../evil", 10, np.array([1]), 9.0)
+    store.add("s", 10, np.array([1, 2, 3]), 9.0)
+    with pytest.raises(GrabsError, match="stored masks cover 10 points"):
+        store.add("s", 12, np.array([5, 6]), 9.0)
+    (tmp_path / "pm" / "scenes" / "s.npz").write_bytes(b"not a zip")
+    with pytest.raises(GrabsError, match="s.npz: corrupt pseudo-mask file"):
+        store.load("s")

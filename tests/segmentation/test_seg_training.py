@@ -1,0 +1,130 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from segmentation.augment import augment_points
+from src.config import load_config
+from src.data.datasets import iter_scenes
+from src.data.generate import generate_rooms
+from src.data.rooms import synthetic_rooms_dir
+from src.errors import GrabsError
+from src.pseudo_masks import PseudoMaskStore
+from src.seg_eval import load_seg_bundle
+from src.seg_loop import SegTrainer, gt_instance_masks, train_seg
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """Smoke-size synthetic rooms (3 train, 2 test) in a private cache."""
+    cache = str(tmp_path_factory.mktemp("cache"))
+    cfg = load_config(["experiment=smoke", f"data.cache_dir={cache}"])
+    for split in ("train", "test"):
+        generate_rooms(cfg.data, 0, split, int(cfg.data.scenes[split]), synthetic_rooms_dir(cfg.data, 0), progress=False)
+    return cache
+
+
+def _cfg(tmp_path, cache, *extra):
+    return load_config(["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r", *extra])
+
+
+def _buffer(tmp_path, cfg, skip_last=True):
+    """A pseudo-mask store with the GT objects of every train room but the last (that one has none)."""
+    store = PseudoMaskStore(tmp_path / "pm", create=True)
+    scenes = list(iter_scenes(cfg.data, "train", 0))
+    for scene in scenes[:-1] if skip_last else scenes:
+        for mask in gt_instance_masks(scene):
+            store.add(scene.scene_id, scene.num_points, np.flatnonzero(mask), 9.0)
+    return store, scenes
+
+
+def test_gt_instance_masks(cache, tmp_path):
+    scene = next(iter_scenes(_cfg(tmp_path, cache).data, "train", 0))
+    masks = gt_instance_masks(scene)
+    ids = np.unique(scene.instance[scene.instance > 0])
+    assert masks.shape == (len(ids), scene.num_points) and (masks.sum(0) <= 1).all()
+    assert masks.any(0).sum() == (scene.instance > 0).sum()
+    chairs = gt_instance_masks(scene, class_ids=[1])
+    assert all((scene.semantic[m] == 1).all() for m in chairs)
+
+
+def test_smoke_training_from_a_written_buffer(cache, tmp_path):
+    cfg = _cfg(tmp_path, cache, f"seg.pseudo_masks={tmp_path / 'pm'}")
+    store, scenes = _buffer(tmp_path, cfg)
+    trainer = SegTrainer(cfg, tmp_path / "r")
+    targets = trainer.targets()
+    assert sorted(targets) == sorted(s.scene_id for s in scenes[:-1])  # the room without masks is skipped
+    before = {k: v.clone() for k, v in trainer.model.state_dict().items()}
+    summary = train_seg(cfg, tmp_path / "r")
+    assert summary["epochs"] == 2 and summary["scenes"] == len(scenes) - 1
+    model, payload = load_seg_bundle(tmp_path / "r")
+    assert payload["targets"] == "pseudo"
+    assert any(not torch.equal(before[k], v) for k, v in model.state_dict().items())
+    assert (tmp_path / "r" / "seg.csv").exists() and (tmp_path / "r" / "seg_eval.json").exists()
+    # masks added while "RL is still running" are seen at the next epoch
+    last = scenes[-1]
+    store.add(last.scene_id, last.num_points, np.flatnonzero(gt_instance_masks(last)[0]), 9.5)
+    assert last.scene_id in SegTrainer(cfg, tmp_path / "r2").targets()
+
+
+def test_resume_is_deterministic(cache, tmp_path):
+    args = ["seg.targets=gt", "seg.epochs=2"]
+    SegTrainer(_cfg(tmp_path, cache, *args, "run.name=straight"), tmp_path / "straight").train()
+    SegTrainer(_cfg(tmp_path, cache, "seg.targets=gt", "seg.epochs=1", "run.name=split"), tmp_path / "split").train()
+    resumed = SegTrainer(_cfg(tmp_path, cache, *args, "run.name=split"), tmp_path / "split")
+    assert resumed.train()["resumed_from_epoch"] == 1
+    a = torch.load(tmp_path / "straight" / "checkpoints" / "seg_last.pt", weights_only=False)["model"]
+    b = torch.load(tmp_path / "split" / "checkpoints" / "seg_last.pt", weights_only=False)["model"]
+    assert all(torch.allclose(a[k], b[k]) for k in a)
+
+
+def test_inference_shapes_and_score_order(cache, tmp_path):
+    cfg = _cfg(tmp_path, cache, "seg.targets=gt")
+    trainer = SegTrainer(cfg, tmp_path / "r")
+    scene = trainer.scenes[0]
+    masks, scores = trainer.model.segment(torch.from_numpy(scene.points))
+    assert masks.dtype == torch.bool and masks.shape[1] == scene.num_points and masks.shape[0] == scores.shape[0]
+    assert masks.shape[0] <= 10 and torch.all(scores[:-1] >= scores[1:])  # synthetic rooms: 10 queries
+    assert trainer.model.training  # segment() restores the mode
+
+
+def test_bad_inputs(cache, tmp_path):
+    with pytest.raises(GrabsError, match="seg.targets=pseudo needs seg.pseudo_masks"):
+        SegTrainer(_cfg(tmp_path, cache), tmp_path / "r")
+    with pytest.raises(GrabsError, match="not a pseudo-mask store"):
+        SegTrainer(_cfg(tmp_path, cache, f"seg.pseudo_masks={tmp_path / 'nothing'}"), tmp_path / "r")
+    empty = PseudoMaskStore(tmp_path / "empty", create=True)
+    with pytest.raises(GrabsError, match="no scene has a pseudo mask yet"):
+        SegTrainer(_cfg(tmp_path, cache, f"seg.pseudo_masks={empty.root}"), tmp_path / "r").train()
+    (tmp_path / "bad.pt").write_bytes(b"garbage")
+    with pytest.raises(GrabsError, match="bad.pt: corrupt checkpoint"):
+        load_seg_bundle(tmp_path / "bad.pt")
+    res = subprocess.run([sys.executable, "-m", "src.train", "seg", "experiment=smoke", f"data.cache_dir={cache}",
+                          f"run.root={tmp_path}", "seg.head.n_querys=3"], capture_output=True, text=True)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "n_querys" in res.stderr
+
+
+def test_mismatched_checkpoint(cache, tmp_path):
+    cfg = _cfg(tmp_path, cache, "seg.targets=gt", "seg.epochs=1")
+    train_seg(cfg, tmp_path / "r")
+    bundle = tmp_path / "r" / "checkpoints" / "seg.pt"
+    payload = torch.load(bundle, weights_only=False)
+    payload["seg_cfg"]["backbone"]["out_dim"] = 24
+    torch.save(payload, tmp_path / "mismatch.pt")
+    with pytest.raises(GrabsError, match=r"mismatch.pt: segmentation weight '.*' has shape"):
+        load_seg_bundle(tmp_path / "mismatch.pt")
+
+
+def test_augmentation_is_rigid_up_to_scale_and_seeded():
+    pts = np.random.default_rng(0).uniform(-2, 2, (500, 3)).astype(np.float32)
+    cfg = load_config(["experiment=smoke"]).seg.augment
+    a = augment_points(pts, np.random.default_rng(5), cfg)
+    b = augment_points(pts, np.random.default_rng(5), cfg)
+    assert np.array_equal(a, b) and a.shape == pts.shape
+    d0 = np.linalg.norm(pts[:50, None] - pts[None, :50], axis=-1)
+    d1 = np.linalg.norm(a[:50, None] - a[None, :50], axis=-1)
+    ratio = d1[d0 > 0] / d0[d0 > 0]
+    assert np.allclose(ratio, ratio[0], atol=1e-4) and 0.9 <= ratio[0] <= 1.1
+    assert np.allclose(a[:, 2], pts[:, 2] * ratio[0], atol=1e-4)  # z is only scaled: floors stay floors
