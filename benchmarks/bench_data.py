@@ -9,25 +9,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.common import machine  # noqa: E402
 from src.atomic import write_json, write_text  # noqa: E402
 from src.config import load_config  # noqa: E402
 from src.data.object_store import ObjectKey, ObjectStore, compute_samples, object_seed  # noqa: E402
 from src.data.procedural_classes import CATEGORIES  # noqa: E402
 from src.data.rooms import farthest_point_indices, generate_room  # noqa: E402
 from src.seeding import make_rng  # noqa: E402
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    return f"{platform.system()} {cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def time_objects(experiment: str, n_per_class: int) -> dict:

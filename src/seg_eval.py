@@ -35,6 +35,11 @@ def load_seg_bundle(path: str | Path) -> tuple[SegmentationModel, dict]:
     return model.eval(), payload
 
 
+def method_label(targets: str) -> str:
+    """Table row name of a segmentation model trained on `targets` (pseudo | gt)."""
+    return "Supervised upper bound (GT masks)" if targets == "gt" else "Segmentation branch (pseudo masks)"
+
+
 def evaluator_for(data_cfg, min_points: int) -> InstanceEvaluator:
     class_ids = data_cfg.segmentation.eval_class_ids
     return InstanceEvaluator(class_ids=None if class_ids is None else list(class_ids), min_points=min_points,

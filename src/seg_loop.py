@@ -28,7 +28,7 @@ from src.errors import GrabsError
 from src.pseudo_masks import PseudoMaskStore
 from src.run_logger import RunLogger
 from src.seeding import derive_seed
-from src.seg_eval import SEG_FORMAT, evaluate_model, write_seg_eval
+from src.seg_eval import SEG_FORMAT, evaluate_model, method_label, write_seg_eval
 
 
 def gt_instance_masks(scene: Scene, class_ids=None) -> np.ndarray:
@@ -173,10 +173,9 @@ def train_seg(cfg: DictConfig, run_dir: Path) -> dict:
     trainer = SegTrainer(cfg, run_dir)
     summary = trainer.train()
     summary["checkpoint"] = str(trainer.bundle())
-    label = "supervised upper bound (GT targets)" if cfg.seg.targets == "gt" else "pseudo masks"
     result = evaluate_model(trainer.model, cfg.data, str(cfg.seg.evaluation.split), int(cfg.seed),
                             int(cfg.seg.evaluation.min_points), progress=bool(cfg.run.progress))
-    write_seg_eval(result, run_dir / "seg_eval", f"seg ({label})")
+    write_seg_eval(result, run_dir / "seg_eval", method_label(str(cfg.seg.targets)))
     trainer.logger.log("seg_eval", int(cfg.seg.epochs), **{k: result[k] for k in ("AP", "AP50", "AP25")})
     trainer.logger.close()
     summary.update({k: result[k] for k in ("AP", "AP50", "AP25")})

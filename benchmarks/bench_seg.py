@@ -1,0 +1,121 @@
+"""Segmentation-branch cost: inference seconds per 20000-point room, peak memory, training scenes/s.
+
+  python benchmarks/bench_seg.py [--rooms 10] [--train-steps 4] [--experiments paper quick]
+                                 [--checkpoint runs/seg-gt/checkpoints/seg.pt] [--out results/bench]
+
+For each experiment's seg config (paper sizes = the defaults) it builds the network (or loads
+`--checkpoint`, timed as its own row), segments synthetic test rooms built in memory (backbone,
+head and post-processing, as `segment()` runs them) and times a few training steps at the
+config's batch size. Writes `seg.json` and `seg.md`.
+"""
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import torch  # noqa: E402
+
+from benchmarks.common import machine  # noqa: E402
+from segmentation.augment import augment_points  # noqa: E402
+from segmentation.criterion import SetCriterion  # noqa: E402
+from segmentation.model import SegmentationModel  # noqa: E402
+from src.atomic import write_json, write_text  # noqa: E402
+from src.config import load_config  # noqa: E402
+from src.data.object_store import ObjectStore  # noqa: E402
+from src.data.rooms import generate_room  # noqa: E402
+from src.seg_eval import load_seg_bundle  # noqa: E402
+from src.seg_loop import gt_instance_masks  # noqa: E402
+
+
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux reports KiB
+
+
+def make_rooms(n: int) -> list:
+    cfg = load_config(["experiment=quick"]).data  # quick objects; rooms are 20000 points as in the paper
+    store = ObjectStore(cfg, 0)
+    return [generate_room(store, cfg, "test", 50_000 + i) for i in range(n)]
+
+
+def time_model(name: str, model: SegmentationModel, seg_cfg, rooms: list, train_steps: int) -> dict:
+    n_params = sum(p.numel() for p in model.parameters())
+    rss0 = peak_rss_mb()
+    model.segment(torch.from_numpy(rooms[0].points))  # warm-up
+    seconds = []
+    for room in rooms:
+        t0 = time.perf_counter()
+        model.segment(torch.from_numpy(room.points))
+        seconds.append(time.perf_counter() - t0)
+    rss_infer = peak_rss_mb()
+    row = {"name": name, "parameters": n_params, "rooms": len(rooms), "n_points": int(rooms[0].num_points),
+           "infer_median_s": float(np.median(seconds)), "infer_p90_s": float(np.percentile(seconds, 90)),
+           "peak_rss_mb_inference": rss_infer, "rss_growth_mb_inference": rss_infer - rss0}
+    if train_steps:
+        bs = int(seg_cfg.batch_size)
+        criterion = SetCriterion.from_config(seg_cfg.loss)
+        optimiser = torch.optim.AdamW(model.parameters(), lr=1e-4)
+        rng = np.random.default_rng(0)
+        model.train()
+        times = []
+        for step in range(train_steps + 1):  # the first step is a warm-up
+            batch = [rooms[(step * bs + k) % len(rooms)] for k in range(bs)]
+            t0 = time.perf_counter()
+            points = [torch.from_numpy(augment_points(r.points, rng, seg_cfg.augment)) for r in batch]
+            loss = criterion(model(points), [torch.from_numpy(gt_instance_masks(r)) for r in batch])["loss"]
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            optimiser.step()
+            if step:
+                times.append(time.perf_counter() - t0)
+        model.eval()
+        row.update(batch_size=bs, train_scenes_per_s=bs * len(times) / sum(times), peak_rss_mb_training=peak_rss_mb())
+    return row
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--rooms", type=int, default=10)
+    p.add_argument("--train-steps", type=int, default=4)
+    p.add_argument("--experiments", nargs="+", default=["paper", "quick"])
+    p.add_argument("--checkpoint", default=None, help="also time this trained seg bundle")
+    p.add_argument("--out", default="results/bench")
+    args = p.parse_args()
+    torch.manual_seed(0)
+    rooms = make_rooms(args.rooms)
+    rows = []
+    for exp in args.experiments:
+        cfg = load_config([f"experiment={exp}"])
+        rows.append(time_model(f"experiment={exp} (untrained)", SegmentationModel.from_config(cfg.seg, cfg.data).eval(),
+                               cfg.seg, rooms, args.train_steps))
+    if args.checkpoint:
+        model, payload = load_seg_bundle(args.checkpoint)
+        from omegaconf import OmegaConf
+
+        rows.append(time_model(f"{args.checkpoint} (trained)", model, OmegaConf.create(payload["seg_cfg"]), rooms, 0))
+    result = {"machine": machine(), "torch_threads": torch.get_num_threads(), "rows": rows}
+    lines = [f"Machine: {result['machine']}, torch threads: {result['torch_threads']}", "",
+             "| model | parameters | inference s/room (median, p90) | peak RSS MB | training scenes/s (batch) |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        train = f"{r['train_scenes_per_s']:.2f} ({r['batch_size']})" if "train_scenes_per_s" in r else "-"
+        rss = max(r["peak_rss_mb_inference"], r.get("peak_rss_mb_training", 0.0))
+        lines.append(f"| {r['name']} | {r['parameters'] / 1e6:.2f} M | {r['infer_median_s']:.3f}, {r['infer_p90_s']:.3f} | "
+                     f"{rss:.0f} | {train} |")
+    lines += ["", f"{rows[0]['rooms']} synthetic rooms of {rows[0]['n_points']} points; peak RSS is the whole "
+              "process's (Python, torch and the rooms included), cumulative over the rows above it."]
+    out = Path(args.out)
+    write_json(out / "seg.json", result)
+    write_text(out / "seg.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"\nwrote {out / 'seg.json'} and {out / 'seg.md'}")
+
+
+if __name__ == "__main__":
+    main()
