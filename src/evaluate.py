@@ -49,9 +49,9 @@ def _evaluate_seg(args) -> int:
 
     model, payload = load_seg_bundle(args.checkpoint)
     data_cfg = OmegaConf.create(payload["data_cfg"])
-    result = evaluate_model(model, data_cfg, args.split, int(payload["seed"]), args.min_points, args.limit,
-                            progress=not args.no_progress)
     out = Path(args.out) if args.out else payload["path"].parent.parent / "eval" / f"seg_{args.split}"
+    result = evaluate_model(model, data_cfg, args.split, int(payload["seed"]), args.min_points, args.limit,
+                            progress=not args.no_progress, pictures=out.parent / f"pictures_{args.split}")
     json_path, md_path = write_seg_eval(result, out, method_label(payload["targets"]))
     print(md_path.read_text(), end="")
     print(f"\nwrote {json_path}, {md_path}")

@@ -17,6 +17,7 @@ from segmentation.model import SegmentationModel
 from src.atomic import write_json, write_text
 from src.checkpoint import load_checkpoint, load_weights
 from src.data.datasets import iter_scenes
+from src.data.render import render_comparison
 from src.metrics import InstanceEvaluator, format_table
 
 SEG_FORMAT = "grabs-seg"
@@ -35,6 +36,15 @@ def load_seg_bundle(path: str | Path) -> tuple[SegmentationModel, dict]:
     return model.eval(), payload
 
 
+def masks_to_instance(masks: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    """masks (K, N) bool, scores (K,) -> instance ids (N,) (0 = none): each point takes the
+    best-scoring mask that covers it (for pictures; the metric uses the masks themselves)."""
+    ids = np.zeros(masks.shape[1], dtype=np.int64)
+    for k in np.argsort(scores):  # ascending, so better masks paint over worse ones
+        ids[masks[k]] = k + 1
+    return ids
+
+
 def method_label(targets: str) -> str:
     """Table row name of a segmentation model trained on `targets` (pseudo | gt)."""
     return "Supervised upper bound (GT masks)" if targets == "gt" else "Segmentation branch (pseudo masks)"
@@ -47,8 +57,10 @@ def evaluator_for(data_cfg, min_points: int) -> InstanceEvaluator:
 
 
 def evaluate_model(model: SegmentationModel, data_cfg, split: str, seed: int, min_points: int = 100,
-                   limit: int | None = None, progress: bool = True) -> dict:
-    """Segment every scene of `split`; returns the metrics plus timing (seconds per scene)."""
+                   limit: int | None = None, progress: bool = True, pictures: Path | None = None,
+                   n_pictures: int = 3) -> dict:
+    """Segment every scene of `split`; returns the metrics plus timing (seconds per scene).
+    With `pictures`, the first `n_pictures` scenes are drawn there as ground truth | prediction."""
     evaluator = evaluator_for(data_cfg, min_points)
     seconds = []
     scenes = list(iter_scenes(data_cfg, split, seed, limit))
@@ -57,6 +69,10 @@ def evaluate_model(model: SegmentationModel, data_cfg, split: str, seed: int, mi
         masks, scores = model.segment(torch.from_numpy(scene.points))
         seconds.append(time.perf_counter() - t0)
         evaluator.add(masks.numpy(), scores.numpy(), scene.instance, scene.semantic)
+        if pictures is not None and len(seconds) <= n_pictures:
+            render_comparison(scene.points, [("ground truth", scene.instance),
+                                             ("prediction", masks_to_instance(masks.numpy(), scores.numpy()))],
+                              Path(pictures) / f"{scene.scene_id}.png", title=scene.scene_id)
     result = evaluator.compute()
     result.update(split=split, scenes=len(scenes), mode="class-agnostic" if data_cfg.segmentation.eval_class_ids is None
                   else f"classes {list(data_cfg.segmentation.eval_class_ids)}",

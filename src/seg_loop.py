@@ -174,7 +174,8 @@ def train_seg(cfg: DictConfig, run_dir: Path) -> dict:
     summary = trainer.train()
     summary["checkpoint"] = str(trainer.bundle())
     result = evaluate_model(trainer.model, cfg.data, str(cfg.seg.evaluation.split), int(cfg.seed),
-                            int(cfg.seg.evaluation.min_points), progress=bool(cfg.run.progress))
+                            int(cfg.seg.evaluation.min_points), progress=bool(cfg.run.progress),
+                            pictures=run_dir / "pictures")
     write_seg_eval(result, run_dir / "seg_eval", method_label(str(cfg.seg.targets)))
     trainer.logger.log("seg_eval", int(cfg.seg.epochs), **{k: result[k] for k in ("AP", "AP50", "AP25")})
     trainer.logger.close()

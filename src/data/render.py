@@ -76,3 +76,26 @@ def render_gallery(clouds: Sequence[np.ndarray], titles: Sequence[str], out: str
     fig.savefig(out)
     plt.close(fig)
     return out
+
+
+def render_comparison(points: np.ndarray, panels: Sequence[tuple[str, np.ndarray]], out: str | os.PathLike,
+                      title: str = "", point_size: float = 1.0) -> Path:
+    """Save top views of one scene side by side, one per (name, instance ids (N,)) panel,
+    e.g. ground truth beside a prediction."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig = plt.figure(figsize=(5.5 * len(panels), 5.5), dpi=110)
+    order = np.argsort(points[:, 2])
+    for i, (name, instance) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), i + 1)
+        colors = instance_colors(instance)
+        ax.scatter(points[order, 0], points[order, 1], c=colors[order], s=point_size, linewidths=0)
+        ax.set_aspect("equal")
+        ax.set_axis_off()
+        ax.set_title(f"{name} ({len(np.unique(instance[instance > 0]))} instances)")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out
