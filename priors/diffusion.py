@@ -46,10 +46,12 @@ class LatentDiffusion(nn.Module):
 
     @torch.no_grad()
     def sample(self, points: torch.Tensor, steps: int = 20, valid: torch.Tensor | None = None,
-               generator: torch.Generator | None = None) -> torch.Tensor:
-        """DDIM (eta = 0) from pure noise to a latent (B, L), conditioned on points (B, N, 3)."""
+               generator: torch.Generator | None = None, noise: torch.Tensor | None = None) -> torch.Tensor:
+        """DDIM (eta = 0) from pure noise to a latent (B, L), conditioned on points (B, N, 3).
+        `noise` (B, L) gives the starting noise (e.g. one seeded draw per row), else `generator` draws it."""
         cond = self.encoder(points, valid)
-        z = torch.randn(points.shape[0], self.latent_dim, generator=generator, device=points.device)
+        z = noise.clone() if noise is not None else torch.randn(points.shape[0], self.latent_dim, generator=generator,
+                                                                device=points.device)
         ts = torch.linspace(self.timesteps - 1, 0, steps).round().long().tolist()
         for i, t in enumerate(ts):
             tt = torch.full((points.shape[0],), t, dtype=torch.long, device=points.device)

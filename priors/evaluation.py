@@ -23,6 +23,7 @@ from priors.rotation import random_angles, rotate, wrap_angle
 from priors.training_data import PriorBatchSampler
 from src.atomic import write_json, write_text
 from src.checkpoint import load_checkpoint, load_weights
+from src.config import load_config
 from src.data.object_store import ObjectKey
 from src.data.render import render_gallery
 from src.errors import GrabsError
@@ -36,7 +37,10 @@ def load_prior_bundle(path: str | Path) -> dict:
         path = path / "checkpoints" / "prior.pt"
     payload = load_checkpoint(path, "grabs-prior")
     try:
-        prior_cfg, data_cfg = OmegaConf.create(payload["prior_cfg"]), OmegaConf.create(payload["data_cfg"])
+        # options added after a bundle was written take their defaults (the paper's behaviour)
+        defaults = load_config([f"prior={payload['kind']}"]).prior
+        prior_cfg = OmegaConf.merge(OmegaConf.to_container(defaults), payload["prior_cfg"])
+        data_cfg = OmegaConf.create(payload["data_cfg"])
     except KeyError as exc:
         raise GrabsError(f"{path}: prior bundle lacks {exc}") from None
     orientation, shape_prior = build_orientation(prior_cfg), build_shape_prior(prior_cfg)

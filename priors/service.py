@@ -1,0 +1,236 @@
+"""The priors service: the frozen f_R and f_G scoring whole batches of containers (the RL reward).
+
+Service boundary. The reward transform only calls
+
+    service.score(points (B, K, 3), valid (B, K), scene_id=None, states=None, superpoints=None,
+                  point_index=None) -> ContainerScores(reward (B,), positive (B,), chamfer (B,), mask (B, K), score (B,))
+
+so any object with that method (this in-process `PriorService`, the ground-truth `OraclePrior`
+for diagnostics, or a client of a remote service) can stand behind it. `states` (B, 3) are the
+containers' (C_x, C_y, C_d); with a `scene_id` they key the verdict cache.
+
+Steps per container (DESIGN §2 "Reward via the frozen prior"), all batched: centre the valid
+points -> f_R -> canonicalise -> f_G encodes and queries the SDF at the points, with the authors'
+two re-weighting rounds (re-encode the points the shape explains) -> candidate |sdf| < δ_d ->
+optional superpoint vote and size checks -> encode the candidate -> SDF volume on the exact grid
+(coarse-to-fine, only for candidates that passed the cheap checks) -> marching cubes -> dense
+surface samples -> two-sided Chamfer < δ_c: reward +10, else -1. Empty, tiny (< min points) and
+non-finite containers are negative without touching the networks.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import trimesh
+
+from priors.coarse_to_fine import sdf_volume_coarse_to_fine, sdf_volume_dense
+from priors.reconstruction import chamfer_distance
+from priors.rotation import canonicalise
+from priors.verdict_cache import VerdictCache
+from src.data.mesh_extraction import mesh_from_volume
+
+REWEIGHT_ROUNDS = ((5.0, 0.2), (20.0, 0.15))  # (sharpness, weight cut) of the authors' two rounds
+POSITIVE_REWARD, NEGATIVE_REWARD = 10.0, -1.0
+
+
+@dataclass
+class ContainerScores:
+    """Verdicts of B containers over K (padded) points each."""
+
+    reward: np.ndarray    # (B,) float32, +10 or -1
+    positive: np.ndarray  # (B,) bool
+    chamfer: np.ndarray   # (B,) float32, inf where nothing was reconstructed
+    mask: np.ndarray      # (B, K) bool candidate points (never padding)
+    score: np.ndarray     # (B,) float32, 10 - chamfer for positives, 0 otherwise
+
+    @classmethod
+    def negative(cls, b: int, k: int) -> "ContainerScores":
+        return cls(np.full(b, NEGATIVE_REWARD, np.float32), np.zeros(b, bool), np.full(b, np.inf, np.float32),
+                   np.zeros((b, k), bool), np.zeros(b, np.float32))
+
+    def row(self, i: int) -> tuple:
+        return self.reward[i], self.positive[i], self.chamfer[i], self.mask[i], self.score[i]
+
+
+def _masked_mean(x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """x (B, K, 3), m (B, K) bool -> (B, 1, 3) mean over the masked points."""
+    w = m.unsqueeze(-1).to(x.dtype)
+    return (x * w).sum(1, keepdim=True) / w.sum(1, keepdim=True).clamp_min(1.0)
+
+
+def superpoint_vote(mask: np.ndarray, valid: np.ndarray, superpoints: np.ndarray) -> np.ndarray:
+    """A superpoint joins the mask when more than half of its (valid) container points are in it.
+    mask, valid (K,) bool, superpoints (K,) int -> (K,) bool."""
+    out = np.zeros_like(mask)
+    ids, inv = np.unique(superpoints[valid], return_inverse=True)
+    inside = np.bincount(inv, weights=mask[valid].astype(float), minlength=len(ids))
+    total = np.bincount(inv, minlength=len(ids))
+    out[valid] = (inside / total)[inv] > 0.5
+    return out
+
+
+class PriorService:
+    """In-process service over frozen networks; see the module docstring for the interface."""
+
+    def __init__(self, orientation, prior, *, sdf_threshold: float, chamfer_threshold: float,
+                 reweight_rounds: bool = True, min_candidate_points: int = 50, grid_resolution: int = 32,
+                 grid_extent: float = 1.0, n_surface_samples: int = 4096, coarse_to_fine: bool = True,
+                 lipschitz: float = 2.0, size_bounds: dict | None = None, diffusion=None, ddim_steps: int = 20,
+                 cache: VerdictCache | None = None, seed: int = 0):
+        self.orientation, self.prior = orientation.eval(), prior.eval()
+        self.diffusion = None if diffusion is None else diffusion.eval()
+        self.sdf_threshold, self.chamfer_threshold = float(sdf_threshold), float(chamfer_threshold)
+        self.rounds = REWEIGHT_ROUNDS if reweight_rounds else ()
+        self.min_points = int(min_candidate_points)
+        self.grid_resolution, self.grid_extent, self.n_surface = int(grid_resolution), float(grid_extent), int(n_surface_samples)
+        self.coarse_to_fine, self.lipschitz = bool(coarse_to_fine), float(lipschitz)
+        self.size_bounds = dict(size_bounds) if size_bounds else None
+        self.ddim_steps, self.cache, self.seed = int(ddim_steps), cache, int(seed)
+        self.reconstructions = 0  # marching-cubes reconstructions run (for the benchmark)
+
+    @classmethod
+    def from_bundle(cls, bundle: dict, chamfer_threshold: float, service_cfg=None, cache: VerdictCache | None = None,
+                    **overrides) -> "PriorService":
+        """From `load_prior_bundle(...)`: thresholds and grid from the bundle's prior config."""
+        p = bundle["prior_cfg"]
+        o, m = p.objectness, p.mesh
+        kwargs = dict(sdf_threshold=float(o.sdf_threshold), chamfer_threshold=float(chamfer_threshold),
+                      reweight_rounds=bool(o.reweight_rounds), min_candidate_points=int(o.min_candidate_points),
+                      grid_resolution=int(m.grid_resolution), grid_extent=float(m.grid_extent),
+                      n_surface_samples=int(m.n_surface_samples), diffusion=bundle.get("diffusion"),
+                      ddim_steps=int(p.diffusion.ddim_steps), seed=int(bundle.get("seed", 0)))
+        if service_cfg is not None:
+            kwargs.update(coarse_to_fine=bool(service_cfg.coarse_to_fine), lipschitz=float(service_cfg.lipschitz))
+        kwargs.update(overrides)
+        return cls(bundle["orientation"], bundle["shape_prior"], cache=cache, **kwargs)
+
+    # --- the interface -----------------------------------------------------------------------
+    @torch.no_grad()
+    def score(self, points, valid, scene_id=None, states=None, superpoints=None, point_index=None) -> ContainerScores:
+        """points (B, K, 3), valid (B, K) bool [, states (B, 3), superpoints (B, K) int] -> ContainerScores.
+        `point_index` (the points' scene indices) is part of the interface for the oracle; unused here."""
+        points = torch.as_tensor(points, dtype=torch.float32)
+        valid = torch.as_tensor(valid, dtype=torch.bool)
+        if points.ndim != 3 or points.shape[-1] != 3 or valid.shape != points.shape[:2]:
+            raise ValueError(f"points must be (B, K, 3) with valid (B, K), got {tuple(points.shape)} and {tuple(valid.shape)}")
+        b, k = valid.shape
+        out = ContainerScores.negative(b, k)
+        use_cache = self.cache is not None and scene_id is not None and states is not None
+        todo = list(range(b))
+        if use_cache:
+            todo = []
+            for i in range(b):
+                hit = self.cache.get(scene_id, states[i])
+                if hit is None:
+                    todo.append(i)
+                else:
+                    self._set(out, i, hit)
+        if todo:
+            idx = torch.as_tensor(todo)
+            sp = None if superpoints is None else np.asarray(superpoints)[todo]
+            fresh = self._score_batch(points[idx], valid[idx], sp)
+            for j, i in enumerate(todo):
+                self._set(out, i, fresh.row(j))
+                if use_cache:
+                    self.cache.put(scene_id, states[i], fresh.row(j))
+        return out
+
+    @staticmethod
+    def _set(out: ContainerScores, i: int, row: tuple) -> None:
+        out.reward[i], out.positive[i], out.chamfer[i], out.mask[i], out.score[i] = row
+
+    # --- the steps ---------------------------------------------------------------------------
+    def _latent(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+        """Canonical centred points (B, K, 3) with mask (B, K) -> z (B, L): mu, or a seeded DDIM sample."""
+        if self.diffusion is None:
+            return self.prior.latent(x, m)
+        noise = torch.stack([torch.randn(self.diffusion.latent_dim, generator=torch.Generator().manual_seed(self.seed))
+                             for _ in range(x.shape[0])])  # the same draw per row: batching never changes a result
+        return self.diffusion.sample(x, self.ddim_steps, valid=m, noise=noise)
+
+    def _sdf_at_points(self, can: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
+        """SDF (B, K) at all points, of the shape encoded from the `keep` points (centred on them)."""
+        centre = _masked_mean(can, keep)
+        return self.prior.sdf(self._latent(can - centre, keep), can - centre)
+
+    def _score_batch(self, points: torch.Tensor, valid: torch.Tensor, superpoints) -> ContainerScores:
+        b, k = valid.shape
+        out = ContainerScores.negative(b, k)
+        finite = torch.isfinite(points).all(-1)
+        usable = ((~finite & valid).sum(1) == 0) & (valid.sum(1) >= self.min_points)
+        rows = torch.nonzero(usable).flatten()
+        if len(rows) == 0:
+            return out
+        v = valid[rows]
+        x = torch.where(v.unsqueeze(-1), points[rows], torch.zeros(()))
+        x = x - _masked_mean(x, v)
+        can = canonicalise(x, self.orientation(x, v))                         # (b', K, 3)
+        keep = v.clone()
+        sdf = self._sdf_at_points(can, keep)
+        active = torch.ones(len(rows), dtype=torch.bool)
+        for sharpness, cut in self.rounds:                                    # re-encode what the shape explains
+            new_keep = v & (torch.exp(-sharpness * sdf.abs()) > cut)
+            active &= new_keep.sum(1) >= self.min_points                      # a round that keeps too few stops
+            if not active.any():
+                break
+            a = torch.nonzero(active).flatten()
+            keep[a] = new_keep[a]
+            sdf[a] = self._sdf_at_points(can[a], keep[a])
+        mask = (v & (sdf.abs() < self.sdf_threshold)).numpy()
+        if superpoints is not None:
+            sp = np.asarray(superpoints)[rows.numpy()]
+            mask = np.stack([superpoint_vote(mask[j], v[j].numpy(), sp[j]) for j in range(len(rows))])
+        ok = mask.sum(1) >= self.min_points
+        if self.size_bounds is not None:
+            ok &= self._size_ok(points[rows].numpy(), mask)
+        for j, i in enumerate(rows.tolist()):
+            out.mask[i] = mask[j]
+        cand_rows = np.flatnonzero(ok)
+        if len(cand_rows) == 0:
+            return out
+        m = torch.from_numpy(mask[cand_rows])
+        c = can[cand_rows]
+        c = c - _masked_mean(c, m)
+        z = self._latent(c, m)
+        volumes = self._volumes(z)
+        for j, (vol, r) in enumerate(zip(volumes, cand_rows)):
+            cd = self._chamfer(c[j][m[j]].numpy(), vol)
+            i = int(rows[r])
+            out.chamfer[i] = cd
+            if cd < self.chamfer_threshold:
+                out.positive[i], out.reward[i], out.score[i] = True, POSITIVE_REWARD, 10.0 - cd
+        return out
+
+    def _size_ok(self, pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Candidate sanity checks in scene units: horizontal spread within bounds, height below max."""
+        ok = np.zeros(len(mask), bool)
+        for j in range(len(mask)):
+            if mask[j].sum() == 0:
+                continue
+            p = pts[j][mask[j]]
+            extent = p.max(0) - p.min(0)
+            spread = float(extent[:2].max())
+            ok[j] = (self.size_bounds["min_spread"] <= spread <= self.size_bounds["max_spread"]
+                     and extent[2] <= self.size_bounds["max_height"])
+        return ok
+
+    def _volumes(self, z: torch.Tensor) -> np.ndarray:
+        """SDF volumes (B, R, R, R) of latents z (B, L) on the exact marching-cubes grid."""
+        fn = lambda zz, q: self.prior.sdf(zz, q)  # noqa: E731
+        if self.coarse_to_fine:
+            return sdf_volume_coarse_to_fine(fn, z, self.grid_resolution, self.grid_extent, lipschitz=self.lipschitz)[0]
+        return sdf_volume_dense(fn, z, self.grid_resolution, self.grid_extent)
+
+    def _chamfer(self, cand: np.ndarray, volume: np.ndarray) -> float:
+        """Two-sided Chamfer between candidate points (M, 3) and the surface of an SDF volume (inf: none)."""
+        self.reconstructions += 1
+        try:
+            mesh = mesh_from_volume(volume, self.grid_extent)
+        except ValueError:
+            return float("inf")
+        if len(mesh.faces) == 0:
+            return float("inf")
+        surface, _ = trimesh.sample.sample_surface(mesh, self.n_surface, seed=self.seed)
+        return chamfer_distance(cand, np.asarray(surface, dtype=np.float32))

@@ -1,0 +1,121 @@
+"""Priors service mechanics with an analytic prior (a sphere whose radius is the points' mean
+distance from their centre): every step of the real pipeline runs, with known answers."""
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from priors.oracle import OraclePrior
+from priors.service import PriorService, superpoint_vote
+from priors.verdict_cache import VerdictCache
+
+
+class UprightOrientation(nn.Module):
+    def forward(self, points, valid=None):
+        return torch.zeros(points.shape[0], 3)
+
+
+class SpherePrior(nn.Module):
+    def latent(self, points, valid=None, sample=False):
+        w = torch.ones(points.shape[:2]) if valid is None else valid.float()
+        return ((points.norm(dim=-1) * w).sum(1) / w.sum(1).clamp_min(1)).unsqueeze(-1)  # (B, 1)
+
+    def sdf(self, z, queries):
+        return queries.norm(dim=-1) - z  # (B, Q)
+
+
+def _service(**kw):
+    args = dict(sdf_threshold=0.02, chamfer_threshold=0.05, grid_resolution=24, grid_extent=0.6,
+                n_surface_samples=2048, min_candidate_points=50)
+    args.update(kw)
+    return PriorService(UprightOrientation(), SpherePrior(), **args)
+
+
+def _sphere(rng, n, r=0.35, centre=(2.0, 1.0, 0.5)):
+    d = rng.normal(size=(n, 3))
+    return (r * d / np.linalg.norm(d, axis=1, keepdims=True) + centre).astype(np.float32)
+
+
+def _plane(rng, n):
+    return np.stack([rng.uniform(0, 1.2, n), rng.uniform(0, 1.2, n), np.zeros(n)], 1).astype(np.float32)
+
+
+def _batch(clouds, k=400):
+    pts, valid = np.zeros((len(clouds), k, 3), np.float32), np.zeros((len(clouds), k), bool)
+    for i, c in enumerate(clouds):
+        pts[i, :len(c)], valid[i, :len(c)] = c[:k], True
+    return pts, valid
+
+
+@pytest.fixture
+def containers():
+    rng = np.random.default_rng(0)
+    return _batch([_sphere(rng, 400), _plane(rng, 400), _sphere(rng, 300, r=0.25), _plane(rng, 380)])
+
+
+def test_object_positive_plane_negative(containers):
+    s = _service().score(*containers)
+    assert s.positive.tolist() == [True, False, True, False]
+    assert s.reward.tolist() == [10.0, -1.0, 10.0, -1.0]
+    assert np.all(s.chamfer[[0, 2]] < 0.05) and np.allclose(s.score[[0, 2]], 10 - s.chamfer[[0, 2]])
+    assert s.mask[0].sum() > 200 and not s.mask[2, 300:].any()  # candidate is on the sphere, never padding
+
+
+def test_batched_equals_per_container_and_dense(containers):
+    svc = _service()
+    batched = svc.score(*containers)
+    dense = _service(coarse_to_fine=False).score(*containers)
+    for i in range(4):
+        one = svc.score(containers[0][i:i + 1], containers[1][i:i + 1])
+        for a, b in zip(one.row(0), batched.row(i)):
+            assert np.array_equal(a, b)
+        assert batched.positive[i] == dense.positive[i] and np.isclose(batched.chamfer[i], dense.chamfer[i], atol=1e-5)
+
+
+def test_cache_hits_equal_fresh_results(containers):
+    cache = VerdictCache(max_entries=100)
+    svc = _service(cache=cache)
+    states = np.array([[0.1 + 0.3, 0.5, 1.5], [1.0, 1.0, 1.0], [2.0, 0.0, 0.75], [0.0, 0.0, 0.5]])
+    first = svc.score(*containers, scene_id="room", states=states)
+    again_states = states.copy()
+    again_states[0, 0] = 0.1 + 0.3 + 0.3 - 0.3  # the same lattice state reached another way
+    recon = svc.reconstructions
+    second = svc.score(*containers, scene_id="room", states=again_states)
+    assert svc.reconstructions == recon and cache.stats()["hits"] == 4
+    for i in range(4):
+        for a, b in zip(first.row(i), second.row(i)):
+            assert np.array_equal(a, b)
+
+
+def test_empty_tiny_and_nan_containers_are_negative():
+    rng = np.random.default_rng(1)
+    nan = _sphere(rng, 400)
+    nan[7] = np.nan
+    pts, valid = _batch([_sphere(rng, 400), np.zeros((0, 3), np.float32), _sphere(rng, 30), nan])
+    s = _service().score(pts, valid)
+    assert s.positive.tolist() == [True, False, False, False] and np.isinf(s.chamfer[1:]).all()
+    assert not s.mask[1:].any()
+    with pytest.raises(ValueError, match=r"\(B, K, 3\)"):
+        _service().score(pts[0], valid[0])
+
+
+def test_size_checks_and_superpoint_vote(containers):
+    s = _service(size_bounds={"min_spread": 0.15, "max_spread": 0.6, "max_height": 1.8}).score(*containers)
+    assert not s.positive[0] and s.positive[2]  # the 0.7-wide sphere is too large, the 0.5-wide one passes
+    mask = np.array([1, 1, 0, 0, 1, 0], bool)
+    sp = np.array([0, 0, 0, 1, 1, 2])
+    assert superpoint_vote(mask, np.ones(6, bool), sp).tolist() == [True, True, True, False, False, False]
+
+
+def test_oracle_prior():
+    inst = np.zeros(1000, int)
+    inst[:200], inst[200:400] = 1, 2
+    oracle = OraclePrior(coverage=0.9)
+    oracle.register("room", inst)
+    idx = np.stack([np.r_[np.arange(0, 195), np.arange(600, 800)], np.r_[np.arange(200, 300), np.arange(600, 895)]])
+    pts = np.zeros((2, 395, 3), np.float32)
+    s = oracle.score(pts, np.ones((2, 395), bool), scene_id="room", point_index=idx)
+    assert s.positive.tolist() == [True, False]  # 195/200 of object 1 inside; only half of object 2
+    assert s.mask[0].sum() == 195 and s.mask[1].sum() == 100 and np.isclose(s.chamfer[1], 0.5)
+    with pytest.raises(ValueError, match="registered scene_id"):
+        oracle.score(pts, np.ones((2, 395), bool), scene_id="other", point_index=idx)
