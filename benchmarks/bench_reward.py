@@ -1,0 +1,113 @@
+"""Reward cost: containers scored per second by a naive loop, the batched service, and the batched
+service with a warm verdict cache — on the same containers from synthetic rooms, in one run.
+
+  python benchmarks/bench_reward.py PRIOR_BUNDLE [--rooms 4] [--per-room 50] [--points 1024]
+                                    [--out results/bench]
+
+Containers: per room, `--per-room` cylinders at random scene points with radii on the action
+lattice (1.5 x 0.75^k), their points subsampled or padded to `--points`. The naive loop scores one
+container at a time on the dense grid (the authors' way); the batched service scores each room's
+containers in one call with the coarse-to-fine grid; the warm pass repeats it with every verdict
+cached. Verdicts must be identical in all three (checked, and reported). Writes `reward.json`
+and `reward.md`.
+"""
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.common import machine  # noqa: E402
+from priors.evaluation import load_prior_bundle  # noqa: E402
+from priors.service import PriorService  # noqa: E402
+from priors.verdict_cache import VerdictCache  # noqa: E402
+from src.atomic import write_json, write_text  # noqa: E402
+from src.config import load_config  # noqa: E402
+from src.data.object_store import ObjectStore  # noqa: E402
+from src.data.rooms import generate_room  # noqa: E402
+
+
+def containers_of(scene, rng: np.random.Generator, n: int, k: int):
+    """n containers of one scene -> points (n, k, 3), valid (n, k), states (n, 3)."""
+    pts, valid, states = np.zeros((n, k, 3), np.float32), np.zeros((n, k), bool), np.zeros((n, 3))
+    for i in range(n):
+        centre = scene.points[rng.integers(scene.num_points), :2]
+        radius = 1.5 * 0.75 ** int(rng.integers(0, 7))
+        inside = np.flatnonzero(np.linalg.norm(scene.points[:, :2] - centre, axis=1) < radius)
+        sel = inside[rng.permutation(len(inside))[:k]]
+        pts[i, :len(sel)], valid[i, :len(sel)] = scene.points[sel], True
+        states[i] = (*centre, radius)
+    return pts, valid, states
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("prior", help="a prior bundle (checkpoints/prior.pt) or its run directory")
+    p.add_argument("--rooms", type=int, default=4)
+    p.add_argument("--per-room", type=int, default=50)
+    p.add_argument("--points", type=int, default=1024)
+    p.add_argument("--out", default="results/bench")
+    args = p.parse_args()
+    bundle = load_prior_bundle(args.prior)
+    data_cfg = load_config(["experiment=quick"]).data
+    store = ObjectStore(data_cfg, 0)
+    rng = np.random.default_rng(0)
+    rooms = []
+    for r in range(args.rooms):
+        scene = generate_room(store, data_cfg, "test", 60_000 + r)
+        rooms.append((scene.scene_id, *containers_of(scene, rng, args.per_room, args.points)))
+    threshold = float(bundle["data_cfg"]["chamfer_threshold"])
+    n = args.rooms * args.per_room
+
+    naive = PriorService.from_bundle(bundle, threshold, coarse_to_fine=False)
+    t0 = time.perf_counter()
+    naive_out = [[naive.score(pts[i:i + 1], valid[i:i + 1]) for i in range(len(pts))] for _, pts, valid, _ in rooms]
+    t_naive = time.perf_counter() - t0
+
+    cache = VerdictCache(max_entries=100_000)
+    batched = PriorService.from_bundle(bundle, threshold, cache=cache)
+    t0 = time.perf_counter()
+    batched_out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]
+    t_batched = time.perf_counter() - t0
+    reconstructions = batched.reconstructions
+    t0 = time.perf_counter()
+    warm_out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]
+    t_warm = time.perf_counter() - t0
+
+    same = True
+    for per, bat, warm in zip(naive_out, batched_out, warm_out):
+        for i, one in enumerate(per):
+            same &= bool(one.positive[0] == bat.positive[i] == warm.positive[i])
+            same &= bool(np.array_equal(one.mask[0], bat.mask[i]) and np.array_equal(bat.mask[i], warm.mask[i]))
+            same &= bool(np.isclose(one.chamfer[0], bat.chamfer[i], atol=1e-5, equal_nan=True)
+                         or (np.isinf(one.chamfer[0]) and np.isinf(bat.chamfer[i])))
+    positives = int(sum(b.positive.sum() for b in batched_out))
+    result = {"machine": machine(), "prior": str(bundle["path"]), "containers": n, "points": args.points,
+              "positives": positives, "reconstructions": reconstructions, "identical_verdicts": same,
+              "naive_per_s": n / t_naive, "batched_per_s": n / t_batched, "warm_per_s": n / t_warm,
+              "batched_speedup": t_naive / t_batched, "warm_speedup": t_naive / t_warm,
+              "seconds_per_reconstruction_batched": t_batched / max(reconstructions, 1),
+              "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "cache": cache.stats()}
+    lines = [f"Machine: {result['machine']}; prior {result['prior']}", "",
+             "| scorer | containers/s | × naive |", "|---|---|---|",
+             f"| naive per-container loop, dense grid | {result['naive_per_s']:.2f} | 1.0 |",
+             f"| batched service, coarse-to-fine grid | {result['batched_per_s']:.2f} | {result['batched_speedup']:.1f} |",
+             f"| batched service, warm cache | {result['warm_per_s']:.0f} | {result['warm_speedup']:.0f} |", "",
+             f"{n} containers of {args.points} points from {args.rooms} synthetic rooms; {positives} positive; "
+             f"{reconstructions} reconstructions ({result['seconds_per_reconstruction_batched']:.3f} s of batched time "
+             f"each, an upper bound); identical verdicts: {same}; peak RSS {result['peak_rss_mb']:.0f} MB."]
+    out = Path(args.out)
+    write_json(out / "reward.json", result)
+    write_text(out / "reward.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"\nwrote {out / 'reward.json'} and {out / 'reward.md'}")
+
+
+if __name__ == "__main__":
+    main()
