@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 
 from src.data.clutter import add_clutter
 from src.data.object_store import ObjectKey, ObjectSamples, ObjectStore
@@ -27,6 +28,17 @@ class PriorBatchSampler:
         self.keys = [ObjectKey(c, split, i) for c in data_cfg.categories for i in range(n)]
         self._samples: dict[ObjectKey, ObjectSamples] = {}
         self._renderers: dict[ObjectKey, ViewRenderer] = {}
+        # multiplies the clutter probabilities (p_fragments, p_plane, p_holes); the training loop
+        # lowers it early on under `prior.clutter_warmup` (1 = the configured clutter, the paper's)
+        self.clutter_strength = 1.0
+
+    def clutter_config(self):
+        """`data.objects.clutter` with its probabilities scaled by `clutter_strength`."""
+        cfg = self.data_cfg.objects.clutter
+        if self.clutter_strength >= 1.0:
+            return cfg
+        s = max(0.0, float(self.clutter_strength))
+        return OmegaConf.merge(cfg, {k: s * float(cfg[k]) for k in ("p_fragments", "p_plane", "p_holes")})
 
     def samples(self, key: ObjectKey) -> ObjectSamples:
         if key not in self._samples:
@@ -47,7 +59,7 @@ class PriorBatchSampler:
         if not clutter:
             return cloud.astype(np.float32), np.ones(n, dtype=bool)
         others = [self.samples(self.keys[int(i)]).surface for i in rng.choice(len(self.keys), 2)]
-        return add_clutter(cloud, rng, others, self.data_cfg.objects.clutter)
+        return add_clutter(cloud, rng, others, self.clutter_config())
 
     def queries(self, key: ObjectKey, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """SDF queries (Q, 3) and values (Q,) in the canonical frame: near-surface and uniform."""

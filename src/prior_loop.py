@@ -37,6 +37,15 @@ def _stage_settings(cfg: DictConfig, stage: str) -> tuple[int, float, int]:
     return int(p.diffusion.iterations), float(p.diffusion.lr), int(p.batch_size)
 
 
+def warmup_factor(iteration: int, warmup: int) -> float:
+    """0 for the first quarter of `warmup` iterations, then linear up to 1 at `warmup`
+    (always 1 when `warmup` is 0)."""
+    if warmup <= 0:
+        return 1.0
+    hold = warmup // 4
+    return float(min(1.0, max(0.0, (iteration - hold) / max(1, warmup - hold))))
+
+
 def _to_frame_of(queries: torch.Tensor, true_angles: torch.Tensor, pred_angles: torch.Tensor) -> torch.Tensor:
     """Queries (B, Q, 3) of the true canonical frame, expressed in the f_R-canonicalised frame."""
     r_true, r_pred = euler_to_matrix(true_angles), euler_to_matrix(pred_angles)
@@ -60,7 +69,7 @@ class PriorTrainer:
         return {"orientation": self.orientation, "generative": self.shape_prior, "diffusion": self.diffusion}[stage]
 
     # one optimisation step's loss per stage --------------------------------------------------
-    def _loss(self, stage: str, batch: dict, generator: torch.Generator) -> tuple[torch.Tensor, dict]:
+    def _loss(self, stage: str, batch: dict, generator: torch.Generator, kl_factor: float = 1.0) -> tuple[torch.Tensor, dict]:
         p = self.cfg.prior
         if stage == "orientation":
             sc = self.orientation.sin_cos(batch["observed"])
@@ -78,7 +87,7 @@ class PriorTrainer:
             queries = _to_frame_of(batch["queries"], batch["angles"], pred_angles)
             l_sdf = sdf_loss(self.shape_prior.sdf(z, queries), batch["sdf"], float(p.sdf_loss.far_error), float(p.sdf_loss.far_weight))
             kl = kl_divergence(mu, logvar)
-            loss = l_sdf + float(p.kl_weight) * kl
+            loss = l_sdf + kl_factor * float(p.kl_weight) * kl
             return loss, {"loss": loss.item(), "sdf_l1": l_sdf.item(), "kl": kl.item()}
         with torch.no_grad():
             z0 = self.shape_prior.latent(inputs)
@@ -112,9 +121,15 @@ class PriorTrainer:
         t0 = time.perf_counter()
         bar = tqdm(range(start, iterations), desc=f"prior/{stage}", disable=not self.cfg.run.progress,
                    initial=start, total=iterations)
+        p = self.cfg.prior
+        clutter_warmup = int(p.get("clutter_warmup", 0) or 0) if stage == "generative" else 0
+        kl_warmup = int(p.get("kl_warmup", 0) or 0) if stage == "generative" else 0
         for it in bar:
+            # our options (0 = the paper's constant schedule): clutter and KL weight ramp in
+            self.sampler.clutter_strength = warmup_factor(it, clutter_warmup)
+            kl_factor = warmup_factor(it, kl_warmup)
             batch = self.sampler.batch(batch_size, rng, generator, with_sdf=stage == "generative")
-            loss, metrics = self._loss(stage, batch, generator)
+            loss, metrics = self._loss(stage, batch, generator, kl_factor)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), float(self.cfg.prior.grad_clip))
@@ -126,6 +141,7 @@ class PriorTrainer:
                 save_checkpoint(path, {"format": f"{PRIOR_FORMAT}-stage", "stage": stage, "iteration": it + 1,
                                        "model": model.state_dict(), "optimiser": optimiser.state_dict(),
                                        "numpy_rng": rng.bit_generator.state, "torch_rng": generator.get_state()})
+        self.sampler.clutter_strength = 1.0
         if start >= iterations and path.exists():
             load_weights(model, load_checkpoint(path, f"{PRIOR_FORMAT}-stage")["model"], path, stage)
         model.eval()

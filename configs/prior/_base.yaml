@@ -28,6 +28,9 @@ sdf_loss:
   far_error: 0.1           # errors >= this are weighted far_weight
   far_weight: 0.5
 kl_weight: 1.0e-4
+clutter_warmup: 0          # our option: f_G starts on clean inputs; clutter probabilities are 0 for the first
+                           # quarter of this many iterations, then ramp linearly to the configured ones (0 = paper)
+kl_warmup: 0               # our option: same schedule for the KL weight (0 = paper: constant kl_weight)
 logvar_init: null          # our option: initial log sigma^2 of the VAE posterior (null = PyTorch init, paper)
 lr: 1.0e-4
 grad_clip: 4.0
