@@ -159,6 +159,8 @@ class PriorTrainer:
 
 def train_prior(cfg: DictConfig, run_dir: Path) -> dict:
     """Train the configured stages (`prior.stages`) in order and write the bundle."""
+    if cfg.prior.kind == "oracle":
+        raise GrabsError("prior=oracle has nothing to train: it answers from ground truth (diagnostics only)")
     trainer = PriorTrainer(cfg, run_dir)
     summary: dict = {}
     for stage in cfg.prior.stages:

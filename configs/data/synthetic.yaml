@@ -5,3 +5,4 @@ kind: synthetic
 objects:
   partial: {occlusion: false}   # synthetic-room priors see full surfaces, still cluttered
 segmentation: {n_queries: 10, min_points: 0}   # authors' settings for the synthetic rooms
+object_size_bounds: null   # objects are unit-size here: the metre bounds of real scans do not apply

@@ -61,3 +61,9 @@ objectness:                # the reward test (DESIGN §2, steps 1-4) used to jud
 evaluation:
   objects_per_class: 20    # held-out test objects per class
   non_objects_per_kind: 20
+service:                   # the priors service that scores containers for the RL reward (priors/service.py)
+  coarse_to_fine: true     # SDF volume evaluated near the level set only (same mesh as the dense grid)
+  lipschitz: 2.0           # refinement margin's slope bound: measured max gradient of a fitted decoder 1.5
+  cache_entries: 100000    # verdict cache bound (scene, quantised container state); 0 = no cache
+oracle:                    # prior=oracle only: ground-truth verdicts for diagnostics, never for results
+  coverage: 0.9            # positive when this fraction of the majority instance lies in the container

@@ -119,3 +119,15 @@ def test_oracle_prior():
     assert s.mask[0].sum() == 195 and s.mask[1].sum() == 100 and np.isclose(s.chamfer[1], 0.5)
     with pytest.raises(ValueError, match="registered scene_id"):
         oracle.score(pts, np.ones((2, 395), bool), scene_id="other", point_index=idx)
+
+
+def test_reward_service_from_config(tmp_path):
+    from priors.reward_service import build_reward_service
+    from src.config import load_config
+    from src.errors import GrabsError
+
+    assert isinstance(build_reward_service(load_config(["prior=oracle", "experiment=smoke"])), OraclePrior)
+    with pytest.raises(GrabsError, match="needs a trained prior"):
+        build_reward_service(load_config(["experiment=smoke"]))
+    with pytest.raises(GrabsError, match="checkpoint not found"):
+        build_reward_service(load_config(["experiment=smoke"]), tmp_path / "none.pt")

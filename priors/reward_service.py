@@ -1,0 +1,24 @@
+"""Build the scorer behind the reward from config: the in-process priors service over a trained
+prior bundle, or (`prior=oracle`, diagnostics only) the ground-truth oracle."""
+from __future__ import annotations
+
+from priors.evaluation import load_prior_bundle
+from priors.oracle import OraclePrior
+from priors.service import PriorService
+from priors.verdict_cache import VerdictCache
+from src.errors import GrabsError
+
+
+def build_reward_service(cfg, prior_checkpoint=None):
+    """cfg: the full config; prior_checkpoint: a prior bundle or its run directory (not for the oracle)."""
+    if cfg.prior.kind == "oracle":
+        return OraclePrior(coverage=float(cfg.prior.oracle.coverage),
+                           min_points=int(cfg.prior.objectness.min_candidate_points))
+    if prior_checkpoint is None:
+        raise GrabsError("the reward needs a trained prior: pass its bundle (runs/<prior run>/checkpoints/prior.pt)")
+    bundle = load_prior_bundle(prior_checkpoint)
+    s = cfg.prior.service
+    cache = VerdictCache(max_entries=int(s.cache_entries)) if int(s.cache_entries) > 0 else None
+    bounds = cfg.data.object_size_bounds
+    return PriorService.from_bundle(bundle, float(cfg.data.chamfer_threshold), s, cache=cache,
+                                    size_bounds=None if bounds is None else dict(bounds))
