@@ -81,7 +81,8 @@ class Mask3DHead(nn.Module):
     def __init__(self, feat_dim: int, hidden_dim: int = 128, n_queries: int = 50, n_heads: int = 8,
                  ffn_dim: int = 1024, n_layers: int = 1, query_init: str = "learned",
                  max_attention_points: int | None = 2048, subset_sampling: str = "random",
-                 masked_attention: bool = True, dropout: float = 0.0, eval_seed: int = 0):
+                 masked_attention: bool = True, dropout: float = 0.0, eval_seed: int = 0,
+                 mask_position: bool = False):
         super().__init__()
         if query_init not in ("learned", "fps"):
             raise GrabsError(f"query_init must be 'learned' or 'fps', got '{query_init}'")
@@ -94,6 +95,9 @@ class Mask3DHead(nn.Module):
         self.subset_sampling, self.masked_attention, self.eval_seed = subset_sampling, masked_attention, eval_seed
         # mask features double as attention values: the queries read what they will be dotted with
         self.mask_feats = nn.Sequential(nn.Linear(feat_dim, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, hidden_dim))
+        # our option: add a Fourier encoding of each point's position to its mask feature, so a
+        # query can also select "points near here" directly (compact masks from a small backbone)
+        self.mask_pos = FourierEncoding(hidden_dim, seed=1) if mask_position else None
         self.pos_enc = FourierEncoding(hidden_dim)
         self.query_feat = nn.Embedding(n_queries, hidden_dim)
         if query_init == "learned":
@@ -112,7 +116,8 @@ class Mask3DHead(nn.Module):
                    query_init=str(get("query_init", "learned")),
                    max_attention_points=get("max_attention_points", 2048),
                    subset_sampling=str(get("subset_sampling", "random")),
-                   masked_attention=bool(get("masked_attention", True)), dropout=float(get("dropout", 0.0)))
+                   masked_attention=bool(get("masked_attention", True)), dropout=float(get("dropout", 0.0)),
+                   mask_position=bool(get("mask_position", False)))
 
     def _subset(self, xyz: torch.Tensor, gen: torch.Generator | None) -> torch.Tensor:
         """Indices (M,) of the points one scene's cross-attention sees."""
@@ -144,6 +149,8 @@ class Mask3DHead(nn.Module):
             lo, hi = p.min(0).values, p.max(0).values
             unit.append((p - lo) / (hi - lo).clamp_min(1e-6))
         mask_feats = [self.mask_feats(f) for f in feats]
+        if self.mask_pos is not None:
+            mask_feats = [m + self.mask_pos(u) for m, u in zip(mask_feats, unit)]
 
         gen = None if self.training else torch.Generator().manual_seed(self.eval_seed)
         subsets = [self._subset(p, gen) for p in xyz]

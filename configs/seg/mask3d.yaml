@@ -16,6 +16,7 @@ head:
   n_layers: 1
   query_init: learned      # learned | fps
   max_attention_points: 2048   # cross-attention sees a random subset this large; masks cover all points
+  mask_position: false     # our option: add a Fourier encoding of xyz to the per-point mask features
 loss:
   class_weight: 2.0
   bce_weight: 5.0

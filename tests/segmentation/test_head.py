@@ -84,9 +84,14 @@ def test_head_rejects_bad_input():
 
 
 def test_from_config_reads_project_config():
+    from segmentation.model import SegmentationModel
+    from src.config import load_config
+
+    for data, n_queries in (("synthetic", 10), ("scannet", 50)):  # seg.head.n_queries: null = the dataset's
+        cfg = load_config([f"data={data}"])
+        head = SegmentationModel.from_config(cfg.seg, cfg.data).head
+        assert head.n_queries == n_queries and len(head.layers) == 1
     cfg = OmegaConf.load(SEG_CFG)
-    head = Mask3DHead.from_config(cfg.head, feat_dim=int(cfg.backbone.out_dim))
-    assert head.n_queries == 50 and len(head.layers) == 1
     crit = SetCriterion.from_config(cfg.loss)
     assert (crit.class_weight, crit.bce_weight, crit.dice_weight, crit.no_object_weight) == (2.0, 5.0, 2.0, 0.1)
 
