@@ -57,10 +57,10 @@ def test_head_eval_is_deterministic_and_translation_invariant():
         torch.testing.assert_close(x, z, atol=1e-4, rtol=1e-4)
 
 
-@pytest.mark.parametrize("query_init", ["learned", "fps"])
-def test_gradients_reach_all_parameters(query_init):
+@pytest.mark.parametrize("query_init,mask_position", [("learned", False), ("fps", False), ("learned", True)])
+def test_gradients_reach_all_parameters(query_init, mask_position):
     torch.manual_seed(0)
-    head = small_head(query_init=query_init, n_layers=1).train()
+    head = small_head(query_init=query_init, n_layers=1, mask_position=mask_position).train()
     out = head(*scenes([200, 150]))
     total = sum(o["class_logits"].sum() + sum(m.sum() for m in o["mask_logits"]) for o in [out] + out["aux"])
     total.backward()
