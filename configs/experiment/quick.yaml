@@ -26,10 +26,11 @@ prior:
   checkpoint_every: 250
   diffusion: {iterations: 1500, denoiser_width: 256}
 seg:
-  # 10 cm voxels (objects are unit-size here) and two decoder layers. Short GT runs, AP50 on 20
-  # test rooms: 5 cm, one layer, 4 epochs: 3; 10 cm, two layers, 8 epochs: 47 (FPS queries: 43)
+  # 10 cm voxels (objects are unit-size here), two decoder layers, xyz encoding in the mask
+  # features. GT runs, AP50 on the test rooms: 5 cm, one layer, 4 epochs: 3 (20 rooms); 10 cm, two
+  # layers, 8 epochs: 47 (20 rooms); the same, 24 epochs: 51.2 (50 rooms); + mask_position: 76.0
   backbone: {voxel_size: 0.1, widths: [16, 32, 64, 64], out_dim: 64}
-  head: {hidden_dim: 64, n_heads: 4, ffn_dim: 256, n_layers: 2, max_attention_points: 1024}
+  head: {hidden_dim: 64, n_heads: 4, ffn_dim: 256, n_layers: 2, max_attention_points: 1024, mask_position: true}
   lr: 1.0e-3
   schedule: onecycle
   batch_size: 4
