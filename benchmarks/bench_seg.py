@@ -44,19 +44,19 @@ def make_rooms(n: int) -> list:
     return [generate_room(store, cfg, "test", 50_000 + i) for i in range(n)]
 
 
-def time_model(name: str, model: SegmentationModel, seg_cfg, rooms: list, train_steps: int) -> dict:
-    n_params = sum(p.numel() for p in model.parameters())
-    rss0 = peak_rss_mb()
+def time_inference(name: str, model: SegmentationModel, rooms: list) -> dict:
     model.segment(torch.from_numpy(rooms[0].points))  # warm-up
     seconds = []
     for room in rooms:
         t0 = time.perf_counter()
         model.segment(torch.from_numpy(room.points))
         seconds.append(time.perf_counter() - t0)
-    rss_infer = peak_rss_mb()
-    row = {"name": name, "parameters": n_params, "rooms": len(rooms), "n_points": int(rooms[0].num_points),
-           "infer_median_s": float(np.median(seconds)), "infer_p90_s": float(np.percentile(seconds, 90)),
-           "peak_rss_mb_inference": rss_infer, "rss_growth_mb_inference": rss_infer - rss0}
+    return {"name": name, "parameters": sum(p.numel() for p in model.parameters()), "rooms": len(rooms),
+            "n_points": int(rooms[0].num_points), "infer_median_s": float(np.median(seconds)),
+            "infer_p90_s": float(np.percentile(seconds, 90)), "peak_rss_mb_inference": peak_rss_mb()}
+
+
+def time_training(row: dict, model: SegmentationModel, seg_cfg, rooms: list, train_steps: int) -> dict:
     if train_steps:
         bs = int(seg_cfg.batch_size)
         criterion = SetCriterion.from_config(seg_cfg.loss)
@@ -89,27 +89,30 @@ def main() -> None:
     args = p.parse_args()
     torch.manual_seed(0)
     rooms = make_rooms(args.rooms)
-    rows = []
-    for exp in args.experiments:
-        cfg = load_config([f"experiment={exp}"])
-        rows.append(time_model(f"experiment={exp} (untrained)", SegmentationModel.from_config(cfg.seg, cfg.data).eval(),
-                               cfg.seg, rooms, args.train_steps))
+    # all inference first, smallest model first, then training: peak RSS only grows, so each
+    # column then reads as the peak of that phase up to that model
+    models = []
     if args.checkpoint:
-        model, payload = load_seg_bundle(args.checkpoint)
-        from omegaconf import OmegaConf
-
-        rows.append(time_model(f"{args.checkpoint} (trained)", model, OmegaConf.create(payload["seg_cfg"]), rooms, 0))
+        models.append((f"{args.checkpoint} (trained)", load_seg_bundle(args.checkpoint)[0], None))
+    for exp in sorted(args.experiments, key=lambda e: e != "quick"):
+        cfg = load_config([f"experiment={exp}"])
+        models.append((f"experiment={exp} (untrained)", SegmentationModel.from_config(cfg.seg, cfg.data).eval(), cfg.seg))
+    rows = [time_inference(name, model, rooms) for name, model, _ in models]
+    for row, (_, model, seg_cfg) in zip(rows, models):
+        if seg_cfg is not None:
+            time_training(row, model, seg_cfg, rooms, args.train_steps)
     result = {"machine": machine(), "torch_threads": torch.get_num_threads(), "rows": rows}
     lines = [f"Machine: {result['machine']}, torch threads: {result['torch_threads']}", "",
-             "| model | parameters | inference s/room (median, p90) | peak RSS MB | training scenes/s (batch) |",
-             "|---|---|---|---|---|"]
+             "| model | parameters | inference s/room (median, p90) | peak RSS MB, inference | "
+             "training scenes/s (batch) | peak RSS MB, training |", "|---|---|---|---|---|---|"]
     for r in rows:
         train = f"{r['train_scenes_per_s']:.2f} ({r['batch_size']})" if "train_scenes_per_s" in r else "-"
-        rss = max(r["peak_rss_mb_inference"], r.get("peak_rss_mb_training", 0.0))
+        train_rss = f"{r['peak_rss_mb_training']:.0f}" if "peak_rss_mb_training" in r else "-"
         lines.append(f"| {r['name']} | {r['parameters'] / 1e6:.2f} M | {r['infer_median_s']:.3f}, {r['infer_p90_s']:.3f} | "
-                     f"{rss:.0f} | {train} |")
-    lines += ["", f"{rows[0]['rooms']} synthetic rooms of {rows[0]['n_points']} points; peak RSS is the whole "
-              "process's (Python, torch and the rooms included), cumulative over the rows above it."]
+                     f"{r['peak_rss_mb_inference']:.0f} | {train} | {train_rss} |")
+    lines += ["", f"{rows[0]['rooms']} synthetic rooms of {rows[0]['n_points']} points (10 queries); peak RSS is the "
+              "whole process's (Python, torch and the rooms included), up to that row's phase: all inference runs "
+              "first, smallest model first, then the training steps."]
     out = Path(args.out)
     write_json(out / "seg.json", result)
     write_text(out / "seg.md", "\n".join(lines) + "\n")
