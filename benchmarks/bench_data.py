@@ -15,8 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import machine  # noqa: E402
-from src.atomic import write_json, write_text  # noqa: E402
+from benchmarks.common import machine, write_results  # noqa: E402
 from src.config import load_config  # noqa: E402
 from src.data.object_store import ObjectKey, ObjectStore, compute_samples, object_seed  # noqa: E402
 from src.data.procedural_classes import CATEGORIES  # noqa: E402
@@ -92,11 +91,7 @@ def main() -> None:
     lines.append("")
     lines.append(f"Farthest-point reduction is {100 * rooms['fps_share']:.0f}% of a room's time "
                  f"({rooms['fps_seconds_per_room']:.2f} s per room).")
-    out = Path(args.out)
-    write_json(out / "data.json", result)
-    write_text(out / "data.md", "\n".join(lines) + "\n")
-    print("\n".join(lines))
-    print(f"\nwrote {out / 'data.json'} and {out / 'data.md'}")
+    write_results(args.out, "data", result, lines)
 
 
 if __name__ == "__main__":

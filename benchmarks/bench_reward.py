@@ -23,11 +23,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import machine  # noqa: E402
+from benchmarks.common import machine, write_results  # noqa: E402
 from priors.evaluation import load_prior_bundle  # noqa: E402
 from priors.service import PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
-from src.atomic import write_json, write_text  # noqa: E402
 from src.config import load_config  # noqa: E402
 from src.data.object_store import ObjectStore  # noqa: E402
 from src.data.rooms import generate_room  # noqa: E402
@@ -102,11 +101,7 @@ def main() -> None:
              f"{n} containers of {args.points} points from {args.rooms} synthetic rooms; {positives} positive; "
              f"{reconstructions} reconstructions ({result['seconds_per_reconstruction_batched']:.3f} s of batched time "
              f"each, an upper bound); identical verdicts: {same}; peak RSS {result['peak_rss_mb']:.0f} MB."]
-    out = Path(args.out)
-    write_json(out / "reward.json", result)
-    write_text(out / "reward.md", "\n".join(lines) + "\n")
-    print("\n".join(lines))
-    print(f"\nwrote {out / 'reward.json'} and {out / 'reward.md'}")
+    write_results(args.out, "reward", result, lines)
 
 
 if __name__ == "__main__":

@@ -22,11 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import torch  # noqa: E402
 
-from benchmarks.common import machine  # noqa: E402
+from benchmarks.common import machine, write_results  # noqa: E402
 from segmentation.augment import augment_points  # noqa: E402
 from segmentation.criterion import SetCriterion  # noqa: E402
 from segmentation.model import SegmentationModel  # noqa: E402
-from src.atomic import write_json, write_text  # noqa: E402
 from src.config import load_config  # noqa: E402
 from src.data.object_store import ObjectStore  # noqa: E402
 from src.data.rooms import generate_room  # noqa: E402
@@ -113,11 +112,7 @@ def main() -> None:
     lines += ["", f"{rows[0]['rooms']} synthetic rooms of {rows[0]['n_points']} points (10 queries); peak RSS is the "
               "whole process's (Python, torch and the rooms included), up to that row's phase: all inference runs "
               "first, smallest model first, then the training steps."]
-    out = Path(args.out)
-    write_json(out / "seg.json", result)
-    write_text(out / "seg.md", "\n".join(lines) + "\n")
-    print("\n".join(lines))
-    print(f"\nwrote {out / 'seg.json'} and {out / 'seg.md'}")
+    write_results(args.out, "seg", result, lines)
 
 
 if __name__ == "__main__":

@@ -27,11 +27,14 @@ def read_dense(grid, coords):
     return grid.permute(0, 2, 3, 4, 1)[tuple(coords.T)]
 
 
-def grads(out, ref, probe, params):
-    """Gradients of <out, probe> and <ref, probe> w.r.t. params (lists, same order)."""
+def assert_matches_dense(out, ref, params, g):
+    """out == ref (float64), and so are the gradients of <out, probe> and <ref, probe> w.r.t. params."""
+    torch.testing.assert_close(out, ref, rtol=1e-10, atol=1e-10)
+    probe = torch.randn(ref.shape, generator=g, dtype=torch.float64)
     g_out = torch.autograd.grad((out * probe).sum(), params)
     g_ref = torch.autograd.grad((ref * probe).sum(), params)
-    return g_out, g_ref
+    for a, b in zip(g_out, g_ref):
+        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-10)
 
 
 SIZES = [(1, 4, 3), (3, 5, 3), (8, 8, 3), (4, 2, 5), (2, 3, 1), (16, 7, 3)]
@@ -47,11 +50,8 @@ def test_submanifold_matches_dense(c_in, c_out, k, bias):
     out = conv(SparseTensor(coords, feats)).feats
     w_dense = conv.weight.reshape(k, k, k, c_in, c_out).permute(4, 3, 0, 1, 2)
     ref = read_dense(F.conv3d(to_dense(coords, feats, 2, 7), w_dense, conv.bias, padding=k // 2), coords)
-    torch.testing.assert_close(out, ref, rtol=1e-10, atol=1e-10)
     params = [feats, conv.weight] + ([conv.bias] if bias else [])
-    g_out, g_ref = grads(out, ref, torch.randn(out.shape, generator=g, dtype=torch.float64), params)
-    for a, b in zip(g_out, g_ref):
-        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-10)
+    assert_matches_dense(out, ref, params, g)
 
 
 def test_submanifold_is_translation_invariant_and_reuses_map():
@@ -80,11 +80,8 @@ def test_strided_conv_matches_dense(c_in, c_out, size):
     w_dense = conv.weight.reshape(2, 2, 2, c_in, c_out).permute(4, 3, 0, 1, 2)
     dense = F.conv3d(to_dense(coords, feats, 2, size), w_dense, conv.bias, stride=2)
     ref = read_dense(dense, y.coords)
-    torch.testing.assert_close(y.feats, ref, rtol=1e-10, atol=1e-10)
     params = [feats, conv.weight, conv.bias]
-    g_out, g_ref = grads(y.feats, ref, torch.randn(ref.shape, generator=g, dtype=torch.float64), params)
-    for a, b in zip(g_out, g_ref):
-        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-10)
+    assert_matches_dense(y.feats, ref, params, g)
 
 
 def test_strided_conv_handles_negative_coordinates():
@@ -121,11 +118,8 @@ def test_transposed_conv_matches_dense(c_in, c_out, reuse):
     w_dense = up.weight.reshape(2, 2, 2, c_in, c_out).permute(3, 4, 0, 1, 2)
     dense = F.conv_transpose3d(to_dense(coarse_coords, coarse_feats, 2, size // 2), w_dense, up.bias, stride=2)
     ref = read_dense(dense, coords)
-    torch.testing.assert_close(out.feats, ref, rtol=1e-10, atol=1e-10)
     params = [coarse_feats, up.weight, up.bias]
-    g_out, g_ref = grads(out.feats, ref, torch.randn(ref.shape, generator=g, dtype=torch.float64), params)
-    for a, b in zip(g_out, g_ref):
-        torch.testing.assert_close(a, b, rtol=1e-10, atol=1e-10)
+    assert_matches_dense(out.feats, ref, params, g)
 
 
 def test_conv_rejects_bad_input():
