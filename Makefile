@@ -19,6 +19,8 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_data.py
+	$(PY) benchmarks/bench_seg.py
+	$(PY) benchmarks/bench_grid.py
 
 clean:
 	rm -rf runs data_cache .pytest_cache
