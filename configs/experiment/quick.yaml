@@ -19,6 +19,7 @@ prior:
   decoder: {width: 128, n_blocks: 3, fourier_frequencies: 4}
   sdf_loss: {n_queries: 1000}
   lr: 1.0e-3
+  kl_weight: 1.0e-5        # with 1e-4 the posterior collapsed; 1e-5 gave the first surfaces (results/priors/quick-vae-kl5)
   logvar_init: -9.0        # sigma ~0.01 at start (PyTorch's init gives ~1, drowning z)
   kl_warmup: 1500          # KL weight 0 for 375 steps, full (1e-4) at 1500
   clutter_warmup: 1500     # clean inputs for 375 steps, full clutter at 1500
