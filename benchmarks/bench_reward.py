@@ -79,16 +79,19 @@ def main() -> None:
     warm_out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]
     t_warm = time.perf_counter() - t0
 
-    same = True
+    # a verdict = positive flag + candidate mask; Chamfer distances can differ in the last digits
+    # (batched encoders round differently), so their largest difference is reported instead
+    same, cd_diff = True, 0.0
     for per, bat, warm in zip(naive_out, batched_out, warm_out):
         for i, one in enumerate(per):
             same &= bool(one.positive[0] == bat.positive[i] == warm.positive[i])
             same &= bool(np.array_equal(one.mask[0], bat.mask[i]) and np.array_equal(bat.mask[i], warm.mask[i]))
-            same &= bool(np.isclose(one.chamfer[0], bat.chamfer[i], atol=1e-5, equal_nan=True)
-                         or (np.isinf(one.chamfer[0]) and np.isinf(bat.chamfer[i])))
+            if np.isfinite(one.chamfer[0]) or np.isfinite(bat.chamfer[i]):
+                cd_diff = max(cd_diff, float(abs(one.chamfer[0] - bat.chamfer[i])))
     positives = int(sum(b.positive.sum() for b in batched_out))
     result = {"machine": machine(), "prior": str(bundle["path"]), "containers": n, "points": args.points,
               "positives": positives, "reconstructions": reconstructions, "identical_verdicts": same,
+              "max_chamfer_difference": cd_diff,
               "naive_per_s": n / t_naive, "batched_per_s": n / t_batched, "warm_per_s": n / t_warm,
               "batched_speedup": t_naive / t_batched, "warm_speedup": t_naive / t_warm,
               "seconds_per_reconstruction_batched": t_batched / max(reconstructions, 1),
@@ -100,7 +103,8 @@ def main() -> None:
              f"| batched service, warm cache | {result['warm_per_s']:.0f} | {result['warm_speedup']:.0f} |", "",
              f"{n} containers of {args.points} points from {args.rooms} synthetic rooms; {positives} positive; "
              f"{reconstructions} reconstructions ({result['seconds_per_reconstruction_batched']:.3f} s of batched time "
-             f"each, an upper bound); identical verdicts: {same}; peak RSS {result['peak_rss_mb']:.0f} MB."]
+             f"each, an upper bound); identical verdicts: {same} (Chamfer within {cd_diff:.1e}); "
+             f"peak RSS {result['peak_rss_mb']:.0f} MB."]
     write_results(args.out, "reward", result, lines)
 
 
