@@ -26,12 +26,12 @@ import torch
 import trimesh
 
 from priors.coarse_to_fine import sdf_volume_coarse_to_fine, sdf_volume_dense
+from priors.objectness import REWEIGHT_ROUNDS
 from priors.reconstruction import chamfer_distance
 from priors.rotation import canonicalise
 from priors.verdict_cache import VerdictCache
 from src.data.mesh_extraction import mesh_from_volume
 
-REWEIGHT_ROUNDS = ((5.0, 0.2), (20.0, 0.15))  # (sharpness, weight cut) of the authors' two rounds
 POSITIVE_REWARD, NEGATIVE_REWARD = 10.0, -1.0
 
 
