@@ -12,7 +12,7 @@ from src.errors import GrabsError
 def build_reward_service(cfg, prior_checkpoint=None):
     """cfg: the full config; prior_checkpoint: a prior bundle or its run directory (not for the oracle)."""
     if cfg.prior.kind == "oracle":
-        return OraclePrior(coverage=float(cfg.prior.oracle.coverage),
+        return OraclePrior(coverage=float(cfg.prior.oracle.coverage), purity=float(cfg.prior.oracle.purity),
                            min_points=int(cfg.prior.objectness.min_candidate_points))
     if prior_checkpoint is None:
         raise GrabsError("the reward needs a trained prior: pass its bundle (runs/<prior run>/checkpoints/prior.pt)")

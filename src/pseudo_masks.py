@@ -41,13 +41,13 @@ def merge_mask(masks: np.ndarray, scores: np.ndarray, mask: np.ndarray, score: f
     sizes, size = masks.sum(axis=1), int(mask.sum())
     iou = inter / np.maximum(sizes + size - inter, 1)
     same = iou >= iou_threshold
-    if same.any():
-        if score <= scores[same].max():
-            return masks, scores, False
-        masks, scores = masks[~same], scores[~same]             # the new mask replaces them
-        inter, sizes = inter[~same], sizes[~same]
-    if (inter > containment * size).any():                     # the new mask lies inside a stored one
+    if same.any() and score <= scores[same].max():
         return masks, scores, False
+    if (inter[~same] > containment * size).any():              # the new mask lies inside another stored one
+        return masks, scores, False
+    if same.any():                                             # the new mask replaces the ones it beats
+        masks, scores = masks[~same], scores[~same]
+        inter, sizes = inter[~same], sizes[~same]
     keep = ~(inter > containment * sizes)                      # stored masks lying inside the new one
     return (np.concatenate([masks[keep], mask[None]]), np.concatenate([scores[keep], [np.float32(score)]]).astype(np.float32),
             True)
@@ -79,7 +79,8 @@ class PseudoMaskStore:
 
     def scene_ids(self) -> list[str]:
         """Scenes holding at least one mask, sorted."""
-        return sorted(p.stem for p in (self.root / "scenes").glob("*.npz"))
+        # names starting with "." are the atomic writer's temporary files, never a scene
+        return sorted(p.stem for p in (self.root / "scenes").glob("*.npz") if not p.name.startswith("."))
 
     def load(self, scene_id: str) -> tuple[np.ndarray, np.ndarray]:
         """(masks (K, N) bool, scores (K,) float32); K = 0 for a scene without masks (N unknown: 0)."""

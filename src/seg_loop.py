@@ -160,12 +160,16 @@ class SegTrainer:
                 **metrics}
 
     def bundle(self) -> Path:
-        """`checkpoints/seg.pt`: the model weights and the config sections that built it."""
-        return save_checkpoint(self.ckpt_dir / "seg.pt", {
-            "format": SEG_FORMAT, "version": 1, "targets": str(self.cfg.seg.targets),
-            "seg_cfg": OmegaConf.to_container(self.cfg.seg, resolve=True),
-            "data_cfg": OmegaConf.to_container(self.cfg.data, resolve=True), "seed": int(self.cfg.seed),
-            "model": self.model.state_dict()})
+        return write_seg_bundle(self.ckpt_dir / "seg.pt", self.cfg, self.model, str(self.cfg.seg.targets))
+
+
+def write_seg_bundle(path: Path, cfg: DictConfig, model: SegmentationModel, targets: str) -> Path:
+    """The segmentation bundle (`checkpoints/seg.pt`): weights and the config sections that built them."""
+    return save_checkpoint(path, {
+        "format": SEG_FORMAT, "version": 1, "targets": targets,
+        "seg_cfg": OmegaConf.to_container(cfg.seg, resolve=True),
+        "data_cfg": OmegaConf.to_container(cfg.data, resolve=True), "seed": int(cfg.seed),
+        "model": model.state_dict()})
 
 
 def train_seg(cfg: DictConfig, run_dir: Path) -> dict:

@@ -3,6 +3,8 @@
   python -m src.train data experiment=demo                 # objects, rooms and pictures
   python -m src.train prior prior=vae experiment=quick     # f_R, then f_G (resume: same run.name)
   python -m src.train seg seg.targets=gt experiment=quick  # segmentation branch (gt = supervised upper bound)
+  python -m src.train rl experiment=quick rl.prior_checkpoint=runs/<prior run>/checkpoints/prior.pt
+  python -m src.train joint ...                            # RL and segmentation through one backbone
   python -m src.train data policy=pointnet rl.ppo.clip=0.2 experiment=smoke --print-config
 
 Each run gets a run directory under `run.root` with the resolved `config.yaml`, CSV logs and
@@ -36,7 +38,20 @@ def _seg(cfg, run_dir):
     return train_seg(cfg, run_dir)
 
 
-STAGES = {"data": _data, "prior": _prior, "seg": _seg}
+def _rl(cfg, run_dir):
+    from src.rl_loop import train_rl
+
+    return train_rl(cfg, run_dir)
+
+
+def _joint(cfg, run_dir):
+    from src.rl_loop import train_rl
+
+    cfg.rl.joint = True
+    return train_rl(cfg, run_dir)
+
+
+STAGES = {"data": _data, "prior": _prior, "seg": _seg, "rl": _rl, "joint": _joint}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -44,6 +44,7 @@ rooms:                     # synthetic room generation (appendix "Details of Our
   # which object pool each room split draws from; the paper builds training rooms from
   # ShapeNet's *val* objects (so the prior never saw them): object_splits.train=val follows it
   object_splits: {train: train, val: val, test: test}
+container_max_height: 1.8  # container height cap above the floor (authors: 1.8 m real scans, 1.05 synthetic)
 object_size_bounds: {min_spread: 0.15, max_spread: 0.6, max_height: 1.8}   # reward size checks (m); null = off
 segmentation:              # dataset defaults the seg config refers to when its value is null
   n_queries: 50

@@ -30,3 +30,9 @@ seg:
   head: {hidden_dim: 16, n_heads: 2, ffn_dim: 32, max_attention_points: 256}
   batch_size: 2
   epochs: 2
+policy: {n_points: 128, feature_dim: 16, trunk_hidden: 32}
+rl:
+  n_agents: 4
+  iterations: 2
+  checkpoint_every: 1
+  ppo: {epochs: 1, minibatch_size: 16}

@@ -67,3 +67,4 @@ service:                   # the priors service that scores containers for the R
   cache_entries: 100000    # verdict cache bound (scene, quantised container state); 0 = no cache
 oracle:                    # prior=oracle only: ground-truth verdicts for diagnostics, never for results
   coverage: 0.9            # positive when this fraction of the majority instance lies in the container
+  purity: 0.8              # ... and it holds this fraction of the container's object points (one object)

@@ -5,7 +5,7 @@ container:
   init_radius: 1.5         # authors 1.5 (paper C_d = 2.0)
   min_radius: 0.15
   max_radius: 1.5
-  max_height: 1.8          # authors cap: 1.8 real, 1.05 synthetic
+  max_height: null         # m above the floor; null = the dataset's data.container_max_height
   min_points: 50           # a move leaving <= this many points inside is rejected
 move_step: 0.3             # Δs
 resize_ratio: 0.75         # ×0.75 / ÷0.75
@@ -25,7 +25,14 @@ ppo:
   epochs: 4
   minibatch_size: 64
   drop_failed_fraction: 0.9  # drop 90% of failed trajectories when more than 10 remain
-iterations: 450
+  grad_clip: 1.0           # our choice (gradient-norm clip of each PPO step)
+iterations: 450            # training scenes visited, one PPO update each
 masks:
   merge_iou: 0.5
   containment: 0.8
+prior_checkpoint: null     # the frozen prior: runs/<prior run>/checkpoints/prior.pt (not needed for prior=oracle)
+checkpoint_every: 1        # iterations between (buffer flush + atomic checkpoint); joint training reads flushed masks
+joint: false               # true: a segmentation step on the buffer's masks after every PPO update (shared backbone)
+buffer:                    # the pseudo-mask replay buffer (src/mask_buffer.py)
+  capacity: 100000         # stream entries (then the oldest are overwritten; the merged store keeps all)
+  max_scene_points: 262144 # masks are packed bits over at most this many scene points

@@ -119,6 +119,27 @@ def test_oracle_prior():
     assert s.mask[0].sum() == 195 and s.mask[1].sum() == 100 and np.isclose(s.chamfer[1], 0.5)
     with pytest.raises(ValueError, match="registered scene_id"):
         oracle.score(pts, np.ones((2, 395), bool), scene_id="other", point_index=idx)
+    two = np.r_[np.arange(0, 200), np.arange(200, 390)][None]   # objects 1 and 2 together
+    pure = OraclePrior(coverage=0.9, purity=0.8)
+    pure.register("room", inst)
+    assert not pure.score(np.zeros((1, 390, 3)), np.ones((1, 390), bool), "room", point_index=two).positive[0]
+
+
+def test_oracle_measures_coverage_on_the_scene_for_sampled_containers():
+    """Given the scene points and the cylinders, a container shown only a sample of its points is
+    still judged by the whole instance: object 1 lies in the unit disk at the origin."""
+    rng = np.random.default_rng(0)
+    points = np.zeros((1000, 3), np.float32)
+    points[:200, :2] = rng.uniform(-0.5, 0.5, (200, 2))
+    points[200:, :2] = rng.uniform(2.0, 3.0, (800, 2))
+    inst = np.r_[np.ones(200, int), np.zeros(800, int)]
+    oracle = OraclePrior(coverage=0.9)
+    oracle.register("room", inst, points)
+    idx = np.arange(0, 200, 2)[None]                       # half of object 1's points are shown
+    states = np.array([[0.0, 0.0, 1.0]], np.float32)
+    assert oracle.score(points[idx], np.ones((1, 100), bool), "room", states, point_index=idx).positive[0]
+    states = np.array([[0.5, 0.0, 0.5]], np.float32)       # the cylinder misses part of the object
+    assert not oracle.score(points[idx], np.ones((1, 100), bool), "room", states, point_index=idx).positive[0]
 
 
 def test_reward_service_from_config(tmp_path):

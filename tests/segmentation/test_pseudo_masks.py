@@ -63,3 +63,15 @@ def test_store_errors(tmp_path):
     (tmp_path / "pm" / "scenes" / "s.npz").write_bytes(b"not a zip")
     with pytest.raises(GrabsError, match="s.npz: corrupt pseudo-mask file"):
         store.load("s")
+
+
+def test_merge_leaves_the_list_unchanged_when_the_new_mask_is_dropped():
+    """A mask that beats a stored one on IoU but lies inside a third is dropped, and the one it
+    beat stays (the returned list is the input)."""
+    n = 100
+    big = np.zeros(n, bool); big[:100] = True
+    old = np.zeros(n, bool); old[:40] = True
+    new = np.zeros(n, bool); new[:45] = True
+    masks, scores = np.stack([big, old]), np.array([5.0, 1.0], np.float32)
+    out, out_scores, kept = merge_mask(masks, scores, new, 9.0, containment=0.8)
+    assert not kept and out.shape == (2, n) and (out == masks).all() and (out_scores == scores).all()

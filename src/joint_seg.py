@@ -1,0 +1,53 @@
+"""Joint training (paper §3.3, authors' code): the segmentation branch learns from the buffer's
+pseudo masks while PPO runs, through the same backbone object the policy reads.
+
+After every PPO update the RL loop calls `step()`: one AdamW step of the Mask3D loss on up to
+`seg.batch_size` scenes that already hold masks (the scenes the agents have visited). The two
+losses take separate optimiser steps on the shared backbone (AdamW for segmentation as in
+DESIGN §2, Adam for PPO); summing them into one step would tie both to one learning rate.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from segmentation.augment import augment_points
+from segmentation.backbone import SparseUNet
+from segmentation.criterion import SetCriterion
+from segmentation.model import SegmentationModel
+from src.data.scene import Scene
+from src.pseudo_masks import PseudoMaskStore
+
+
+class JointSegmentation:
+    def __init__(self, cfg: DictConfig, backbone: SparseUNet, store: PseudoMaskStore, rng: np.random.Generator):
+        self.cfg, self.store, self.rng = cfg, store, rng
+        self.model = SegmentationModel.from_config(cfg.seg, cfg.data, backbone=backbone)
+        self.criterion = SetCriterion.from_config(cfg.seg.loss)
+        self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=float(cfg.seg.lr),
+                                           weight_decay=float(cfg.seg.weight_decay))
+        self.scenes: dict[str, Scene] = {}     # visited scenes by id (their points feed the steps)
+
+    def remember(self, scene: Scene) -> None:
+        self.scenes[scene.scene_id] = scene
+
+    def step(self) -> dict:
+        """One segmentation step on scenes with masks; seg_loss NaN (no step) when none has a mask yet."""
+        ids = [i for i in self.store.scene_ids() if i in self.scenes]
+        if not ids:
+            return {"seg_loss": float("nan")}
+        pick = self.rng.choice(len(ids), size=min(len(ids), int(self.cfg.seg.batch_size)), replace=False)
+        points, targets = [], []
+        for j in sorted(pick):
+            scene = self.scenes[ids[j]]
+            masks, _ = self.store.load(scene.scene_id)
+            points.append(torch.from_numpy(augment_points(scene.points, self.rng, self.cfg.seg.augment)))
+            targets.append(torch.from_numpy(masks))
+        self.model.train()
+        loss = self.criterion(self.model(points), targets)
+        self.optimiser.zero_grad(set_to_none=True)
+        loss["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(self.model.parameters(), float(self.cfg.seg.grad_clip))
+        self.optimiser.step()
+        return {"seg_loss": float(loss["loss"].detach())}

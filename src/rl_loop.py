@@ -1,0 +1,215 @@
+"""`python -m src.train rl`: stage 2, the container agents trained with PPO (paper §3.3).
+
+One iteration = one training scene: a full reset puts `rl.n_agents` agents in their blocks, a
+rollout of `rl.max_steps` steps collects their moves (agents that end early restart in place),
+every positive verdict's candidate mask goes into the pseudo-mask buffer, then PPO (clipped
+surrogate, GAE) updates the policy and the backbone it reads (paper eq. 1). `policy=random`
+collects the same way and updates nothing (ablation (3)). With `rl.joint=true` (or
+`python -m src.train joint`) a segmentation step on the buffer's masks follows every PPO
+update through the same backbone, as in the paper's joint training.
+
+Logged per iteration (`logs/rl.csv`): mean reward, success rate, episode length, masks in the
+buffer, and — a diagnostic only, never used for training or selection — the fraction of the
+iteration's positive masks matching a ground-truth instance at IoU 0.5 (`gt_precision`).
+The buffer is flushed, then the checkpoint written, every `rl.checkpoint_every` iterations; a
+run started again with the same `run.name` resumes from it.
+"""
+from __future__ import annotations
+
+import time
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from envs.build import make_env
+from policies.build import build_actor_critic
+from policies.scene_encoder import SceneEncoder
+from priors.reward_service import build_reward_service
+from segmentation.backbone import SparseUNet
+from src.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.data.datasets import load_source, scene_sources
+from src.errors import GrabsError
+from src.mask_buffer import PseudoMaskBuffer
+from src.rl_rollout import keep_transitions, mask_matches_gt, positive_masks, rollout_stats
+from src.run_logger import RunLogger
+from src.seeding import derive_seed, make_rng
+
+RL_FORMAT = "grabs-rl-checkpoint-v1"
+
+
+def training_scenes(cfg: DictConfig, split: str = "train") -> list:
+    """Lazy loaders (zero-argument callables) of the split's scenes, at most data.scenes[split]."""
+    sources = scene_sources(cfg.data, split, int(cfg.seed))[: int(cfg.data.scenes[split])]
+    if not sources:
+        raise GrabsError(f"no {split} scenes for data={cfg.data.name}")
+    return [partial(load_source, cfg.data, s) for s in sources]
+
+
+class RLTrainer:
+    """Owns the env, the actor-critic, PPO and the buffer of one run directory."""
+
+    def __init__(self, cfg: DictConfig, run_dir: Path, scenes: list | None = None, service=None):
+        self.cfg, self.run_dir, rl = cfg, Path(run_dir), cfg.rl
+        self.ckpt = self.run_dir / "checkpoints" / "rl_last.pt"
+        torch.manual_seed(derive_seed(int(cfg.seed), "rl-init"))
+        self.service = service if service is not None else build_reward_service(cfg, rl.prior_checkpoint)
+        self.env = make_env(cfg, scenes if scenes is not None else training_scenes(cfg), self.service)
+        self.base = self.env.base_env
+        self.backbone = SparseUNet.from_config(cfg.seg.backbone)
+        self.encoder = SceneEncoder(self.backbone)
+        self.base.add_scene_listener(lambda s: self.encoder.set_scene(torch.from_numpy(s.points)))
+        self.actor, self.critic = build_actor_critic(cfg.policy, self.encoder)
+        self.trainable = str(cfg.policy.kind) != "random"     # the random policy has nothing to train
+        if self.trainable:
+            from torchrl.objectives import ClipPPOLoss
+            from torchrl.objectives.value import GAE
+
+            p = rl.ppo
+            self.gae = GAE(gamma=float(p.gamma), lmbda=float(p.gae_lambda), value_network=self.critic)
+            self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=float(p.clip),
+                                    entropy_coeff=float(p.entropy_coef), critic_coeff=float(p.critic_coef))
+            self.optimiser = torch.optim.Adam(self.loss.parameters(), lr=float(p.lr))
+        self.buffer = PseudoMaskBuffer(self.run_dir / "pseudo_masks", capacity=int(rl.buffer.capacity),
+                                       max_scene_points=int(rl.buffer.max_scene_points))
+        self.rng = make_rng(int(cfg.seed), "rl-drop")
+        self.joint = None
+        if bool(rl.joint):
+            if not self.trainable:
+                raise GrabsError("joint training needs a trained policy (policy=transformer or pointnet), not policy=random")
+            from src.joint_seg import JointSegmentation
+
+            self.joint = JointSegmentation(cfg, self.backbone, self.buffer.store, make_rng(int(cfg.seed), "rl-joint"))
+            self.base.add_scene_listener(self.joint.remember)
+        self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
+        self.iteration = 0
+
+    # --- checkpoints ---------------------------------------------------------------------------
+    def _modules(self) -> dict:
+        mods = {"actor": self.actor}
+        if self.trainable:
+            mods.update(critic=self.critic)
+        if self.joint is not None:
+            mods.update(seg_model=self.joint.model)
+        return mods
+
+    def save(self) -> None:
+        self.buffer.flush()
+        payload = {"format": RL_FORMAT, "iteration": self.iteration, "env": self.base.checkpoint_state(),
+                   "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+                   "config": OmegaConf.to_container(self.cfg, resolve=True), "buffer_total": self.buffer.total}
+        payload.update({k: m.state_dict() for k, m in self._modules().items()})
+        if self.trainable:
+            payload["optimiser"] = self.optimiser.state_dict()
+        if self.joint is not None:
+            payload["seg_optimiser"] = self.joint.optimiser.state_dict()
+        save_checkpoint(self.ckpt, payload)
+
+    def resume(self) -> bool:
+        if not self.ckpt.exists():
+            return False
+        state = load_checkpoint(self.ckpt, RL_FORMAT)
+        for k, m in self._modules().items():
+            if k not in state:
+                raise GrabsError(f"{self.ckpt}: no {k} weights (was it written with another policy kind?)")
+            load_weights(m, state[k], self.ckpt, k)
+        if self.trainable:
+            self.optimiser.load_state_dict(state["optimiser"])
+        if self.joint is not None:
+            self.joint.optimiser.load_state_dict(state["seg_optimiser"])
+        self.iteration = int(state["iteration"])
+        self.base.restore_state(state["env"])
+        self.rng.bit_generator.state = state["rng"]
+        torch.set_rng_state(state["torch_rng"])
+        self.buffer.rollback(int(state["buffer_total"]))   # a kill between flush and checkpoint
+        return True
+
+    # --- one iteration -------------------------------------------------------------------------
+    def collect(self):
+        """Reset to the next scene and roll out; returns the [A, T] rollout."""
+        td = self.env.reset()
+        with torch.no_grad():
+            return self.env.rollout(int(self.cfg.rl.max_steps), policy=self.actor, tensordict=td, auto_reset=False,
+                                    break_when_any_done=False)
+
+    def store_positives(self, rollout) -> tuple[int, int]:
+        """Positive masks -> buffer; returns (positives, of which match a GT instance)."""
+        scene = self.base.scene
+        found = positive_masks(rollout, self.base)
+        matched = 0
+        for indices, score in found:
+            self.buffer.add(scene.scene_id, scene.num_points, indices, score, self.iteration)
+            matched += mask_matches_gt(indices, scene.instance)      # diagnostic only
+        return len(found), matched
+
+    def update(self, rollout) -> dict:
+        """PPO epochs over the rollout's kept transitions; returns mean losses."""
+        p = self.cfg.rl.ppo
+        with torch.no_grad():
+            self.gae(rollout)
+        keep = keep_transitions(rollout, float(p.drop_failed_fraction), self.rng)
+        flat = rollout[keep]
+        n, mb = flat.shape[0], int(p.minibatch_size)
+        sums: dict[str, float] = {}
+        steps = 0
+        for _ in range(int(p.epochs)):
+            order = torch.randperm(n)
+            for start in range(0, n, mb):
+                out = self.loss(flat[order[start:start + mb]])
+                total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+                self.optimiser.zero_grad()
+                total.backward()
+                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), float(p.grad_clip))
+                self.optimiser.step()
+                for k in ("loss_objective", "loss_critic", "loss_entropy"):
+                    sums[k] = sums.get(k, 0.0) + float(out[k].detach())
+                steps += 1
+        self.encoder.invalidate()
+        return {k: v / max(steps, 1) for k, v in sums.items()} | {"transitions": n}
+
+    def train(self) -> dict:
+        rl = self.cfg.rl
+        if self.resume():
+            print(f"resumed from {self.ckpt} at iteration {self.iteration} ({len(self.buffer)} buffer entries)")
+        total = int(rl.iterations)
+        bar = tqdm(total=total, initial=self.iteration, desc="rl", disable=not self.cfg.run.progress)
+        t0, positives, matched = time.time(), 0, 0
+        last = {}
+        while self.iteration < total:
+            rollout = self.collect()
+            stats = rollout_stats(rollout)
+            found, ok = self.store_positives(rollout)
+            positives, matched = positives + found, matched + ok
+            losses = self.update(rollout) if self.trainable else {}
+            if self.joint is not None:
+                losses |= self.joint.step()
+            self.iteration += 1
+            last = dict(mean_reward=stats.mean_reward, success_rate=stats.success_rate,
+                        episode_length=stats.mean_episode_length, positives=found,
+                        gt_precision=ok / found if found else float("nan"), buffer_masks=self.buffer.n_masks(),
+                        buffer_entries=len(self.buffer), scene=self.base.scene.scene_id, seconds=time.time() - t0, **losses)
+            self.logger.log("rl", self.iteration, **last)
+            bar.update(1)
+            bar.set_postfix(reward=f"{stats.mean_reward:.2f}", success=f"{stats.success_rate:.2f}",
+                            masks=last["buffer_masks"])
+            if self.iteration % int(rl.checkpoint_every) == 0 or self.iteration == total:
+                self.save()
+        bar.close()
+        self.buffer.flush()
+        self.logger.close()
+        extra = {}
+        if self.joint is not None:
+            from src.seg_loop import write_seg_bundle
+
+            extra["seg_checkpoint"] = str(write_seg_bundle(self.run_dir / "checkpoints" / "seg.pt", self.cfg,
+                                                           self.joint.model, "pseudo"))
+        return extra | {"iterations": self.iteration, "buffer_masks": self.buffer.n_masks(),
+                "pseudo_masks": str(self.buffer.store_root), "positives_this_session": positives,
+                "gt_precision_this_session": matched / positives if positives else float("nan")}
+
+
+def train_rl(cfg: DictConfig, run_dir: Path) -> dict:
+    return RLTrainer(cfg, run_dir).train()

@@ -1,0 +1,98 @@
+"""What the RL loop reads out of one rollout [A, T]: episode statistics, the positive candidate
+masks (as scene point indices), the failed-trajectory drop, and the ground-truth diagnostic.
+
+The diagnostic (`mask_matches_gt`) is only logged: nothing in training or selection reads it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+
+from envs.container_geometry import expand_mask
+
+
+@dataclass
+class RolloutStats:
+    mean_reward: float
+    episodes: int          # episodes that ended (positive verdict or step limit) in the rollout
+    successes: int         # episodes that ended on a positive verdict
+    mean_episode_length: float
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / max(self.episodes, 1)
+
+
+def positive_flags(rollout: TensorDictBase) -> torch.Tensor:
+    """(A, T) bool: the transitions whose new container got a positive verdict."""
+    return rollout["next", "candidate_score"].squeeze(-1) > 0
+
+
+def rollout_stats(rollout: TensorDictBase) -> RolloutStats:
+    done = rollout["next", "done"].squeeze(-1)
+    steps = rollout["next", "step_count"].squeeze(-1).float()
+    positive = positive_flags(rollout)
+    return RolloutStats(mean_reward=float(rollout["next", "reward"].mean()), episodes=int(done.sum()),
+                        successes=int(positive.sum()),
+                        mean_episode_length=float(steps[done].mean()) if done.any() else float("nan"))
+
+
+def positive_masks(rollout: TensorDictBase, base_env) -> list[tuple[np.ndarray, float]]:
+    """Every positive candidate of the rollout as (scene point indices (M,), score), in (agent, time)
+    order. The mask over the K sampled slots is expanded to all the container's points."""
+    out = []
+    flags = positive_flags(rollout)
+    if not flags.any():
+        return out
+    nxt = rollout["next"]
+    xyz = base_env.scene.points
+    for a, t in torch.nonzero(flags).tolist():
+        valid = nxt["valid"][a, t].numpy()
+        slots = nxt["point_index"][a, t].numpy()[valid]
+        cand = nxt["candidate"][a, t].numpy()[valid]
+        block = base_env.block_index[a][base_env.block_valid[a]].numpy()
+        indices = expand_mask(xyz, block, nxt["state"][a, t].numpy(), base_env.floor, base_env.max_height, slots, cand)
+        if len(indices):
+            out.append((indices, float(nxt["candidate_score"][a, t])))
+    return out
+
+
+def episode_ids(done: torch.Tensor) -> torch.Tensor:
+    """(A, T) done -> (A, T) episode number per agent (an episode includes its done step)."""
+    d = done.long()
+    return torch.cumsum(d, dim=1) - d
+
+
+def keep_transitions(rollout: TensorDictBase, drop_fraction: float, rng: np.random.Generator,
+                     min_failed: int = 10) -> torch.Tensor:
+    """(A, T) bool: all transitions, minus `drop_fraction` of the failed trajectories (no positive
+    verdict) when more than `min_failed` of them exist (the authors' option; 0 keeps everything)."""
+    a, t = rollout.batch_size
+    keep = torch.ones(a, t, dtype=torch.bool)
+    if drop_fraction <= 0:
+        return keep
+    ep = episode_ids(rollout["next", "done"].squeeze(-1))
+    success = positive_flags(rollout)
+    failed = [(i, e) for i in range(a) for e in torch.unique(ep[i]).tolist() if not success[i][ep[i] == e].any()]
+    if len(failed) <= min_failed:
+        return keep
+    drop = rng.choice(len(failed), size=int(round(drop_fraction * len(failed))), replace=False)
+    for j in drop:
+        i, e = failed[j]
+        keep[i] &= ep[i] != e
+    return keep
+
+
+def mask_matches_gt(indices: np.ndarray, instance: np.ndarray, iou: float = 0.5) -> bool:
+    """Diagnostic only: does the mask overlap one ground-truth instance (id > 0) with IoU >= iou?"""
+    if len(indices) == 0:
+        return False
+    labels = instance[indices]
+    ids, inter = np.unique(labels[labels > 0], return_counts=True)
+    if len(ids) == 0:
+        return False
+    sizes = np.bincount(instance, minlength=int(ids.max()) + 1)[ids]
+    return bool((inter / (len(indices) + sizes - inter) >= iou).any())

@@ -1,0 +1,105 @@
+"""CI smoke rollouts of `python -m src.train rl`: every policy, the buffer, resume after a kill."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from src.config import load_config
+from src.data.generate import generate_rooms
+from src.data.rooms import synthetic_rooms_dir
+from src.errors import GrabsError
+from src.mask_buffer import PseudoMaskBuffer
+from src.pseudo_masks import PseudoMaskStore
+from src.rl_loop import RLTrainer
+
+# a lenient oracle, so that smoke-size rollouts find objects
+ORACLE = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0"]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    cache = str(tmp_path_factory.mktemp("cache"))
+    cfg = load_config(["experiment=smoke", f"data.cache_dir={cache}"])
+    generate_rooms(cfg.data, 0, "train", int(cfg.data.scenes.train), synthetic_rooms_dir(cfg.data, 0), progress=False)
+    return cache
+
+
+def _cfg(tmp_path, cache, *extra):
+    return load_config(["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r",
+                        *ORACLE, *extra])
+
+
+@pytest.mark.parametrize("kind", ["transformer", "pointnet", "random"])
+def test_smoke_rollout_update_and_buffer(kind, cache, tmp_path):
+    cfg = _cfg(tmp_path, cache, f"policy={kind}")
+    trainer = RLTrainer(cfg, tmp_path / "r")
+    before = {k: v.clone() for k, v in trainer.actor.state_dict().items()}
+    backbone_before = [p.clone() for p in trainer.backbone.parameters()]
+    summary = trainer.train()
+    assert summary["iterations"] == 2 and summary["buffer_masks"] > 0
+    after = trainer.actor.state_dict()
+    if kind == "random":
+        assert not any(p.requires_grad for p in trainer.actor.parameters())
+    else:
+        assert any(not torch.equal(before[k], after[k]) for k in before)                    # PPO changed the policy
+        assert any(not torch.equal(a, b) for a, b in zip(backbone_before, trainer.backbone.parameters()))
+    trainer.buffer.close()
+    # the masks survive a reload, and `train seg` can read the merged store
+    reopened = PseudoMaskBuffer.open(tmp_path / "r" / "pseudo_masks")
+    assert reopened.n_masks() == summary["buffer_masks"] and len(reopened) >= reopened.n_masks()
+    store = PseudoMaskStore(tmp_path / "r" / "pseudo_masks")
+    masks, scores = store.load(store.scene_ids()[0])
+    assert masks.any(1).all() and (scores > 0).all()
+    reopened.close()
+    lines = (tmp_path / "r" / "rl.csv").read_text().splitlines()
+    assert len(lines) == 3 and "success_rate" in lines[0] and "gt_precision" in lines[0] and "buffer_masks" in lines[0]
+
+
+def test_joint_training_writes_a_segmentation_bundle(cache, tmp_path):
+    cfg = _cfg(tmp_path, cache, "rl.joint=true")
+    trainer = RLTrainer(cfg, tmp_path / "r")
+    head_before = [p.clone() for p in trainer.joint.model.head.parameters()]
+    assert trainer.joint.model.backbone is trainer.backbone        # one backbone for both branches
+    summary = trainer.train()
+    assert (tmp_path / "r" / "checkpoints" / "seg.pt").is_file() and "seg_checkpoint" in summary
+    assert any(not torch.equal(a, b) for a, b in zip(head_before, trainer.joint.model.head.parameters()))
+
+
+def test_a_killed_run_resumes_with_its_buffer(cache, tmp_path):
+    args = [sys.executable, "-m", "src.train", "rl", *[a for a in _cfg_args(tmp_path, cache)]]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.Popen(args + ["rl.iterations=1000"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    ckpt = tmp_path / "r" / "checkpoints" / "rl_last.pt"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if ckpt.exists() and ckpt.stat().st_size > 0:
+            state = torch.load(ckpt, weights_only=False)
+            if state["iteration"] >= 2:
+                break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    state = torch.load(ckpt, weights_only=False)
+    done, entries = int(state["iteration"]), int(state["buffer_total"])
+    assert done >= 2
+    out = subprocess.run(args + [f"rl.iterations={done + 1}"], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert f"resumed from {ckpt} at iteration {done}" in out.stdout
+    buf = PseudoMaskBuffer.open(tmp_path / "r" / "pseudo_masks")
+    assert buf.total >= entries and all(int(i) < done + 1 for i in buf.entries()["iteration"])
+    logged = [line.split(",")[0] for line in (tmp_path / "r" / "rl.csv").read_text().splitlines()[1:]]
+    assert str(done + 1) in logged
+    buf.close()
+
+
+def _cfg_args(tmp_path, cache):
+    return ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r", *ORACLE]
+
+
+def test_a_real_prior_needs_its_checkpoint(cache, tmp_path):
+    with pytest.raises(GrabsError, match="needs a trained prior"):
+        RLTrainer(load_config(["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}"]), tmp_path / "x")
