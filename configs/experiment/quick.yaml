@@ -36,3 +36,6 @@ seg:
   schedule: onecycle
   batch_size: 4
   epochs: 24
+policy: {n_points: 512, feature_dim: 64, trunk_hidden: 128}   # half the paper's container sample, narrower projections
+rl:
+  n_agents: 10             # the authors' setting for the synthetic rooms
