@@ -18,3 +18,9 @@ run:
   wandb: offline         # offline | online | disabled (no network by default)
   wandb_project: grabs
   progress: true         # tqdm progress bars
+  results: results       # the pipeline writes its table to <results>/<experiment>/
+
+baselines:               # rows of the results table besides the method (python -m src.train pipeline)
+  hdbscan: {min_cluster_size: 100, min_samples: 10, max_fraction: 0.3}   # clusters above this scene fraction are dropped
+  efem: {n_seeds: 20, init_radius: 0.8, iterations: 3, margin: 1.2}      # seeded cylinders refined by the prior's inliers
+  random_containers: {per_scene: 50}   # ablation (3): random cylinders per training scene -> pseudo masks

@@ -1,14 +1,20 @@
 """`python -m src.evaluate WHAT ...` — evaluation entry points.
 
   python -m src.evaluate prior runs/quick-vae/checkpoints/prior.pt [--out DIR] [--objects-per-class N]
-  python -m src.evaluate seg runs/seg-gt/checkpoints/seg.pt [--split test] [--limit N] [--out DIR]
+  python -m src.evaluate seg runs/seg-gt/checkpoints/seg.pt [--split test] [--limit N] [--out STEM]
+  python -m src.evaluate seg --pred DIR --gt DIR [--chair-id ID] [--min-points 100] [--out STEM]
+
+The second `seg` form evaluates a ScanNet-benchmark prediction folder (`<scene>.txt` +
+`predicted_masks/`, as `python -m src.segment --format scannet` writes) against the ground-truth
+scenes of a folder (room .npz files matched by file stem, ScanNet or S3DIS scene folders).
+Both write `<STEM>.md`, `<STEM>.csv` and `<STEM>.json`.
 """
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from src.errors import run_cli
+from src.errors import GrabsError, run_cli
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -21,12 +27,25 @@ def main(argv: list[str] | None = None) -> int:
     prior.add_argument("--non-objects-per-kind", type=int, default=None)
     prior.add_argument("--cache-dir", default=None, help="object cache (default: the training run's data.cache_dir)")
     prior.add_argument("--no-progress", action="store_true")
-    seg = sub.add_parser("seg", help="instance AP of a segmentation checkpoint on a split of its dataset")
-    seg.add_argument("checkpoint", help="a segmentation bundle (checkpoints/seg.pt) or its run directory")
+    seg = sub.add_parser("seg", help="instance AP of a segmentation checkpoint on a split of its dataset, "
+                                     "or of a ScanNet-format prediction folder (--pred, --gt)")
+    seg.add_argument("checkpoint", nargs="?", default=None,
+                     help="a segmentation bundle (checkpoints/seg.pt) or its run directory")
+    seg.add_argument("--pred", default=None, help="ScanNet-format prediction folder (<scene>.txt, predicted_masks/)")
+    seg.add_argument("--gt", default=None, help="ground-truth scenes: room .npz files (id = file stem), "
+                                                "ScanNet scene folders or S3DIS room folders")
+    seg.add_argument("--chair-id", type=int, default=None,
+                     help="chair mode with this semantic id (ScanNet 5, S3DIS 9); default class agnostic")
+    seg.add_argument("--match-labels", action="store_true",
+                     help="with --chair-id: count only predictions whose label_id is the chair id")
+    seg.add_argument("--label-map", default=None,
+                     help="ScanNet scannetv2-labels.combined.tsv (default: looked up in --gt and its parent)")
+    seg.add_argument("--method", default=None, help="table row name (default: the prediction folder's name)")
     seg.add_argument("--split", default="test")
     seg.add_argument("--limit", type=int, default=None, help="at most this many scenes")
     seg.add_argument("--min-points", type=int, default=100, help="smaller predictions and GT instances are dropped")
-    seg.add_argument("--out", default=None, help="output stem (default: <run>/eval/seg_<split>)")
+    seg.add_argument("--out", default=None, help="output stem (default: <run>/eval/seg_<split>, "
+                                                 "or <pred>/seg_eval with --pred)")
     seg.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     if args.what == "seg":
@@ -43,6 +62,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _evaluate_seg(args) -> int:
+    if (args.checkpoint is None) == (args.pred is None and args.gt is None):
+        raise GrabsError("evaluate seg needs exactly one of CHECKPOINT or --pred DIR --gt DIR")
+    if args.checkpoint is None:
+        return _evaluate_pred_folder(args)
+    if args.chair_id is not None or args.match_labels or args.label_map or args.method:
+        raise GrabsError("--chair-id, --match-labels, --label-map and --method go with --pred/--gt, not a checkpoint")
     from omegaconf import OmegaConf
 
     from src.seg_eval import evaluate_model, load_seg_bundle, method_label, write_seg_eval
@@ -54,7 +79,25 @@ def _evaluate_seg(args) -> int:
                             progress=not args.no_progress, pictures=out.parent / f"pictures_{args.split}")
     json_path, md_path = write_seg_eval(result, out, method_label(payload["targets"]))
     print(md_path.read_text(), end="")
-    print(f"\nwrote {json_path}, {md_path}")
+    print(f"\nwrote {json_path}, {md_path}, {out.with_suffix('.csv')}")
+    return 0
+
+
+def _evaluate_pred_folder(args) -> int:
+    from src.scannet_export import evaluate_prediction_folder
+    from src.seg_eval import write_seg_eval
+
+    if args.pred is None or args.gt is None:
+        raise GrabsError("--pred and --gt go together")
+    result = evaluate_prediction_folder(args.pred, args.gt, args.chair_id, args.min_points, args.match_labels,
+                                        args.label_map)
+    out = Path(args.out) if args.out else Path(args.pred) / "seg_eval"
+    json_path, md_path = write_seg_eval(result, out, args.method or Path(args.pred).resolve().name)
+    print(md_path.read_text(), end="")
+    if result["gt_without_predictions"]:
+        print(f"note: {result['gt_without_predictions']} ground-truth scene(s) in {args.gt} have no predictions "
+              "and were not evaluated")
+    print(f"\nwrote {json_path}, {md_path}, {out.with_suffix('.csv')}")
     return 0
 
 

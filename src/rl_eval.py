@@ -1,4 +1,5 @@
-"""Measuring a discovery agent: success rate of its episodes and the precision of its masks.
+"""Measuring a discovery agent: success rate of its episodes and the precision of its masks, and
+the agent alone as a segmentation method (ablation (4), "discovery branch only").
 
 Precision here is a diagnostic against ground truth (a mask counts when it overlaps one GT
 instance with IoU >= 0.5); it is reported, never used to train or select anything.
@@ -9,8 +10,9 @@ import numpy as np
 import torch
 
 from envs.build import make_env
-from src.pseudo_masks import PseudoMaskStore, merge_mask
-from src.rl_rollout import mask_matches_gt, positive_masks, rollout_stats
+from src.baselines.containers import merged_masks
+from src.pseudo_masks import PseudoMaskStore
+from src.rl_rollout import RolloutStats, mask_matches_gt, positive_masks, rollout_stats
 
 
 def store_precision(store: PseudoMaskStore, instances: dict[str, np.ndarray]) -> tuple[int, int]:
@@ -26,31 +28,46 @@ def store_precision(store: PseudoMaskStore, instances: dict[str, np.ndarray]) ->
 
 
 @torch.no_grad()
-def evaluate_policy(cfg, actor, encoder, service, scenes: list, seed: int = 0) -> dict:
-    """One rollout of `rl.max_steps` steps per scene (actions sampled, as in training).
+def discover(env, actor, cfg) -> tuple[RolloutStats, np.ndarray, np.ndarray]:
+    """Reset `env` to its next scene, roll out `rl.max_steps` steps (actions sampled, as in
+    training) -> (stats, merged masks (K, N) bool, scores (K,))."""
+    td = env.reset()
+    rollout = env.rollout(int(cfg.rl.max_steps), policy=actor, tensordict=td, auto_reset=False,
+                          break_when_any_done=False)
+    masks, scores = merged_masks(positive_masks(rollout, env.base_env), env.base_env.scene.num_points,
+                                 float(cfg.rl.masks.merge_iou), float(cfg.rl.masks.containment))
+    return rollout_stats(rollout), masks, scores
 
-    Returns the success rate of the ended episodes, the mean reward, and the precision of the
-    positive masks after merging them per scene (what a buffer would hold)."""
+
+def _env_for(cfg, scenes, service, encoder, seed):
     env = make_env(cfg, scenes, service, seed=seed)
     env.base_env.add_scene_listener(lambda s: encoder.set_scene(torch.from_numpy(s.points)))
-    episodes = successes = 0
-    rewards, kept, matched = [], 0, 0
+    return env
+
+
+def evaluate_policy(cfg, actor, encoder, service, scenes: list, seed: int = 0) -> dict:
+    """One rollout per scene: success rate of the ended episodes, mean reward, and the precision of
+    the positive masks after merging them per scene (what a buffer would hold)."""
+    env = _env_for(cfg, scenes, service, encoder, seed)
+    episodes = successes = kept = matched = 0
+    rewards = []
     for _ in range(len(scenes)):
-        td = env.reset()
-        rollout = env.rollout(int(cfg.rl.max_steps), policy=actor, tensordict=td, auto_reset=False,
-                              break_when_any_done=False)
-        stats = rollout_stats(rollout)
+        stats, masks, _ = discover(env, actor, cfg)
         episodes, successes = episodes + stats.episodes, successes + stats.successes
         rewards.append(stats.mean_reward)
-        scene = env.base_env.scene
-        masks, scores = np.zeros((0, scene.num_points), bool), np.zeros(0, np.float32)
-        for indices, score in positive_masks(rollout, env.base_env):
-            m = np.zeros(scene.num_points, bool)
-            m[indices] = True
-            masks, scores, _ = merge_mask(masks, scores, m, score, float(cfg.rl.masks.merge_iou),
-                                          float(cfg.rl.masks.containment))
         kept += len(masks)
-        matched += sum(mask_matches_gt(np.flatnonzero(m), scene.instance) for m in masks)
+        matched += sum(mask_matches_gt(np.flatnonzero(m), env.base_env.scene.instance) for m in masks)
     return {"scenes": len(scenes), "episodes": episodes, "successes": successes,
             "success_rate": successes / max(episodes, 1), "mean_reward": float(np.mean(rewards)),
             "masks": kept, "masks_matching_gt": matched, "mask_precision": matched / kept if kept else 0.0}
+
+
+class DiscoveryOnly:
+    """Ablation (4): the trained agent's merged positive masks on a scene are the prediction."""
+
+    def __init__(self, cfg, actor, encoder, service, seed: int = 0):
+        self.cfg, self.actor, self.encoder, self.service, self.seed = cfg, actor, encoder, service, int(seed)
+
+    def __call__(self, scene) -> tuple[np.ndarray, np.ndarray]:
+        _, masks, scores = discover(_env_for(self.cfg, [scene], self.service, self.encoder, self.seed), self.actor, self.cfg)
+        return masks, scores

@@ -198,7 +198,7 @@ class RLTrainer:
             if self.iteration % int(rl.checkpoint_every) == 0 or self.iteration == total:
                 self.save()
         bar.close()
-        self.buffer.flush()
+        self.buffer.close()          # flushed, and the folder released for the next writer
         self.logger.close()
         extra = {}
         if self.joint is not None:

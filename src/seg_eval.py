@@ -5,6 +5,8 @@ instance pooled, walls and floor void), chair mode where it lists the chair id (
 """
 from __future__ import annotations
 
+import csv
+import io
 import time
 from pathlib import Path
 
@@ -18,7 +20,7 @@ from src.atomic import write_json, write_text
 from src.checkpoint import load_checkpoint, load_weights
 from src.data.datasets import iter_scenes
 from src.data.render import render_comparison
-from src.metrics import InstanceEvaluator, format_table
+from src.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
 
 SEG_FORMAT = "grabs-seg"
 
@@ -61,17 +63,29 @@ def evaluate_model(model: SegmentationModel, data_cfg, split: str, seed: int, mi
                    n_pictures: int = 3) -> dict:
     """Segment every scene of `split`; returns the metrics plus timing (seconds per scene).
     With `pictures`, the first `n_pictures` scenes are drawn there as ground truth | prediction."""
+    def predict(scene):
+        masks, scores = model.segment(torch.from_numpy(scene.points))
+        return masks.numpy(), scores.numpy()
+
+    return evaluate_predictor(predict, data_cfg, split, seed, min_points, limit, progress, pictures, n_pictures)
+
+
+def evaluate_predictor(predict, data_cfg, split: str, seed: int, min_points: int = 100, limit: int | None = None,
+                       progress: bool = True, pictures: Path | None = None, n_pictures: int = 3,
+                       desc: str | None = None) -> dict:
+    """Any method `predict(scene) -> (masks (K, N) bool, scores (K,))` (a model, a baseline) on every
+    scene of `split`, by the same evaluator; returns the metrics plus seconds per scene."""
     evaluator = evaluator_for(data_cfg, min_points)
     seconds = []
     scenes = list(iter_scenes(data_cfg, split, seed, limit))
-    for scene in tqdm(scenes, desc=f"evaluate {split}", disable=not progress):
+    for scene in tqdm(scenes, desc=desc or f"evaluate {split}", disable=not progress):
         t0 = time.perf_counter()
-        masks, scores = model.segment(torch.from_numpy(scene.points))
+        masks, scores = predict(scene)
         seconds.append(time.perf_counter() - t0)
-        evaluator.add(masks.numpy(), scores.numpy(), scene.instance, scene.semantic)
+        evaluator.add(masks, scores, scene.instance, scene.semantic)
         if pictures is not None and len(seconds) <= n_pictures:
             render_comparison(scene.points, [("ground truth", scene.instance),
-                                             ("prediction", masks_to_instance(masks.numpy(), scores.numpy()))],
+                                             ("prediction", masks_to_instance(masks, scores))],
                               Path(pictures) / f"{scene.scene_id}.png", title=scene.scene_id)
     result = evaluator.compute()
     result.update(split=split, scenes=len(scenes), mode="class-agnostic" if data_cfg.segmentation.eval_class_ids is None
@@ -81,7 +95,8 @@ def evaluate_model(model: SegmentationModel, data_cfg, split: str, seed: int, mi
 
 
 def write_seg_eval(result: dict, out_stem: Path, method: str) -> tuple[Path, Path]:
-    """Write `<out_stem>.json` (all numbers) and `<out_stem>.md` (the table); returns both paths."""
+    """Write `<out_stem>.json` (all numbers), `<out_stem>.md` (the table) and `<out_stem>.csv` (the table's
+    row: method, METRIC_COLUMNS x100 to 6 digits, scenes, num_gt, num_pred); returns the json and md paths."""
     out_stem = Path(out_stem)
     out_stem.parent.mkdir(parents=True, exist_ok=True)
     payload = {"method": method, **{k: v for k, v in result.items() if k != "per_threshold"},
@@ -90,4 +105,10 @@ def write_seg_eval(result: dict, out_stem: Path, method: str) -> tuple[Path, Pat
     write_json(json_path, payload)
     write_text(md_path, f"{result['split']} split, {result['scenes']} scenes, {result['mode']}\n\n"
                         + format_table({method: result}) + "\n")
+    buf = io.StringIO()
+    cell = lambda v: "" if v is None or not np.isfinite(v) else f"{100.0 * v:.6g}"  # noqa: E731
+    csv.writer(buf, lineterminator="\n").writerows([
+        ["method", *METRIC_COLUMNS, "scenes", "num_gt", "num_pred"],
+        [method, *(cell(result.get(c)) for c in METRIC_COLUMNS), *(result.get(k, "") for k in ("scenes", "num_gt", "num_pred"))]])
+    write_text(out_stem.with_suffix(".csv"), buf.getvalue())
     return json_path, md_path

@@ -181,7 +181,7 @@ def train_seg(cfg: DictConfig, run_dir: Path) -> dict:
                             int(cfg.seg.evaluation.min_points), progress=bool(cfg.run.progress),
                             pictures=run_dir / "pictures")
     write_seg_eval(result, run_dir / "seg_eval", method_label(str(cfg.seg.targets)))
-    trainer.logger.log("seg_eval", int(cfg.seg.epochs), **{k: result[k] for k in ("AP", "AP50", "AP25")})
+    trainer.logger.log("seg_test", int(cfg.seg.epochs), **{k: result[k] for k in ("AP", "AP50", "AP25")})
     trainer.logger.close()
     summary.update({k: result[k] for k in ("AP", "AP50", "AP25")})
     return summary

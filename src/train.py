@@ -5,6 +5,7 @@
   python -m src.train seg seg.targets=gt experiment=quick  # segmentation branch (gt = supervised upper bound)
   python -m src.train rl experiment=quick rl.prior_checkpoint=runs/<prior run>/checkpoints/prior.pt
   python -m src.train joint ...                            # RL and segmentation through one backbone
+  python -m src.train pipeline experiment=quick            # every stage, the baselines and the results table
   python -m src.train data policy=pointnet rl.ppo.clip=0.2 experiment=smoke --print-config
 
 Each run gets a run directory under `run.root` with the resolved `config.yaml`, CSV logs and
@@ -44,14 +45,13 @@ def _rl(cfg, run_dir):
     return train_rl(cfg, run_dir)
 
 
-def _joint(cfg, run_dir):
-    from src.rl_loop import train_rl
+def _pipeline(cfg, run_dir):
+    from src.pipeline import run_pipeline
 
-    cfg.rl.joint = True
-    return train_rl(cfg, run_dir)
+    return run_pipeline(cfg, run_dir)
 
 
-STAGES = {"data": _data, "prior": _prior, "seg": _seg, "rl": _rl, "joint": _joint}
+STAGES = {"data": _data, "prior": _prior, "seg": _seg, "rl": _rl, "joint": _rl, "pipeline": _pipeline}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,6 +63,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.stage not in STAGES:
         raise GrabsError(f"unknown stage '{args.stage}'; available: {', '.join(STAGES)}")
     cfg = load_config(args.overrides)
+    if args.stage == "joint":                                 # `train rl` with rl.joint=true
+        cfg = load_config([*args.overrides, "rl.joint=true"])
+    if args.stage == "pipeline" and cfg.run.name is None:     # a fixed name, so that a rerun resumes
+        cfg = load_config([*args.overrides, f"run.name=pipeline-{cfg.choices.experiment}"])
     if args.print_config:
         print(config_to_yaml(cfg), end="")
         return 0

@@ -13,7 +13,7 @@ max_steps: 8
 reward:                    # the verdict itself: prior.objectness and data.chamfer_threshold
   positive: 10.0
   negative: -1.0
-  size_checks: true        # horizontal spread 0.15–0.6 m, height <= 1.8 m
+  size_checks: true        # the dataset's data.object_size_bounds (real scans: spread 0.15–0.6 m, height <= 1.8 m; synthetic: none)
   superpoint_vote: true
 ppo:
   clip: 0.2

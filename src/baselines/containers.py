@@ -1,0 +1,55 @@
+"""Score arbitrary cylinders of one scene with the priors service (no agent): shared by the
+EFEM-style search and the random-container ablation.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from envs.container_geometry import expand_mask, in_container, sample_slots
+from src.data.scene import Scene
+
+
+def score_cylinders(service, scene: Scene, states: np.ndarray, k: int, generator: torch.Generator,
+                    max_height: float | None = None) -> list[tuple[np.ndarray, float, bool]]:
+    """states (S, 3) = (C_x, C_y, C_d) -> per cylinder (candidate scene indices (M,), score, positive).
+
+    The cylinder's points are sampled to K slots as in the environment; the candidate mask is
+    expanded back to all its points (nearest slot)."""
+    if len(states) == 0:
+        return []
+    if hasattr(service, "register"):
+        service.register(scene.scene_id, scene.instance, scene.points)   # the oracle (diagnostics only)
+    xyz = torch.from_numpy(scene.points)
+    floor = float(xyz[:, 2].min())
+    st = torch.as_tensor(states, dtype=torch.float32)
+    s = len(st)
+    block = xyz.unsqueeze(0).expand(s, -1, -1)
+    inside = in_container(block, torch.ones(s, len(xyz), dtype=torch.bool), st, floor, max_height)
+    cols, valid = sample_slots(inside, k, generator)                  # block columns = scene indices
+    rel = xyz[cols] - torch.cat([st[:, :2], torch.full((s, 1), floor)], 1).unsqueeze(1)
+    points = torch.where(valid.unsqueeze(-1), rel, torch.zeros(()))
+    result = service.score(points, valid, scene_id=scene.scene_id, states=st.numpy(),
+                           point_index=torch.where(valid, cols, 0).numpy())
+    out, everything = [], np.arange(scene.num_points)
+    for i in range(s):
+        v = valid[i].numpy()
+        idx = expand_mask(scene.points, everything, st[i].numpy(), floor, max_height, cols[i].numpy()[v],
+                          np.asarray(result.mask[i])[v])
+        out.append((idx, float(result.score[i]), bool(result.positive[i])))
+    return out
+
+
+def merged_masks(found: list[tuple[np.ndarray, float]], n_points: int, merge_iou: float = 0.5,
+                 containment: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
+    """Positive (indices, score) pairs of one scene merged as the pseudo-mask store does -> (masks (K, N), scores (K,))."""
+    from src.pseudo_masks import merge_mask
+
+    masks, scores = np.zeros((0, n_points), bool), np.zeros(0, np.float32)
+    for indices, score in found:
+        m = np.zeros(n_points, bool)
+        m[indices] = True
+        new_masks, new_scores, kept = merge_mask(masks, scores, m, score, merge_iou, containment)
+        if kept:
+            masks, scores = new_masks, new_scores
+    return masks, scores

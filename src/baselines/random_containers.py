@@ -1,0 +1,37 @@
+"""Ablation (3) "random containers": `n` cylinders per scene at random positions and lattice
+radii, judged by the prior; the positives become pseudo masks for the segmentation branch."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from src.baselines.containers import score_cylinders
+from src.data.scene import Scene
+from src.pseudo_masks import PseudoMaskStore
+from src.seeding import derive_seed, make_rng
+
+
+def random_cylinders(scene: Scene, n: int, rng: np.random.Generator, init_radius: float = 1.5,
+                     min_radius: float = 0.15, ratio: float = 0.75) -> np.ndarray:
+    """(n, 3) cylinders: centres at random scene points, radii init_radius * ratio^j on the action lattice."""
+    levels = int(np.floor(np.log(min_radius / init_radius) / np.log(ratio))) + 1
+    centres = scene.points[rng.integers(scene.num_points, size=n), :2]
+    radii = init_radius * ratio ** rng.integers(0, levels, size=n)
+    return np.c_[centres, radii].astype(np.float32)
+
+
+def write_random_container_masks(service, scenes, store: PseudoMaskStore, n: int, n_points: int,
+                                 max_height: float | None, seed: int, init_radius: float = 1.5,
+                                 min_radius: float = 0.15, ratio: float = 0.75) -> dict:
+    """Judge `n` random cylinders in every scene; positives go into `store`. Returns counts."""
+    judged = positives = kept = 0
+    for scene in scenes:
+        rng = make_rng(seed, "random-containers", scene.scene_id)
+        gen = torch.Generator().manual_seed(derive_seed(seed, "random-containers-slots", scene.scene_id))
+        states = random_cylinders(scene, n, rng, init_radius, min_radius, ratio)
+        for idx, score, positive in score_cylinders(service, scene, states, n_points, gen, max_height):
+            judged += 1
+            if positive and len(idx):
+                positives += 1
+                kept += store.add(scene.scene_id, scene.num_points, idx, score)
+    return {"containers": judged, "positives": positives, "masks_kept": kept}

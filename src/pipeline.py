@@ -1,0 +1,211 @@
+"""`python -m src.train pipeline experiment=quick`: stage 1 -> stage 2 -> segmentation -> the table.
+
+Runs, in one run directory (`runs/pipeline-<experiment>` unless `run.name=`), each stage in its
+own sub-folder, skipping every stage that has already finished (`<stage>/stage.json`), so a
+stopped pipeline resumes where it stopped:
+
+    data       objects and rooms (cached)                 prior    f_R, f_G (+ diffusion)
+    rl         container agents, pseudo-mask buffer       seg      segmentation branch on the pseudo masks
+    random     ablation (3): random cylinders -> masks    seg_random  segmentation branch on those
+    seg_gt     supervised upper bound (GT masks)          eval     every row on the test split
+
+The table (`results/<experiment>/table.{md,csv,json}`) has, in the paper's column order: GrabS
+(ours: segmentation branch on the agent's masks), the EFEM-style search, HDBSCAN, random
+containers (3), discovery branch only (4), and the supervised upper bound, with the paper's
+synthetic-room numbers beside ours where the paper has them. Pictures of the first test rooms
+(input | ground truth | prediction) and the wall time of each stage go beside it.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from src.atomic import write_json, write_text
+from src.config import config_to_yaml
+from src.metrics import METRIC_COLUMNS, format_table
+
+PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25); DESIGN §4
+    "GrabS (ours)": (58.7, 85.0, 90.6), "EFEM-style search": (20.7, 34.1, 46.6),
+    "HDBSCAN": (7.6, 12.5, 23.4), "Supervised upper bound (GT masks)": (84.1, 96.0, 96.7)}
+
+
+def _with(cfg: DictConfig, **dotted) -> DictConfig:
+    """A copy of cfg with dotted keys replaced."""
+    out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
+    for key, value in dotted.items():
+        OmegaConf.update(out, key, value, merge=False)
+    return out
+
+
+def _jsonable(x):
+    """Summaries as JSON: numbers, strings, lists and dicts kept, anything else as its str()."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    return x if isinstance(x, (int, float, str, bool)) or x is None else str(x)
+
+
+class Pipeline:
+    def __init__(self, cfg: DictConfig, run_dir: Path):
+        self.cfg, self.root = cfg, Path(run_dir)
+        self.results_dir = Path(cfg.run.results) / str(cfg.choices.experiment)
+        self.timings: dict[str, float] = {}
+
+    def stage(self, name: str, fn) -> dict:
+        """Run `fn(run_dir)` unless `<root>/<name>/stage.json` says it finished; returns its summary."""
+        marker = self.root / name / "stage.json"
+        if marker.exists():
+            done = json.loads(marker.read_text())
+            self.timings[name] = float(done["seconds"])
+            print(f"[pipeline] {name}: already done ({done['seconds']:.0f} s)")
+            return done["summary"]
+        print(f"[pipeline] {name} ...")
+        (self.root / name / "checkpoints").mkdir(parents=True, exist_ok=True)
+        t0 = time.time()
+        summary = fn(self.root / name) or {}
+        seconds = time.time() - t0
+        self.timings[name] = seconds
+        write_json(marker, {"seconds": seconds, "summary": _jsonable(summary)})
+        print(f"[pipeline] {name}: {seconds:.0f} s")
+        return summary
+
+    # --- the stages -----------------------------------------------------------------------------
+    def run(self) -> dict:
+        from src.data_stage import run_data_stage
+        from src.prior_loop import train_prior
+
+        cfg = self.cfg
+        self.stage("data", lambda d: run_data_stage(cfg, d))
+        self.oracle = cfg.prior.kind == "oracle"          # diagnostics only: ground-truth verdicts
+        if not self.oracle:
+            self.stage("prior", lambda d: train_prior(cfg, d))
+        prior_ckpt = None if self.oracle else str(self.root / "prior" / "checkpoints" / "prior.pt")
+        self.rl_cfg = _with(cfg, **{"rl.prior_checkpoint": prior_ckpt})
+        self.stage("rl", self._rl)
+        self.stage("seg", lambda d: self._seg(d, "pseudo", self.root / "rl" / "pseudo_masks"))
+        self.stage("random", self._random_containers)
+        self.stage("seg_random", lambda d: self._seg(d, "pseudo", self.root / "random" / "pseudo_masks"))
+        self.stage("seg_gt", lambda d: self._seg(d, "gt", None))
+        rows = self.stage("eval", self._evaluate_rows)
+        return self.write_table(rows)
+
+    def _rl(self, run_dir: Path) -> dict:
+        from src.rl_loop import RLTrainer
+
+        return RLTrainer(self.rl_cfg, run_dir).train()
+
+    def _seg(self, run_dir: Path, targets: str, store: Path | None) -> dict:
+        from src.pseudo_masks import PseudoMaskStore
+        from src.seg_loop import train_seg
+
+        over = {"seg.targets": targets}
+        if store is not None:
+            if not PseudoMaskStore(store).scene_ids():
+                print(f"[pipeline] {store} holds no pseudo mask: nothing to train on; the row predicts nothing")
+                return {"skipped": "no pseudo masks"}
+            over["seg.pseudo_masks"] = str(store)
+        return train_seg(_with(self.cfg, **over), run_dir)
+
+    def _service(self):
+        from priors.reward_service import build_reward_service
+
+        return build_reward_service(self.rl_cfg, self.rl_cfg.rl.prior_checkpoint)
+
+    def _random_containers(self, run_dir: Path) -> dict:
+        from envs.build import container_max_height
+        from src.baselines.random_containers import write_random_container_masks
+        from src.data.datasets import iter_scenes
+        from src.pseudo_masks import PseudoMaskStore
+
+        cfg = self.rl_cfg
+        store = PseudoMaskStore(run_dir / "pseudo_masks", create=True)
+        c = cfg.rl.container
+        return write_random_container_masks(
+            self._service(), iter_scenes(cfg.data, "train", int(cfg.seed)), store,
+            int(cfg.baselines.random_containers.per_scene), int(cfg.policy.n_points), container_max_height(cfg),
+            int(cfg.seed), float(c.init_radius), float(c.min_radius), float(cfg.rl.resize_ratio))
+
+    def _evaluate_rows(self, run_dir: Path) -> dict:
+        """Every row on the test split, by the same evaluator; returns {row: metrics}."""
+        from envs.build import container_max_height
+        from src.baselines.efem_search import EFEMSearch
+        from src.baselines.hdbscan_baseline import HDBSCANBaseline
+        from src.rl_eval import DiscoveryOnly
+        from src.rl_loop import RLTrainer
+        from src.seg_eval import evaluate_model, evaluate_predictor, load_seg_bundle
+
+        cfg, seed = self.rl_cfg, int(self.cfg.seed)
+        min_points, progress = int(cfg.seg.evaluation.min_points), bool(cfg.run.progress)
+        pictures = run_dir / "pictures"
+
+        def seg_row(stage: str, pics: bool = False) -> dict:
+            if not (self.root / stage / "checkpoints" / "seg.pt").exists():      # no pseudo masks: no model
+                return predictor_row(stage, lambda scene: (np.zeros((0, scene.num_points), bool), np.zeros(0)))
+            model, _ = load_seg_bundle(self.root / stage)
+            return evaluate_model(model, cfg.data, "test", seed, min_points, progress=progress,
+                                  pictures=pictures / stage if pics else None)
+
+        def predictor_row(name: str, predict) -> dict:
+            torch.manual_seed(seed)
+            return evaluate_predictor(predict, cfg.data, "test", seed, min_points, progress=progress,
+                                      pictures=pictures / name, desc=name)
+
+        service = self._service()
+        trainer = RLTrainer(cfg, self.root / "rl", service=service)
+        trainer.resume()
+        c = cfg.rl.container
+        efem = EFEMSearch(service, cfg.baselines.efem, int(cfg.policy.n_points), container_max_height(cfg),
+                          float(c.min_radius), float(c.max_radius), float(cfg.rl.masks.merge_iou),
+                          float(cfg.rl.masks.containment), seed)
+        rows = {"GrabS (ours)": seg_row("seg", pics=True),
+                "EFEM-style search": predictor_row("efem", efem),
+                "HDBSCAN": predictor_row("hdbscan", HDBSCANBaseline(cfg.baselines.hdbscan)),
+                "Random containers (ablation 3)": seg_row("seg_random"),
+                "Discovery branch only (ablation 4)": predictor_row(
+                    "discovery", DiscoveryOnly(cfg, trainer.actor, trainer.encoder, service, seed)),
+                "Supervised upper bound (GT masks)": seg_row("seg_gt")}
+        trainer.buffer.close()
+        return {"rows": {k: {m: v.get(m) for m in [*METRIC_COLUMNS, "seconds_per_scene_median", "scenes"]}
+                         for k, v in rows.items()}}
+
+    # --- the table ------------------------------------------------------------------------------
+    def write_table(self, evaluated: dict) -> dict:
+        rows = evaluated["rows"]
+        out = self.results_dir
+        out.mkdir(parents=True, exist_ok=True)
+        title = f"# {self.cfg.data.name}, test split (`experiment={self.cfg.choices.experiment}`)"
+        if self.cfg.prior.kind == "oracle":
+            title += " — ORACLE PRIOR (ground-truth verdicts): a diagnostic, not the method's result"
+        lines = [title, "",
+                 format_table(rows), "", "Paper (synthetic rooms, AP / AP50 / AP25):", "",
+                 "| Method | AP | AP50 | AP25 |", "|---|---|---|---|"]
+        lines += [f"| {k} | {a} | {b} | {c} |" for k, (a, b, c) in PAPER_SYNTHETIC.items()]
+        lines += ["", "Wall time per stage (s): " + ", ".join(f"{k} {v:.0f}" for k, v in self.timings.items()),
+                  f"total {sum(self.timings.values()):.0f} s"]
+        write_text(out / "table.md", "\n".join(lines) + "\n")
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(["method", *METRIC_COLUMNS])
+        for k, r in rows.items():
+            w.writerow([k, *[r.get(m) for m in METRIC_COLUMNS]])
+        write_text(out / "table.csv", buf.getvalue())
+        write_json(out / "table.json", {"rows": rows, "paper": PAPER_SYNTHETIC, "timings_seconds": self.timings})
+        write_text(out / "config.yaml", config_to_yaml(self.cfg))
+        pics = self.root / "eval" / "pictures"
+        if pics.exists():
+            shutil.copytree(pics, out / "pictures", dirs_exist_ok=True)
+        print("\n".join(lines))
+        return {"table": str(out / "table.md"), **{f"seconds_{k}": v for k, v in self.timings.items()}}
+
+
+def run_pipeline(cfg: DictConfig, run_dir: Path) -> dict:
+    return Pipeline(cfg, run_dir).run()

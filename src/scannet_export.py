@@ -1,0 +1,159 @@
+"""Predictions in the ScanNet benchmark layout, and their evaluation against ground-truth scenes.
+
+  <dir>/<scene>.txt                      one line per instance: `predicted_masks/<scene>_<k>.txt <label_id> <confidence>`
+  <dir>/predicted_masks/<scene>_<k>.txt  one `0` / `1` per point, in the scene's point order
+
+Mask files are written first and `<scene>.txt` last (atomically), so an interrupted export never
+leaves an index that names missing masks. Confidences are written with full float precision, so
+evaluating the files gives exactly the numbers of evaluating the same masks in memory.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from src.atomic import write_text
+from src.data.loaders import load_any_scene
+from src.data.scene import Scene
+from src.errors import GrabsError
+from src.metrics import InstanceEvaluator
+
+MASK_DIR = "predicted_masks"
+LABEL_MAP = "scannetv2-labels.combined.tsv"
+
+
+def write_scannet_predictions(out_dir: str | Path, scene_id: str, masks: np.ndarray, scores: np.ndarray,
+                              label_id: int) -> Path:
+    """masks (K, N) bool, scores (K,) -> `<out_dir>/<scene_id>.txt` (returned) and K mask files."""
+    out_dir = Path(out_dir)
+    masks, scores = np.asarray(masks, dtype=bool), np.asarray(scores, dtype=np.float64)
+    if masks.ndim != 2 or scores.shape != (masks.shape[0],):
+        raise GrabsError(f"scene {scene_id}: masks {masks.shape} and scores {scores.shape} must be (K, N) and (K,)")
+    if not np.isfinite(scores).all():
+        raise GrabsError(f"scene {scene_id}: scores contain NaN or infinite values")
+    (out_dir / MASK_DIR).mkdir(parents=True, exist_ok=True)
+    lines = []
+    for k, (mask, score) in enumerate(zip(masks, scores)):
+        rel = f"{MASK_DIR}/{scene_id}_{k}.txt"
+        body = np.empty((len(mask), 2), dtype=np.uint8)  # "0\n" / "1\n" per point
+        body[:, 0], body[:, 1] = mask.astype(np.uint8) + ord("0"), ord("\n")
+        (out_dir / rel).write_bytes(body.tobytes())
+        lines.append(f"{rel} {int(label_id)} {float(score)!r}\n")  # repr: the float round-trips exactly
+    index = out_dir / f"{scene_id}.txt"
+    write_text(index, "".join(lines))
+    return index
+
+
+def _read_mask(path: Path, n_points: int, where: str) -> np.ndarray:
+    """One mask file -> (N,) bool; wrong length or a value other than 0/1 raises GrabsError."""
+    if not path.is_file():
+        raise GrabsError(f"{where}: mask file not found: {path}")
+    try:
+        tokens = path.read_bytes().split()
+    except OSError as exc:
+        raise GrabsError(f"{path}: unreadable mask file ({exc})") from None
+    if len(tokens) != n_points:
+        raise GrabsError(f"{path}: {len(tokens)} lines, but the scene has {n_points} points")
+    values = np.asarray(tokens)
+    one, zero = values == b"1", values == b"0"
+    bad = np.flatnonzero(~(one | zero))
+    if len(bad):
+        raise GrabsError(f"{path}:{bad[0] + 1}: expected 0 or 1, got {values[bad[0]].decode(errors='replace')!r}")
+    return one
+
+
+def read_scannet_predictions(pred_dir: str | Path, scene_id: str, n_points: int
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`<pred_dir>/<scene_id>.txt` and its mask files -> masks (K, N) bool, scores (K,) float64,
+    label ids (K,) int64. Mask paths are relative to `pred_dir` (absolute ones are used as they are)."""
+    pred_dir = Path(pred_dir)
+    index = pred_dir / f"{scene_id}.txt"
+    if not index.is_file():
+        raise GrabsError(f"no predictions for scene {scene_id}: {index} not found")
+    masks, scores, labels = [], [], []
+    for line_no, line in enumerate(index.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        fields = line.split()
+        where = f"{index}:{line_no}"
+        if len(fields) != 3:
+            raise GrabsError(f"{where}: expected '<mask file> <label_id> <confidence>', got {line.strip()!r}")
+        try:
+            label, score = int(fields[1]), float(fields[2])
+        except ValueError:
+            raise GrabsError(f"{where}: label_id must be an integer and confidence a number, got {line.strip()!r}") from None
+        if not np.isfinite(score):
+            raise GrabsError(f"{where}: confidence {fields[2]!r} is not finite")
+        masks.append(_read_mask(pred_dir / fields[0], n_points, where))
+        scores.append(score)
+        labels.append(label)
+    masks_arr = np.stack(masks) if masks else np.zeros((0, n_points), dtype=bool)
+    return masks_arr, np.asarray(scores, dtype=np.float64), np.asarray(labels, dtype=np.int64)
+
+
+def prediction_scenes(pred_dir: str | Path) -> list[str]:
+    """Scene ids of a prediction folder (its `<scene>.txt` files, sorted)."""
+    pred_dir = Path(pred_dir)
+    if not pred_dir.is_dir():
+        raise GrabsError(f"prediction folder not found: {pred_dir}")
+    scenes = sorted(p.stem for p in pred_dir.glob("*.txt") if p.is_file())
+    if not scenes:
+        raise GrabsError(f"{pred_dir}: no <scene>.txt prediction files (ScanNet benchmark layout)")
+    return scenes
+
+
+def gt_sources(gt_dir: str | Path) -> dict[str, Path]:
+    """Scene id -> source in a GT folder: room `.npz` files (id = file stem), ScanNet scene folders
+    (`<scene>/<scene>_vh_clean_2.ply`, directly or under `scans/`) and S3DIS rooms (`<room>/Annotations/`)."""
+    gt_dir = Path(gt_dir)
+    if not gt_dir.is_dir():
+        raise GrabsError(f"ground-truth folder not found: {gt_dir}")
+    sources = {p.stem: p for p in sorted(gt_dir.glob("*.npz"))}
+    for parent in (gt_dir, gt_dir / "scans"):
+        for d in sorted(parent.iterdir()) if parent.is_dir() else ():
+            if (d / f"{d.name}_vh_clean_2.ply").is_file():
+                sources.setdefault(d.name, d)
+            elif (d / "Annotations").is_dir():
+                sources.setdefault(f"{d.parent.name}_{d.name}", d)  # S3DIS ids are <Area_N>_<room>
+    if not sources:
+        raise GrabsError(f"{gt_dir}: no ground-truth scenes (room .npz files, ScanNet or S3DIS scene folders)")
+    return sources
+
+
+def _label_map(gt_dir: Path, label_map: str | Path | None) -> Path | None:
+    if label_map is not None:
+        return Path(label_map)
+    found = [p / LABEL_MAP for p in (gt_dir, gt_dir.parent) if (p / LABEL_MAP).is_file()]
+    return found[0] if found else None
+
+
+def evaluate_prediction_folder(pred_dir: str | Path, gt_dir: str | Path, chair_id: int | None = None,
+                               min_points: int = 100, match_labels: bool = False,
+                               label_map: str | Path | None = None) -> dict:
+    """Evaluate every scene of a ScanNet-format folder against the GT scene with the same id.
+
+    chair_id None: class agnostic (all instances, semantic 0 = walls/floor void); else chair mode
+    (non-chair GT void). Every prediction counts for the evaluated class (DESIGN §4), unless
+    `match_labels` keeps only those whose label_id is `chair_id` (the ScanNet script's behaviour).
+    Returns InstanceEvaluator.compute() plus split, scenes, mode and gt_without_predictions."""
+    if match_labels and chair_id is None:
+        raise GrabsError("--match-labels needs --chair-id (class-agnostic evaluation ignores label ids)")
+    scenes = prediction_scenes(pred_dir)
+    sources = gt_sources(gt_dir)
+    missing = [s for s in scenes if s not in sources]
+    if missing:
+        raise GrabsError(f"{len(missing)} predicted scene(s) have no ground truth in {gt_dir}: {', '.join(missing[:3])}")
+    lmap = _label_map(Path(gt_dir), label_map)
+    evaluator = InstanceEvaluator(class_ids=None if chair_id is None else [int(chair_id)], min_points=min_points,
+                                  void_semantic_ids=(0,) if chair_id is None else ())
+    for scene_id in scenes:
+        gt: Scene = load_any_scene(sources[scene_id], lmap)
+        masks, scores, labels = read_scannet_predictions(pred_dir, scene_id, gt.num_points)
+        if match_labels:
+            masks, scores = masks[labels == int(chair_id)], scores[labels == int(chair_id)]
+        evaluator.add(masks, scores, gt.instance, gt.semantic)
+    result = evaluator.compute()
+    result.update(split=Path(gt_dir).name, scenes=len(scenes), gt_without_predictions=len(sources) - len(scenes),
+                  mode="class-agnostic" if chair_id is None else f"classes [{int(chair_id)}]")
+    return result
