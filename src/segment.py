@@ -30,7 +30,6 @@ from tqdm import tqdm
 
 from src.atomic import atomic_path, save_npz
 from src.data.loaders import load_any_scene
-from src.data.loaders.scannet import read_scannet_ply
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene, load_scene
 from src.errors import GrabsError, run_cli
@@ -57,11 +56,24 @@ def _is_scene_dir(path: Path) -> bool:
     return path.is_dir() and ((path / "Annotations").is_dir() or (path / f"{path.name}{PLY_SUFFIX}.ply").is_file())
 
 
+def read_ply_points(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """A PLY point cloud or mesh -> vertices (N, 3) float32, colours (N, 3) in [0, 1] or None."""
+    try:
+        geom = trimesh.load(path, process=False, file_type="ply")
+    except Exception as exc:  # trimesh raises many kinds for a damaged file
+        raise GrabsError(f"{path}: malformed PLY ({type(exc).__name__}: {exc})") from None
+    points = np.asarray(getattr(geom, "vertices", np.zeros((0, 3))), dtype=np.float32)
+    for colors in (getattr(getattr(geom, "visual", None), "vertex_colors", None), getattr(geom, "colors", None)):
+        colors = None if colors is None else np.asarray(colors)
+        if colors is not None and colors.ndim == 2 and colors.shape[0] == len(points) and colors.shape[1] >= 3:
+            return points, colors[:, :3].astype(np.float32) / 255.0
+    return points, None
+
+
 def _unlabelled(scene_id: str, ply: Path) -> Scene:
-    points, colors = read_scannet_ply(ply)
+    points, colors = read_ply_points(ply)
     n = len(points)
-    return Scene(scene_id, points, np.zeros(n, np.int32), np.zeros(n, np.int32),
-                 colors=colors if colors is not None and colors.shape == (n, 3) else None)
+    return Scene(scene_id, points, np.zeros(n, np.int32), np.zeros(n, np.int32), colors=colors)
 
 
 def load_input(path: Path, label_map: str | None = None) -> tuple[str, Scene]:
@@ -143,7 +155,12 @@ def main(argv: list[str] | None = None) -> int:
     failed, done = [], {}
     for source in tqdm(sources, desc="segment", unit="scene", disable=args.no_progress):
         try:
-            scene_id, scene = load_input(source, args.label_map)
+            try:
+                scene_id, scene = load_input(source, args.label_map)
+            except GrabsError:
+                raise
+            except Exception as exc:  # any unreadable file: skipped, never the end of the batch
+                raise GrabsError(f"{source}: unreadable ({type(exc).__name__}: {exc})") from None
             if scene_id in done:
                 raise GrabsError(f"scene id {scene_id} already written from {done[scene_id]}")
             torch.manual_seed(args.seed)

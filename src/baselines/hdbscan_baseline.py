@@ -15,7 +15,7 @@ from src.data.scene import Scene
 def hdbscan_masks(points: np.ndarray, min_cluster_size: int = 100, min_samples: int = 10,
                   max_fraction: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
     """points (N, 3) -> masks (K, N) bool, scores (K,) float32."""
-    hdb = HDBSCAN(min_cluster_size=int(min_cluster_size), min_samples=int(min_samples)).fit(points)
+    hdb = HDBSCAN(min_cluster_size=int(min_cluster_size), min_samples=int(min_samples), copy=True).fit(points)
     labels, prob = hdb.labels_, hdb.probabilities_
     ids = [i for i in np.unique(labels[labels >= 0]) if (labels == i).mean() <= max_fraction]
     masks = np.stack([labels == i for i in ids]) if ids else np.zeros((0, len(points)), bool)

@@ -205,3 +205,13 @@ def test_show_renders_a_scannet_scene(scannet_root, tmp_path):
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "s.png").exists()
+
+
+def test_scannet_ply_without_colours(tmp_path):
+    import trimesh
+
+    from src.data.loaders.scannet import read_scannet_ply
+
+    trimesh.PointCloud(np.random.default_rng(0).random((20, 3))).export(tmp_path / "plain.ply")
+    vertices, colors = read_scannet_ply(tmp_path / "plain.ply")
+    assert vertices.shape == (20, 3) and colors is None

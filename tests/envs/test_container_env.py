@@ -20,7 +20,7 @@ def _room(seed=0, n=3000):
     floor = np.c_[rng.uniform(0, 4, (n, 2)), np.zeros(n)]
     boxes, inst = [], []
     for i, (x, y) in enumerate([(1.0, 1.0), (3.0, 1.0), (2.0, 3.0)], start=1):
-        boxes.append(np.c_[rng.uniform(x - 0.25, x + 0.25, (400, 2)), rng.uniform(0, 0.5, 400)])
+        boxes.append(np.c_[rng.uniform(x - 0.25, x + 0.25, 400), rng.uniform(y - 0.25, y + 0.25, 400), rng.uniform(0, 0.5, 400)])
         inst.append(np.full(400, i))
     points = np.concatenate([floor] + boxes).astype(np.float32)
     instance = np.concatenate([np.zeros(n, int)] + inst)

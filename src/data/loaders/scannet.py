@@ -62,10 +62,16 @@ def read_scannet_ply(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     vertices = np.asarray(getattr(geom, "vertices", np.zeros((0, 3))), dtype=np.float32)
     colors = None
     visual = getattr(geom, "visual", None)
+    candidates = []
     if visual is not None and getattr(visual, "kind", None) == "vertex":
-        colors = np.asarray(visual.vertex_colors[:, :3], dtype=np.float32) / 255.0
-    elif hasattr(geom, "colors") and len(getattr(geom, "colors")) == len(vertices):
-        colors = np.asarray(geom.colors[:, :3], dtype=np.float32) / 255.0
+        candidates.append(visual.vertex_colors)
+    if hasattr(geom, "colors"):
+        candidates.append(geom.colors)
+    for c in candidates:                    # a colourless file gives an empty array here
+        c = np.asarray(c)
+        if c.ndim == 2 and c.shape[0] == len(vertices) and c.shape[1] >= 3 and len(vertices):
+            colors = c[:, :3].astype(np.float32) / 255.0
+            break
     return vertices, colors
 
 

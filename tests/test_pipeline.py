@@ -1,0 +1,51 @@
+"""The end-to-end pipeline at smoke size: every stage, every row, resume by skipping finished stages."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from src.config import load_config
+from src.data.generate import generate_rooms
+from src.data.rooms import synthetic_rooms_dir
+
+ROWS = ["GrabS (ours)", "EFEM-style search", "HDBSCAN", "Random containers (ablation 3)",
+        "Discovery branch only (ablation 4)", "Supervised upper bound (GT masks)"]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    cache = str(tmp_path_factory.mktemp("cache"))
+    cfg = load_config(["experiment=smoke", f"data.cache_dir={cache}"])
+    for split in ("train", "val", "test"):
+        generate_rooms(cfg.data, 0, split, int(cfg.data.scenes[split]), synthetic_rooms_dir(cfg.data, 0), progress=False)
+    return cache
+
+
+def _run(tmp_path, cache, *extra):
+    args = [sys.executable, "-m", "src.train", "pipeline", "experiment=smoke", f"data.cache_dir={cache}",
+            f"run.root={tmp_path / 'runs'}", f"run.results={tmp_path / 'results'}", *extra]
+    return subprocess.run(args, capture_output=True, text=True, timeout=600, env={"OMP_NUM_THREADS": "1",
+                                                                                  "PATH": "/usr/bin:/bin"})
+
+
+def test_pipeline_writes_every_row_and_resumes(cache, tmp_path):
+    # the oracle prior (diagnostic) with lenient verdicts, so smoke-size agents find masks
+    extra = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0"]
+    first = _run(tmp_path, cache, *extra)
+    assert first.returncode == 0, first.stderr[-3000:]
+    out = tmp_path / "results" / "smoke"
+    table = json.loads((out / "table.json").read_text())
+    assert sorted(table["rows"]) == sorted(ROWS)
+    for row in table["rows"].values():
+        assert 0.0 <= row["AP"] <= row["AP25"] <= 1.0 or row["AP"] != row["AP"]
+    assert set(table["timings_seconds"]) >= {"data", "rl", "seg", "random", "seg_random", "seg_gt", "eval"}
+    md = (out / "table.md").read_text()
+    positions = [md.index(f"| {row} |") for row in ROWS]
+    assert positions == sorted(positions)                     # the table keeps the paper's row order
+    assert "ORACLE PRIOR" in md and "| HDBSCAN |" in md and (out / "table.csv").read_text().count("\n") == 7
+    assert (tmp_path / "runs" / "pipeline-smoke" / "rl" / "pseudo_masks" / "format.json").exists()
+    assert list((out / "pictures").rglob("*.png"))
+    second = _run(tmp_path, cache, *extra)
+    assert second.returncode == 0 and second.stdout.count("already done") == 7
+    assert json.loads((out / "table.json").read_text())["rows"] == table["rows"]
