@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml scripts/setup.sh
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m src.train data experiment=demo run.name=demo
+	$(PY) -m src.train pipeline experiment=demo run.name=demo
 
 test: $(STAMP)
 	$(PY) -m pytest tests

@@ -3,6 +3,9 @@
   python -m src.evaluate prior runs/quick-vae/checkpoints/prior.pt [--out DIR] [--objects-per-class N]
   python -m src.evaluate seg runs/seg-gt/checkpoints/seg.pt [--split test] [--limit N] [--out STEM]
   python -m src.evaluate seg --pred DIR --gt DIR [--chair-id ID] [--min-points 100] [--out STEM]
+  python -m src.evaluate baseline hdbscan experiment=quick [--split test] [--limit N] [--out STEM]
+  python -m src.evaluate baseline efem experiment=quick rl.prior_checkpoint=runs/<prior>/checkpoints/prior.pt
+  python -m src.evaluate baseline discovery experiment=quick rl.prior_checkpoint=... --rl-run runs/<rl run>
 
 The second `seg` form evaluates a ScanNet-benchmark prediction folder (`<scene>.txt` +
 `predicted_masks/`, as `python -m src.segment --format scannet` writes) against the ground-truth
@@ -47,7 +50,18 @@ def main(argv: list[str] | None = None) -> int:
     seg.add_argument("--out", default=None, help="output stem (default: <run>/eval/seg_<split>, "
                                                  "or <pred>/seg_eval with --pred)")
     seg.add_argument("--no-progress", action="store_true")
+    base = sub.add_parser("baseline", help="a baseline (hdbscan | efem | discovery) on a split, by the same evaluator")
+    base.add_argument("name", help="hdbscan | efem | discovery")
+    base.add_argument("overrides", nargs="*", help="config overrides, e.g. experiment=quick rl.prior_checkpoint=...")
+    base.add_argument("--rl-run", default=None, help="discovery: the `train rl` run directory of the agent")
+    base.add_argument("--split", default="test")
+    base.add_argument("--limit", type=int, default=None)
+    base.add_argument("--min-points", type=int, default=100)
+    base.add_argument("--out", default=None, help="output stem (default: results/baselines/<name>_<split>)")
+    base.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    if args.what == "baseline":
+        return _evaluate_baseline(args)
     if args.what == "seg":
         return _evaluate_seg(args)
     from priors.evaluation import evaluate_prior, format_prior_table, load_prior_bundle
@@ -58,6 +72,26 @@ def main(argv: list[str] | None = None) -> int:
                              progress=not args.no_progress)
     print(format_prior_table(summary))
     print(f"\nwrote {out / 'prior_eval.json'}, {out / 'prior_eval.md'}")
+    return 0
+
+
+def _evaluate_baseline(args) -> int:
+    import torch
+
+    from src.baselines.build import build_baseline
+    from src.config import load_config
+    from src.seg_eval import evaluate_predictor, write_seg_eval
+
+    cfg = load_config(args.overrides)
+    predict = build_baseline(args.name, cfg, rl_run=args.rl_run)
+    out = Path(args.out) if args.out else Path("results") / "baselines" / f"{args.name}_{args.split}"
+    torch.manual_seed(int(cfg.seed))
+    result = evaluate_predictor(predict, cfg.data, args.split, int(cfg.seed), args.min_points, args.limit,
+                                progress=not args.no_progress, pictures=out.parent / f"pictures_{args.name}",
+                                desc=args.name)
+    json_path, md_path = write_seg_eval(result, out, args.name)
+    print(md_path.read_text(), end="")
+    print(f"\nwrote {json_path}, {md_path}, {out.with_suffix('.csv')}")
     return 0
 
 

@@ -121,31 +121,23 @@ class Pipeline:
         return build_reward_service(self.rl_cfg, self.rl_cfg.rl.prior_checkpoint)
 
     def _random_containers(self, run_dir: Path) -> dict:
-        from envs.build import container_max_height
-        from src.baselines.random_containers import write_random_container_masks
-        from src.data.datasets import iter_scenes
-        from src.pseudo_masks import PseudoMaskStore
+        from src.baselines.random_containers import run_random_containers
 
-        cfg = self.rl_cfg
-        store = PseudoMaskStore(run_dir / "pseudo_masks", create=True)
-        c = cfg.rl.container
-        return write_random_container_masks(
-            self._service(), iter_scenes(cfg.data, "train", int(cfg.seed)), store,
-            int(cfg.baselines.random_containers.per_scene), int(cfg.policy.n_points), container_max_height(cfg),
-            int(cfg.seed), float(c.init_radius), float(c.min_radius), float(cfg.rl.resize_ratio))
+        return run_random_containers(self.rl_cfg, run_dir, self._service())
 
     def _evaluate_rows(self, run_dir: Path) -> dict:
         """Every row on the test split, by the same evaluator; returns {row: metrics}."""
-        from envs.build import container_max_height
-        from src.baselines.efem_search import EFEMSearch
-        from src.baselines.hdbscan_baseline import HDBSCANBaseline
-        from src.rl_eval import DiscoveryOnly
-        from src.rl_loop import RLTrainer
+        from src.baselines.build import build_baseline
         from src.seg_eval import evaluate_model, evaluate_predictor, load_seg_bundle
 
         cfg, seed = self.rl_cfg, int(self.cfg.seed)
         min_points, progress = int(cfg.seg.evaluation.min_points), bool(cfg.run.progress)
         pictures = run_dir / "pictures"
+
+        def predictor_row(name: str, predict) -> dict:
+            torch.manual_seed(seed)
+            return evaluate_predictor(predict, cfg.data, "test", seed, min_points, progress=progress,
+                                      pictures=pictures / name, desc=name)
 
         def seg_row(stage: str, pics: bool = False) -> dict:
             if not (self.root / stage / "checkpoints" / "seg.pt").exists():      # no pseudo masks: no model
@@ -154,26 +146,14 @@ class Pipeline:
             return evaluate_model(model, cfg.data, "test", seed, min_points, progress=progress,
                                   pictures=pictures / stage if pics else None)
 
-        def predictor_row(name: str, predict) -> dict:
-            torch.manual_seed(seed)
-            return evaluate_predictor(predict, cfg.data, "test", seed, min_points, progress=progress,
-                                      pictures=pictures / name, desc=name)
-
         service = self._service()
-        trainer = RLTrainer(cfg, self.root / "rl", service=service)
-        trainer.resume()
-        c = cfg.rl.container
-        efem = EFEMSearch(service, cfg.baselines.efem, int(cfg.policy.n_points), container_max_height(cfg),
-                          float(c.min_radius), float(c.max_radius), float(cfg.rl.masks.merge_iou),
-                          float(cfg.rl.masks.containment), seed)
         rows = {"GrabS (ours)": seg_row("seg", pics=True),
-                "EFEM-style search": predictor_row("efem", efem),
-                "HDBSCAN": predictor_row("hdbscan", HDBSCANBaseline(cfg.baselines.hdbscan)),
+                "EFEM-style search": predictor_row("efem", build_baseline("efem", cfg, service)),
+                "HDBSCAN": predictor_row("hdbscan", build_baseline("hdbscan", cfg)),
                 "Random containers (ablation 3)": seg_row("seg_random"),
                 "Discovery branch only (ablation 4)": predictor_row(
-                    "discovery", DiscoveryOnly(cfg, trainer.actor, trainer.encoder, service, seed)),
+                    "discovery", build_baseline("discovery", cfg, service, self.root / "rl")),
                 "Supervised upper bound (GT masks)": seg_row("seg_gt")}
-        trainer.buffer.close()
         return {"rows": {k: {m: v.get(m) for m in [*METRIC_COLUMNS, "seconds_per_scene_median", "scenes"]}
                          for k, v in rows.items()}}
 

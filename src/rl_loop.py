@@ -112,6 +112,9 @@ class RLTrainer:
         if not self.ckpt.exists():
             return False
         state = load_checkpoint(self.ckpt, RL_FORMAT)
+        missing = [k for k in ("iteration", "env", "rng", "torch_rng", "buffer_total") if k not in state]
+        if missing:
+            raise GrabsError(f"{self.ckpt}: incomplete RL checkpoint (no {', '.join(missing)}); start a new run.name")
         for k, m in self._modules().items():
             if k not in state:
                 raise GrabsError(f"{self.ckpt}: no {k} weights (was it written with another policy kind?)")

@@ -84,7 +84,8 @@ def evaluate_predictor(predict, data_cfg, split: str, seed: int, min_points: int
         seconds.append(time.perf_counter() - t0)
         evaluator.add(masks, scores, scene.instance, scene.semantic)
         if pictures is not None and len(seconds) <= n_pictures:
-            render_comparison(scene.points, [("ground truth", scene.instance),
+            render_comparison(scene.points, [("input", np.zeros(scene.num_points, np.int64)),
+                                             ("ground truth", scene.instance),
                                              ("prediction", masks_to_instance(masks, scores))],
                               Path(pictures) / f"{scene.scene_id}.png", title=scene.scene_id)
     result = evaluator.compute()

@@ -6,6 +6,7 @@
   python -m src.train rl experiment=quick rl.prior_checkpoint=runs/<prior run>/checkpoints/prior.pt
   python -m src.train joint ...                            # RL and segmentation through one backbone
   python -m src.train pipeline experiment=quick            # every stage, the baselines and the results table
+  python -m src.train random_masks rl.prior_checkpoint=... # ablation (3): random cylinders -> pseudo masks
   python -m src.train data policy=pointnet rl.ppo.clip=0.2 experiment=smoke --print-config
 
 Each run gets a run directory under `run.root` with the resolved `config.yaml`, CSV logs and
@@ -51,7 +52,14 @@ def _pipeline(cfg, run_dir):
     return run_pipeline(cfg, run_dir)
 
 
-STAGES = {"data": _data, "prior": _prior, "seg": _seg, "rl": _rl, "joint": _rl, "pipeline": _pipeline}
+def _random_masks(cfg, run_dir):
+    from src.baselines.random_containers import run_random_containers
+
+    return run_random_containers(cfg, run_dir)
+
+
+STAGES = {"data": _data, "prior": _prior, "seg": _seg, "rl": _rl, "joint": _rl, "pipeline": _pipeline,
+          "random_masks": _random_masks}
 
 
 def main(argv: list[str] | None = None) -> int:

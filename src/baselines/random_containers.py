@@ -2,6 +2,8 @@
 radii, judged by the prior; the positives become pseudo masks for the segmentation branch."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import torch
 
@@ -35,3 +37,22 @@ def write_random_container_masks(service, scenes, store: PseudoMaskStore, n: int
                 positives += 1
                 kept += store.add(scene.scene_id, scene.num_points, idx, score)
     return {"containers": judged, "positives": positives, "masks_kept": kept}
+
+
+def run_random_containers(cfg, run_dir, service=None) -> dict:
+    """`python -m src.train random_masks`: `baselines.random_containers.per_scene` cylinders per
+    training scene -> `<run_dir>/pseudo_masks` (train the segmentation branch on it)."""
+    from envs.build import container_max_height
+    from src.data.datasets import iter_scenes
+
+    if service is None:
+        from priors.reward_service import build_reward_service
+
+        service = build_reward_service(cfg, cfg.rl.prior_checkpoint)
+    store = PseudoMaskStore(Path(run_dir) / "pseudo_masks", create=True)
+    c = cfg.rl.container
+    counts = write_random_container_masks(
+        service, iter_scenes(cfg.data, "train", int(cfg.seed)), store, int(cfg.baselines.random_containers.per_scene),
+        int(cfg.policy.n_points), container_max_height(cfg), int(cfg.seed), float(c.init_radius), float(c.min_radius),
+        float(cfg.rl.resize_ratio))
+    return counts | {"pseudo_masks": str(store.root)}

@@ -69,3 +69,18 @@ def test_random_containers_write_pseudo_masks(tmp_path):
     if store.count():
         masks, _ = store.load(scene.scene_id)
         assert all(iou > 0.9 for iou in _ious(masks, scene.instance))
+
+
+def test_build_baseline_errors():
+    import pytest
+
+    from src.baselines.build import build_baseline
+    from src.config import load_config
+    from src.errors import GrabsError
+
+    cfg = load_config(["experiment=smoke", "prior=oracle"])
+    with pytest.raises(GrabsError, match="unknown baseline 'kmeans'"):
+        build_baseline("kmeans", cfg)
+    with pytest.raises(GrabsError, match="needs a `train rl` run directory"):
+        build_baseline("discovery", cfg, rl_run="/nonexistent")
+    assert callable(build_baseline("efem", cfg)) and callable(build_baseline("hdbscan", cfg))

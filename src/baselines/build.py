@@ -1,0 +1,46 @@
+"""The baselines by name, from config — used by `python -m src.evaluate baseline NAME` and the pipeline.
+
+  hdbscan    scikit-learn HDBSCAN on the points
+  efem       the EFEM-style search with the frozen prior (rl.prior_checkpoint, or prior=oracle)
+  discovery  ablation (4): a trained agent's masks (its `train rl` run directory)
+Ablation (3), random containers, writes pseudo masks instead: `python -m src.train random_masks`,
+then `python -m src.train seg seg.pseudo_masks=<that run>/pseudo_masks`.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from src.errors import GrabsError
+
+BASELINES = ("hdbscan", "efem", "discovery")
+
+
+def build_baseline(name: str, cfg, service=None, rl_run: str | Path | None = None):
+    """A `predict(scene) -> (masks (K, N), scores (K,))`; `service` defaults to the configured prior's."""
+    if name == "hdbscan":
+        from src.baselines.hdbscan_baseline import HDBSCANBaseline
+
+        return HDBSCANBaseline(cfg.baselines.hdbscan)
+    if name not in BASELINES:
+        raise GrabsError(f"unknown baseline '{name}'; available: {', '.join(BASELINES)}")
+    if service is None:
+        from priors.reward_service import build_reward_service
+
+        service = build_reward_service(cfg, cfg.rl.prior_checkpoint)
+    if name == "efem":
+        from envs.build import container_max_height
+        from src.baselines.efem_search import EFEMSearch
+
+        c = cfg.rl.container
+        return EFEMSearch(service, cfg.baselines.efem, int(cfg.policy.n_points), container_max_height(cfg),
+                          float(c.min_radius), float(c.max_radius), float(cfg.rl.masks.merge_iou),
+                          float(cfg.rl.masks.containment), int(cfg.seed))
+    from src.rl_eval import DiscoveryOnly
+    from src.rl_loop import RLTrainer
+
+    if rl_run is None or not (Path(rl_run) / "checkpoints" / "rl_last.pt").is_file():
+        raise GrabsError(f"the discovery baseline needs a `train rl` run directory with checkpoints/rl_last.pt, got {rl_run}")
+    trainer = RLTrainer(cfg, Path(rl_run), service=service)
+    trainer.resume()
+    trainer.buffer.close()            # read only: the agent's weights are all it needs
+    return DiscoveryOnly(cfg, trainer.actor, trainer.encoder, service, int(cfg.seed))
