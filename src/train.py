@@ -15,6 +15,7 @@ checkpoints. Stages are added here as they are built.
 from __future__ import annotations
 
 import argparse
+import importlib
 
 from src.config import config_to_yaml, load_config
 from src.errors import GrabsError, run_cli
@@ -22,44 +23,16 @@ from src.run_dir import create_run_dir
 from src.seeding import seed_everything
 
 
-def _data(cfg, run_dir):
-    from src.data_stage import run_data_stage
-
-    return run_data_stage(cfg, run_dir)
-
-
-def _prior(cfg, run_dir):
-    from src.prior_loop import train_prior
-
-    return train_prior(cfg, run_dir)
-
-
-def _seg(cfg, run_dir):
-    from src.seg_loop import train_seg
-
-    return train_seg(cfg, run_dir)
-
-
-def _rl(cfg, run_dir):
-    from src.rl_loop import train_rl
-
-    return train_rl(cfg, run_dir)
-
-
-def _pipeline(cfg, run_dir):
-    from src.pipeline import run_pipeline
-
-    return run_pipeline(cfg, run_dir)
-
-
-def _random_masks(cfg, run_dir):
-    from src.baselines.random_containers import run_random_containers
-
-    return run_random_containers(cfg, run_dir)
-
-
-STAGES = {"data": _data, "prior": _prior, "seg": _seg, "rl": _rl, "joint": _rl, "pipeline": _pipeline,
-          "random_masks": _random_masks}
+# stage -> (module, function(cfg, run_dir) -> summary); imported only when the stage runs
+STAGES = {
+    "data": ("src.data_stage", "run_data_stage"),
+    "prior": ("src.prior_loop", "train_prior"),
+    "seg": ("src.seg_loop", "train_seg"),
+    "rl": ("src.rl_loop", "train_rl"),
+    "joint": ("src.rl_loop", "train_rl"),                  # with rl.joint=true
+    "pipeline": ("src.pipeline", "run_pipeline"),
+    "random_masks": ("src.baselines.random_containers", "run_random_containers"),
+}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     seed_everything(int(cfg.seed))
     run_dir = create_run_dir(cfg, args.stage)
     print(f"run directory: {run_dir}")
-    result = STAGES[args.stage](cfg, run_dir)
+    module, function = STAGES[args.stage]
+    result = getattr(importlib.import_module(module), function)(cfg, run_dir)
     for key, value in (result or {}).items():
         print(f"  {key}: {value:.4g}" if isinstance(value, float) else f"  {key}: {value}")
     return 0
