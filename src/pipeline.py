@@ -153,7 +153,7 @@ class Pipeline:
                 "Random containers (ablation 3)": seg_row("seg_random"),
                 "Discovery branch only (ablation 4)": predictor_row(
                     "discovery", build_baseline("discovery", cfg, service, self.root / "rl")),
-                "Supervised upper bound (GT masks)": seg_row("seg_gt")}
+                "Supervised upper bound (GT masks)": seg_row("seg_gt", pics=True)}
         return {"rows": {k: {m: v.get(m) for m in [*METRIC_COLUMNS, "seconds_per_scene_median", "scenes"]}
                          for k, v in rows.items()}}
 

@@ -11,26 +11,26 @@ data:
 # of the pipeline, not a result; `experiment=quick` is the meaningful CPU run)
 prior:
   encoder: {n_points: 512, sa_npoints: [128, 32], sa_radii: [0.1, 0.2], sa_nsample: [16, 16], sa_widths: [64, 128], out_dim: 128}
-  orientation: {iterations: 300}
+  orientation: {iterations: 200}
   decoder: {width: 128, n_blocks: 3, fourier_frequencies: 4}
   sdf_loss: {n_queries: 1000}
   lr: 1.0e-3
   kl_weight: 1.0e-5
   logvar_init: -9.0
-  kl_warmup: 300
-  clutter_warmup: 300
-  iterations: 300
+  kl_warmup: 200
+  clutter_warmup: 200
+  iterations: 200
   checkpoint_every: 100
   diffusion: {iterations: 200, denoiser_width: 256}
 policy: {n_points: 512, feature_dim: 64, trunk_hidden: 128}
-rl: {n_agents: 10, iterations: 12}
+rl: {n_agents: 10, iterations: 8}
 seg:
   backbone: {voxel_size: 0.1, widths: [16, 32, 64, 64], out_dim: 64}
   head: {hidden_dim: 64, n_heads: 4, ffn_dim: 256, n_layers: 2, max_attention_points: 1024, mask_position: true}
   lr: 1.0e-3
   schedule: onecycle
   batch_size: 4
-  epochs: 12
+  epochs: 10
 baselines:
-  efem: {n_seeds: 10, iterations: 2}
-  random_containers: {per_scene: 20}
+  efem: {n_seeds: 8, iterations: 2}
+  random_containers: {per_scene: 10}

@@ -92,7 +92,8 @@ def render_comparison(points: np.ndarray, panels: Sequence[tuple[str, np.ndarray
         ax.scatter(points[order, 0], points[order, 1], c=colors[order], s=point_size, linewidths=0)
         ax.set_aspect("equal")
         ax.set_axis_off()
-        ax.set_title(f"{name} ({len(np.unique(instance[instance > 0]))} instances)")
+        n = len(np.unique(instance[instance > 0]))
+        ax.set_title(name if name == "input" else f"{name} ({n} instances)")   # the input panel is unlabelled
     if title:
         fig.suptitle(title)
     fig.tight_layout()
