@@ -19,6 +19,6 @@ def build_reward_service(cfg, prior_checkpoint=None):
     bundle = load_prior_bundle(prior_checkpoint)
     s = cfg.prior.service
     cache = VerdictCache(max_entries=int(s.cache_entries)) if int(s.cache_entries) > 0 else None
-    bounds = cfg.data.object_size_bounds
+    bounds = cfg.data.object_size_bounds if bool(cfg.rl.reward.size_checks) else None   # null or off: no checks
     return PriorService.from_bundle(bundle, float(cfg.data.chamfer_threshold), s, cache=cache,
                                     size_bounds=None if bounds is None else dict(bounds))
