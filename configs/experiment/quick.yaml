@@ -39,3 +39,4 @@ seg:
 policy: {n_points: 512, feature_dim: 64, trunk_hidden: 128}   # half the paper's container sample, narrower projections
 rl:
   n_agents: 10             # the authors' setting for the synthetic rooms
+  iterations: 150          # training rooms visited (~13 s each with the quick prior on one core: bench_rl)
