@@ -79,7 +79,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
 
     def recon_cd(cloud: np.ndarray, truth: np.ndarray) -> float:
         centre = cloud.mean(axis=0)
-        z = judge._latent(torch.from_numpy(cloud - centre).float()[None], 0)[0]
+        z = judge.latent(torch.from_numpy(cloud - centre).float()[None], 0)[0]
         surface = reconstruct_surface(bundle["shape_prior"], z, int(mesh.grid_resolution), float(mesh.grid_extent),
                                       int(mesh.n_surface_samples))
         return (float("inf"), None) if surface is None else (chamfer_distance(surface + centre, truth), surface + centre)

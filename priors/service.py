@@ -26,13 +26,13 @@ import torch
 import trimesh
 
 from priors.coarse_to_fine import sdf_volume_coarse_to_fine, sdf_volume_dense
-from priors.objectness import REWEIGHT_ROUNDS
 from priors.reconstruction import chamfer_distance
 from priors.rotation import canonicalise
 from priors.verdict_cache import VerdictCache
 from src.data.mesh_extraction import mesh_from_volume
 
 POSITIVE_REWARD, NEGATIVE_REWARD = 10.0, -1.0
+REWEIGHT_ROUNDS = ((5.0, 0.2), (20.0, 0.15))  # (sharpness, weight cut) of the authors' two rounds
 
 
 @dataclass
@@ -142,7 +142,7 @@ class PriorService:
         out.reward[i], out.positive[i], out.chamfer[i], out.mask[i], out.score[i] = row
 
     # --- the steps ---------------------------------------------------------------------------
-    def _latent(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    def latent(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         """Canonical centred points (B, K, 3) with mask (B, K) -> z (B, L): mu, or a seeded DDIM sample."""
         if self.diffusion is None:
             return self.prior.latent(x, m)
@@ -153,7 +153,7 @@ class PriorService:
     def _sdf_at_points(self, can: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
         """SDF (B, K) at all points, of the shape encoded from the `keep` points (centred on them)."""
         centre = _masked_mean(can, keep)
-        return self.prior.sdf(self._latent(can - centre, keep), can - centre)
+        return self.prior.sdf(self.latent(can - centre, keep), can - centre)
 
     def _score_batch(self, points: torch.Tensor, valid: torch.Tensor, superpoints) -> ContainerScores:
         b, k = valid.shape
@@ -193,7 +193,7 @@ class PriorService:
         m = torch.from_numpy(mask[cand_rows])
         c = can[cand_rows]
         c = c - _masked_mean(c, m)
-        z = self._latent(c, m)
+        z = self.latent(c, m)
         volumes = self._volumes(z)
         for j, (vol, r) in enumerate(zip(volumes, cand_rows)):
             cd = self._chamfer(c[j][m[j]].numpy(), vol)
