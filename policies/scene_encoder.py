@@ -5,7 +5,9 @@ scene. The encoder runs the backbone on the whole scene (the sparse U-Net needs 
 context) and gathers the rows the policy asks for.
 
 Gradients: while grad is enabled every call runs the backbone again, so the PPO loss trains it
-(paper eq. 1). Under `torch.no_grad()` (collection, GAE) the scene's features are cached and
+(paper eq. 1) — unless `share_grad_pass=True`: then calls between two parameter updates share
+one backbone pass and its graph (the actor's and the critic's forward of one PPO minibatch),
+which is only right when every such group of calls is followed by one backward and one step. Under `torch.no_grad()` (collection, GAE) the scene's features are cached and
 reused until `set_scene`, `invalidate`, or any backbone parameter changes (in-place updates by
 an optimiser bump the tensors' version counters, which are part of the cache key).
 """
@@ -23,9 +25,10 @@ class SceneEncoder(nn.Module):
     All rows of every batch passed to `forward` must refer to the scene last given to `set_scene`.
     """
 
-    def __init__(self, backbone: nn.Module) -> None:
+    def __init__(self, backbone: nn.Module, share_grad_pass: bool = False) -> None:
         super().__init__()
-        self.backbone = backbone
+        self.backbone, self.share_grad_pass = backbone, bool(share_grad_pass)
+        self._grad_cache: tuple | None = None
         self.out_dim = int(backbone.out_dim)
         self._scene: torch.Tensor | None = None
         self._cache: torch.Tensor | None = None
@@ -49,8 +52,8 @@ class SceneEncoder(nn.Module):
         return self._scene
 
     def invalidate(self) -> None:
-        """Forget cached features (the next no-grad call runs the backbone again)."""
-        self._cache, self._cache_key = None, None
+        """Forget cached features (the next call runs the backbone again)."""
+        self._cache, self._cache_key, self._grad_cache = None, None, None
 
     def _param_key(self) -> tuple:
         return tuple((id(t), t._version) for t in (*self.backbone.parameters(), *self.backbone.buffers()))
@@ -59,9 +62,13 @@ class SceneEncoder(nn.Module):
         """Backbone features of the stored scene (N, out_dim); cached under no_grad."""
         if self._scene is None:
             raise GrabsError("SceneEncoder has no scene: call set_scene(points) before running the policy")
-        if torch.is_grad_enabled():
-            return self.backbone([self._scene])[0]
         key = self._param_key()
+        if torch.is_grad_enabled():
+            if not self.share_grad_pass:
+                return self.backbone([self._scene])[0]
+            if self._grad_cache is None or self._grad_cache[0] != key:
+                self._grad_cache = (key, self.backbone([self._scene])[0])
+            return self._grad_cache[1]
         if self._cache is None or self._cache_key != key:
             self._cache = self.backbone([self._scene])[0]
             self._cache_key = key

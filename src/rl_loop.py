@@ -60,7 +60,7 @@ class RLTrainer:
         self.env = make_env(cfg, scenes if scenes is not None else training_scenes(cfg), self.service)
         self.base = self.env.base_env
         self.backbone = SparseUNet.from_config(cfg.seg.backbone)
-        self.encoder = SceneEncoder(self.backbone)
+        self.encoder = SceneEncoder(self.backbone, share_grad_pass=True)   # actor + critic: one backbone pass per minibatch
         self.base.add_scene_listener(lambda s: self.encoder.set_scene(torch.from_numpy(s.points)))
         self.actor, self.critic = build_actor_critic(cfg.policy, self.encoder)
         self.trainable = str(cfg.policy.kind) != "random"     # the random policy has nothing to train

@@ -191,3 +191,21 @@ def test_builds_from_the_config_files(kind):
     cfg = OmegaConf.merge(OmegaConf.load(folder / "_base.yaml"), OmegaConf.load(folder / f"{kind}.yaml"))
     actor, critic = build_actor_critic(cfg, make_encoder())
     assert actor is not None and critic is not None
+
+
+def test_shared_grad_pass_runs_the_backbone_once_per_update():
+    """With share_grad_pass, the actor's and the critic's forward of one minibatch share one
+    backbone pass; an optimiser step (parameter versions change) starts a new one."""
+    torch.manual_seed(0)
+    backbone = SparseUNet(4, [8, 16], 16, voxel_size=0.2)
+    enc = SceneEncoder(backbone, share_grad_pass=True)
+    enc.set_scene(torch.rand(300, 3) * 2)
+    calls = []
+    backbone.register_forward_hook(lambda *a: calls.append(1))
+    a, b = enc(torch.arange(10)), enc(torch.arange(5, 15))
+    assert len(calls) == 1 and torch.equal(a[5:], b[:5])
+    (a.sum() + b.sum()).backward()
+    opt = torch.optim.SGD(backbone.parameters(), lr=0.1)
+    opt.step()
+    enc(torch.arange(10))
+    assert len(calls) == 2
