@@ -26,7 +26,7 @@ from tensordict import TensorDict
 from torchrl.data import Binary, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from envs.container_geometry import block_anchors, block_members, in_container, sample_slots
+from envs.container_geometry import block_anchors, block_members, container_slots, in_container
 from src.data.scene import Scene
 from src.errors import GrabsError
 from src.seeding import derive_seed
@@ -101,7 +101,7 @@ class ContainerEnv(EnvBase):
         self.floor = float(self.xyz[:, 2].min())
         self.anchors = block_anchors(self.xyz[:, :2], self.n_agents)
         self.block_index, self.block_valid = block_members(self.xyz[:, :2], self.anchors, self.block_radius)
-        self.block_xyz = self.xyz[self.block_index]
+        self.block_xyz = self.xyz[self.block_index]     # (A, Nb, 3), for the move checks
         self.cur_state = torch.zeros(self.n_agents, 3)
         self._obs = {"points": torch.zeros(self.n_agents, self.k, 3), "valid": torch.zeros(self.n_agents, self.k, dtype=torch.bool),
                      "point_index": torch.zeros(self.n_agents, self.k, dtype=torch.long)}
@@ -114,13 +114,9 @@ class ContainerEnv(EnvBase):
 
     def _observe(self, rows: torch.Tensor) -> None:
         """Re-sample the K slots of agents `rows` (1-D long) from their current containers."""
-        inside = in_container(self.block_xyz[rows], self.block_valid[rows], self.cur_state[rows], self.floor, self.max_height)
-        cols, valid = sample_slots(inside, self.k, self._gen)
-        index = torch.gather(self.block_index[rows], 1, cols)
-        rel = self.xyz[index] - torch.cat([self.cur_state[rows, :2], torch.full((len(rows), 1), self.floor)], 1).unsqueeze(1)
-        self._obs["points"][rows] = torch.where(valid.unsqueeze(-1), rel, torch.zeros(()))
-        self._obs["valid"][rows] = valid
-        self._obs["point_index"][rows] = torch.where(valid, index, torch.zeros((), dtype=torch.long))
+        points, valid, index = container_slots(self.xyz, self.block_index[rows], self.block_valid[rows],
+                                               self.cur_state[rows], self.floor, self.max_height, self.k, self._gen)
+        self._obs["points"][rows], self._obs["valid"][rows], self._obs["point_index"][rows] = points, valid, index
 
     def _output(self, reward: torch.Tensor | None = None) -> TensorDict:
         a = self.n_agents

@@ -52,6 +52,22 @@ def sample_slots(inside: torch.Tensor, k: int, generator: torch.Generator) -> tu
     return torch.where(valid, cols, torch.zeros((), dtype=torch.long)), valid
 
 
+def container_slots(xyz: torch.Tensor, block_index: torch.Tensor, block_valid: torch.Tensor, state: torch.Tensor,
+                    floor: float, max_height: float | None, k: int, generator: torch.Generator
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """What an agent sees: K points of each container, sampled from its block.
+
+    xyz (N, 3) scene points; block_index / block_valid (A, Nb) each block's scene indices; state
+    (A, 3) containers -> points (A, K, 3) relative to (C_x, C_y, floor) (zeros at padding), valid
+    (A, K), scene index (A, K) (0 at padding)."""
+    inside = in_container(xyz[block_index], block_valid, state, floor, max_height)
+    cols, valid = sample_slots(inside, k, generator)
+    index = torch.where(valid, torch.gather(block_index, 1, cols), torch.zeros((), dtype=torch.long))
+    origin = torch.cat([state[:, :2], torch.full((len(state), 1), floor)], 1).unsqueeze(1)
+    points = torch.where(valid.unsqueeze(-1), xyz[index] - origin, torch.zeros(()))
+    return points, valid, index
+
+
 def expand_mask(scene_xyz: np.ndarray, block_index: np.ndarray, state: np.ndarray, floor: float,
                 max_height: float | None, slot_index: np.ndarray, slot_mask: np.ndarray) -> np.ndarray:
     """A candidate mask over K sampled slots -> scene point indices (M,) of the whole container.

@@ -41,8 +41,8 @@ class PriorReward(Transform):
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         scene = self._env.scene
-        if hasattr(self.service, "register") and scene.scene_id not in getattr(self.service, "_instances", {}):
-            self.service.register(scene.scene_id, scene.instance, scene.points)        # the oracle (diagnostics only)
+        if hasattr(self.service, "register"):                  # the oracle (diagnostics only); a dict entry, cheap
+            self.service.register(scene.scene_id, scene.instance, scene.points)
         index = next_tensordict["point_index"].numpy()
         superpoints = None
         if self.superpoint_vote and scene.superpoints is not None:

@@ -32,26 +32,15 @@ LOGIT_KEYS = (("params", "move", "logits"), ("params", "size", "logits"))
 VALUE_KEY = "state_value"
 
 
-class _PolicyLogits(nn.Module):
-    """Observations -> (move logits, size logits) of a shared ActorCritic."""
+class _NetHead(nn.Module):
+    """Observations -> one output of a shared ActorCritic: `policy` (move, size logits) or `value` (..., 1)."""
 
-    def __init__(self, net: ActorCritic) -> None:
+    def __init__(self, net: ActorCritic, method: str) -> None:
         super().__init__()
-        self.net = net
+        self.net, self.method = net, method
 
     def forward(self, points, valid, point_index, container):
-        return self.net.policy(points, valid, point_index, container)
-
-
-class _Value(nn.Module):
-    """Observations -> state value (..., 1) of a shared ActorCritic."""
-
-    def __init__(self, net: ActorCritic) -> None:
-        super().__init__()
-        self.net = net
-
-    def forward(self, points, valid, point_index, container):
-        return self.net.value(points, valid, point_index, container)
+        return getattr(self.net, self.method)(points, valid, point_index, container)
 
 
 def _get(cfg: Mapping[str, Any], key: str) -> Any:
@@ -107,8 +96,8 @@ def build_actor_critic(policy_cfg: Mapping[str, Any], scene_encoder: SceneEncode
     net = build_net(policy_cfg, scene_encoder)
     if net is None:
         return make_actor(RandomPolicy(), in_keys=("container",)), ValueOperator(ZeroCritic(), in_keys=["container"])
-    actor = make_actor(_PolicyLogits(net))
-    critic = ValueOperator(_Value(net), in_keys=list(OBS_KEYS), out_keys=[VALUE_KEY])
+    actor = make_actor(_NetHead(net, "policy"))
+    critic = ValueOperator(_NetHead(net, "value"), in_keys=list(OBS_KEYS), out_keys=[VALUE_KEY])
     return actor, critic
 
 

@@ -12,7 +12,7 @@ import torch
 from envs.build import make_env
 from src.baselines.containers import merged_masks
 from src.pseudo_masks import PseudoMaskStore
-from src.rl_rollout import RolloutStats, mask_matches_gt, positive_masks, rollout_stats
+from src.rl_rollout import RolloutStats, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
 
 
 def store_precision(store: PseudoMaskStore, instances: dict[str, np.ndarray]) -> tuple[int, int]:
@@ -31,9 +31,7 @@ def store_precision(store: PseudoMaskStore, instances: dict[str, np.ndarray]) ->
 def discover(env, actor, cfg) -> tuple[RolloutStats, np.ndarray, np.ndarray]:
     """Reset `env` to its next scene, roll out `rl.max_steps` steps (actions sampled, as in
     training) -> (stats, merged masks (K, N) bool, scores (K,))."""
-    td = env.reset()
-    rollout = env.rollout(int(cfg.rl.max_steps), policy=actor, tensordict=td, auto_reset=False,
-                          break_when_any_done=False)
+    rollout = rollout_scene(env, actor, int(cfg.rl.max_steps))
     masks, scores = merged_masks(positive_masks(rollout, env.base_env), env.base_env.scene.num_points,
                                  float(cfg.rl.masks.merge_iou), float(cfg.rl.masks.containment))
     return rollout_stats(rollout), masks, scores

@@ -34,7 +34,7 @@ from src.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.data.datasets import load_source, scene_sources
 from src.errors import GrabsError
 from src.mask_buffer import PseudoMaskBuffer
-from src.rl_rollout import keep_transitions, mask_matches_gt, positive_masks, rollout_stats
+from src.rl_rollout import keep_transitions, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
 from src.run_logger import RunLogger
 from src.seeding import derive_seed, make_rng
 
@@ -133,10 +133,7 @@ class RLTrainer:
     # --- one iteration -------------------------------------------------------------------------
     def collect(self):
         """Reset to the next scene and roll out; returns the [A, T] rollout."""
-        td = self.env.reset()
-        with torch.no_grad():
-            return self.env.rollout(int(self.cfg.rl.max_steps), policy=self.actor, tensordict=td, auto_reset=False,
-                                    break_when_any_done=False)
+        return rollout_scene(self.env, self.actor, int(self.cfg.rl.max_steps))
 
     def store_positives(self, rollout) -> tuple[int, int]:
         """Positive masks -> buffer; returns (positives, of which match a GT instance)."""

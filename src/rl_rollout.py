@@ -26,6 +26,14 @@ class RolloutStats:
         return self.successes / max(self.episodes, 1)
 
 
+@torch.no_grad()
+def rollout_scene(env, actor, max_steps: int) -> TensorDictBase:
+    """Reset `env` to its next scene and roll `actor` out for `max_steps` steps (agents that end
+    early restart in place) -> the [A, T] rollout."""
+    td = env.reset()
+    return env.rollout(int(max_steps), policy=actor, tensordict=td, auto_reset=False, break_when_any_done=False)
+
+
 def positive_flags(rollout: TensorDictBase) -> torch.Tensor:
     """(A, T) bool: the transitions whose new container got a positive verdict."""
     return rollout["next", "candidate_score"].squeeze(-1) > 0

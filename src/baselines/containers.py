@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from envs.container_geometry import expand_mask, in_container, sample_slots
+from envs.container_geometry import container_slots, expand_mask
 from src.data.scene import Scene
 
 
@@ -24,17 +24,14 @@ def score_cylinders(service, scene: Scene, states: np.ndarray, k: int, generator
     floor = float(xyz[:, 2].min())
     st = torch.as_tensor(states, dtype=torch.float32)
     s = len(st)
-    block = xyz.unsqueeze(0).expand(s, -1, -1)
-    inside = in_container(block, torch.ones(s, len(xyz), dtype=torch.bool), st, floor, max_height)
-    cols, valid = sample_slots(inside, k, generator)                  # block columns = scene indices
-    rel = xyz[cols] - torch.cat([st[:, :2], torch.full((s, 1), floor)], 1).unsqueeze(1)
-    points = torch.where(valid.unsqueeze(-1), rel, torch.zeros(()))
-    result = service.score(points, valid, scene_id=scene.scene_id, states=st.numpy(),
-                           point_index=torch.where(valid, cols, 0).numpy())
-    out, everything = [], np.arange(scene.num_points)
+    everything = torch.arange(len(xyz)).expand(s, -1)                 # the whole scene is every cylinder's block
+    points, valid, index = container_slots(xyz, everything, torch.ones(s, len(xyz), dtype=torch.bool), st, floor,
+                                           max_height, k, generator)
+    result = service.score(points, valid, scene_id=scene.scene_id, states=st.numpy(), point_index=index.numpy())
+    out, all_points = [], np.arange(scene.num_points)
     for i in range(s):
         v = valid[i].numpy()
-        idx = expand_mask(scene.points, everything, st[i].numpy(), floor, max_height, cols[i].numpy()[v],
+        idx = expand_mask(scene.points, all_points, st[i].numpy(), floor, max_height, index[i].numpy()[v],
                           np.asarray(result.mask[i])[v])
         out.append((idx, float(result.score[i]), bool(result.positive[i])))
     return out
