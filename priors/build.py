@@ -17,7 +17,8 @@ def build_shape_prior(prior_cfg) -> ShapePrior:
                       int(prior_cfg.decoder.width), int(prior_cfg.decoder.n_blocks), kind=kind,
                       fourier_frequencies=int(prior_cfg.decoder.fourier_frequencies),
                       latent_scale=float(prior_cfg.decoder.latent_scale),
-                      logvar_init=None if prior_cfg.get("logvar_init") is None else float(prior_cfg.logvar_init))
+                      logvar_init=None if prior_cfg.get("logvar_init") is None else float(prior_cfg.logvar_init),
+                      latent_norm=str(prior_cfg.get("latent_norm", "none")))
 
 
 def build_diffusion(prior_cfg) -> LatentDiffusion:

@@ -12,14 +12,22 @@ class ShapePrior(nn.Module):
     """`kind="vae"`: mu, log sigma^2 and a sampled z (z = mu at eval); `kind="ae"`: z = mu."""
 
     def __init__(self, encoder: PointEncoder, latent_dim: int, width: int, n_blocks: int, kind: str = "vae",
-                 fourier_frequencies: int = 0, latent_scale: float = 1.0, logvar_init: float | None = None):
+                 fourier_frequencies: int = 0, latent_scale: float = 1.0, logvar_init: float | None = None,
+                 latent_norm: str = "none"):
         super().__init__()
         if kind not in ("vae", "ae"):
             raise ValueError(f"ShapePrior kind must be vae or ae, got {kind!r}")
+        if latent_norm not in ("none", "batch"):
+            raise ValueError(f"ShapePrior latent_norm must be none or batch, got {latent_norm!r}")
         self.kind, self.latent_dim = kind, latent_dim
         self.encoder = encoder
         self.to_latent = nn.Linear(encoder.out_dim, 2 * latent_dim if kind == "vae" else latent_dim)
         self.decoder = SDFDecoder(latent_dim, width, n_blocks, fourier_frequencies, latent_scale)
+        # our option ("none" = the paper): standardise mu over the batch (running statistics at
+        # evaluation). Measured here, the pooled encoder feature starts nearly the same for every
+        # shape (spread across a batch ~0.001 of its size), so the decoder fits the mean shape and
+        # the encoder gets little signal; standardised, the spread is 1 from the first step
+        self.mu_norm = nn.BatchNorm1d(latent_dim, affine=False) if latent_norm == "batch" else None
         if logvar_init is not None and kind == "vae":
             # our option (None = PyTorch's default init, as the paper): start with log sigma^2 =
             # logvar_init for every input, so early samples of z are not pure noise
@@ -30,10 +38,10 @@ class ShapePrior(nn.Module):
     def encode(self, points: torch.Tensor, valid: torch.Tensor | None = None):
         """points (B, N, 3) canonical and centred -> (mu (B, L), logvar (B, L) or None)."""
         h = self.to_latent(self.encoder(points, valid))
-        if self.kind == "ae":
-            return h, None
-        mu, logvar = h.chunk(2, dim=-1)
-        return mu, logvar.clamp(-10.0, 10.0)
+        mu, logvar = (h, None) if self.kind == "ae" else h.chunk(2, dim=-1)
+        if self.mu_norm is not None:
+            mu = self.mu_norm(mu)
+        return mu, None if logvar is None else logvar.clamp(-10.0, 10.0)
 
     def latent(self, points: torch.Tensor, valid: torch.Tensor | None = None, sample: bool = False) -> torch.Tensor:
         mu, logvar = self.encode(points, valid)

@@ -16,14 +16,15 @@ prior:
   # the mean-shape SDF; on clean inputs with a near-deterministic z it starts to learn after ~200 steps.
   # With the schedule below the SDF L1 fell to 0.024 by step 400, then drifted back towards the
   # mean-shape 0.029 as KL and clutter ramped in: still short of the issue's targets.
-  decoder: {width: 128, n_blocks: 3, fourier_frequencies: 4}
+  decoder: {width: 128, n_blocks: 3, fourier_frequencies: 4, latent_scale: 0.1}
+  latent_norm: batch       # mu standardised over the batch: the encoder's z differs across shapes from step 1
   sdf_loss: {n_queries: 1000}
   lr: 1.0e-3
   kl_weight: 1.0e-5        # with 1e-4 the posterior collapsed; 1e-5 gave the first surfaces (results/priors/quick-vae-kl5)
   logvar_init: -9.0        # sigma ~0.01 at start (PyTorch's init gives ~1, drowning z)
   kl_warmup: 1500          # KL weight 0 for 375 steps, full (1e-4) at 1500
   clutter_warmup: 1500     # clean inputs for 375 steps, full clutter at 1500
-  iterations: 2500
+  iterations: 4000
   checkpoint_every: 250
   diffusion: {iterations: 1500, denoiser_width: 256}
 seg:

@@ -11,7 +11,8 @@ from src.prior_loop import warmup_factor
 def test_options_default_to_the_paper():
     p = load_config(["prior=vae"]).prior
     assert p.clutter_warmup == 0 and p.kl_warmup == 0 and p.logvar_init is None
-    assert p.decoder.fourier_frequencies == 0 and p.decoder.latent_scale == 1.0
+    assert p.decoder.fourier_frequencies == 0 and p.decoder.latent_scale == 1.0 and p.latent_norm == "none"
+    assert build_shape_prior(p).mu_norm is None  # the paper's network: no extra parameters or buffers
 
 
 def test_warmup_factor_holds_then_ramps():
@@ -38,3 +39,30 @@ def test_clutter_strength_zero_gives_clean_inputs(tmp_path):
         assert is_object.all()
     sampler.clutter_strength = 1.0
     assert sampler.clutter_config() is cfg.data.objects.clutter
+
+
+def test_batch_latent_norm_standardises_mu_in_training_and_is_fixed_at_evaluation():
+    for kind in ("vae", "ae"):
+        p = load_config(["experiment=smoke", f"prior={kind}", "prior.latent_norm=batch"]).prior
+        torch.manual_seed(0)
+        prior = build_shape_prior(p).train()
+        clouds = torch.rand(8, int(p.encoder.n_points), 3) - 0.5
+        mu, _ = prior.encode(clouds)
+        raw = prior.to_latent(prior.encoder(clouds))[:, :mu.shape[1]]
+        # over the batch every latent dimension has mean 0 and a variance near 1 (BatchNorm's eps
+        # shrinks it where the raw spread is as small as an untrained encoder's), far above the raw one
+        assert torch.allclose(mu.mean(0), torch.zeros(mu.shape[1]), atol=1e-5)
+        var = mu.var(0, unbiased=False)
+        assert (var > 0.5).all() and (var <= 1.0 + 1e-4).all()
+        assert (var > 100 * raw.var(0, unbiased=False)).all()
+        prior.eval()
+        one, _ = prior.encode(clouds[:1])
+        both, _ = prior.encode(clouds[:2])
+        assert torch.allclose(one[0], both[0], atol=1e-5)  # running statistics: a set's z does not depend on its batch
+
+
+def test_unknown_latent_norm_is_refused():
+    import pytest
+    p = load_config(["experiment=smoke", "prior=vae", "prior.latent_norm=layer"]).prior
+    with pytest.raises(ValueError, match="latent_norm"):
+        build_shape_prior(p)
