@@ -21,6 +21,7 @@ import csv
 import io
 import json
 import shutil
+import threading
 import time
 from pathlib import Path
 
@@ -54,6 +55,35 @@ def _jsonable(x):
     return x if isinstance(x, (int, float, str, bool)) or x is None else str(x)
 
 
+class StageClock:
+    """Wall time of one stage across interruptions: `path` holds the seconds of earlier runs of the
+    stage, rewritten every `every` seconds while it runs, so a killed and resumed stage reports its
+    whole time (up to one interval lost per kill)."""
+
+    def __init__(self, path: Path, every: float = 10.0):
+        self.path, self.every = Path(path), float(every)
+        self.before = float(json.loads(self.path.read_text())["seconds"]) if self.path.exists() else 0.0
+        self._stop = threading.Event()
+
+    def seconds(self) -> float:
+        return self.before + time.time() - self._t0
+
+    def _beat(self) -> None:
+        while not self._stop.wait(self.every):
+            write_json(self.path, {"seconds": self.seconds()})
+
+    def __enter__(self) -> "StageClock":
+        self._t0 = time.time()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+        write_json(self.path, {"seconds": self.seconds()})
+
+
 class Pipeline:
     def __init__(self, cfg: DictConfig, run_dir: Path):
         self.cfg, self.root = cfg, Path(run_dir)
@@ -68,11 +98,12 @@ class Pipeline:
             self.timings[name] = float(done["seconds"])
             print(f"[pipeline] {name}: already done ({done['seconds']:.0f} s)")
             return done["summary"]
-        print(f"[pipeline] {name} ...")
         (self.root / name / "checkpoints").mkdir(parents=True, exist_ok=True)
-        t0 = time.time()
-        summary = fn(self.root / name) or {}
-        seconds = time.time() - t0
+        clock = StageClock(self.root / name / "elapsed.json")
+        print(f"[pipeline] {name} ..." + (f" (resumed after {clock.before:.0f} s)" if clock.before else ""))
+        with clock:
+            summary = fn(self.root / name) or {}
+        seconds = clock.seconds()
         self.timings[name] = seconds
         write_json(marker, {"seconds": seconds, "summary": _jsonable(summary)})
         print(f"[pipeline] {name}: {seconds:.0f} s")

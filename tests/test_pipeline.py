@@ -49,3 +49,21 @@ def test_pipeline_writes_every_row_and_resumes(cache, tmp_path):
     second = _run(tmp_path, cache, *extra)
     assert second.returncode == 0 and second.stdout.count("already done") == 7
     assert json.loads((out / "table.json").read_text())["rows"] == table["rows"]
+
+
+def test_stage_clock_adds_the_time_of_earlier_interrupted_runs(tmp_path):
+    import time
+
+    from src.pipeline import StageClock
+
+    path = tmp_path / "elapsed.json"
+    with StageClock(path, every=0.02):
+        time.sleep(0.1)
+        # a kill now would leave the heartbeat's last value on disk
+        assert 0.0 < json.loads(path.read_text())["seconds"] <= 0.1 + 0.05
+    first = json.loads(path.read_text())["seconds"]
+    clock = StageClock(path, every=0.02)          # the stage resumed: starts from the earlier total
+    assert clock.before == pytest.approx(first)
+    with clock:
+        time.sleep(0.05)
+    assert clock.seconds() >= first + 0.05 and json.loads(path.read_text())["seconds"] >= first + 0.05
