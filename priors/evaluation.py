@@ -86,7 +86,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
 
     bar = tqdm(total=len(sampler.keys), desc="prior/eval objects", disable=not progress)
     for category in data_cfg.categories:
-        yaw, cd_full, cd_clutter, accepted = [], [], [], []
+        yaw, cd_full, cd_clutter, accepted, verdict_cd = [], [], [], [], []
         for i in range(n_obj):
             key = ObjectKey(str(category), "test", i)
             truth = sampler.samples(key).surface
@@ -100,7 +100,9 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
             cd_full.append(recon_cd(full, truth)[0])
             cd, surface = recon_cd(cloud, truth)
             cd_clutter.append(cd)
-            accepted.append(judge(observed[0].numpy(), seed=i).positive)
+            verdict = judge(observed[0].numpy(), seed=i)
+            accepted.append(verdict.positive)
+            verdict_cd.append(float(verdict.chamfer))
             if i == 0 and surface is not None:
                 gallery += [cloud, surface]
                 titles += [f"{category}: cluttered input", f"{category}: reconstruction (CD {cd:.3f})"]
@@ -108,12 +110,13 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
         per_class[str(category)] = {"median_yaw_error_deg": _percentile(yaw, 50), "p90_yaw_error_deg": _percentile(yaw, 90),
                                     "chamfer_full": _percentile(cd_full, 50), "chamfer_cluttered": _percentile(cd_clutter, 50),
                                     "reconstruction_failed": float(np.mean([not np.isfinite(v) for v in cd_full + cd_clutter])),
-                                    "accept_rate": float(np.mean(accepted)), "n": n_obj}
+                                    "accept_rate": float(np.mean(accepted)), "n": n_obj,
+                                    "verdict_chamfers": verdict_cd}
     bar.close()
     non: dict = {}
     keys = sampler.keys
     for kind in tqdm(NON_OBJECT_KINDS, desc="prior/eval non-objects", disable=not progress):
-        verdicts = []
+        verdicts, verdict_cd = [], []
         for i in range(n_non):
             if kind == "floor_or_wall":
                 pts = floor_or_wall(rng, n_points)
@@ -125,8 +128,10 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
                 pts = scene_crop(sampler.store, data_cfg, rng, n_points, i)
             yaw = rng.uniform(-math.pi, math.pi)
             rot = np.array([[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])
-            verdicts.append(judge(pts @ rot.T, seed=i).positive)
-        non[kind] = {"accept_rate": float(np.mean(verdicts)), "n": n_non}
+            verdict = judge(pts @ rot.T, seed=i)
+            verdicts.append(verdict.positive)
+            verdict_cd.append(float(verdict.chamfer))
+        non[kind] = {"accept_rate": float(np.mean(verdicts)), "n": n_non, "verdict_chamfers": verdict_cd}
     all_yaw = [v["median_yaw_error_deg"] for v in per_class.values()]
     summary = {"checkpoint": str(bundle["path"]), "kind": bundle["kind"], "per_class": per_class, "non_objects": non,
                "objects_accept_rate": float(np.mean([v["accept_rate"] for v in per_class.values()])),
@@ -141,16 +146,24 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     return summary
 
 
+def _median_cd(entry: dict) -> str:
+    """Median Chamfer of the verdict's reconstruction ('inf' when most had no surface)."""
+    values = entry.get("verdict_chamfers")
+    return "–" if not values else f"{float(np.median(values)):.3f}"
+
+
 def format_prior_table(summary: dict) -> str:
     lines = [f"Prior `{summary['kind']}` ({summary['checkpoint']}), δ_c = {summary['chamfer_threshold']}", "",
-             "| class | median yaw err (°) | p90 yaw err (°) | CD full | CD cluttered | no surface | accepted |",
-             "|---|---|---|---|---|---|---|"]
+             "| class | median yaw err (°) | p90 yaw err (°) | CD full | CD cluttered | no surface | verdict CD | accepted |",
+             "|---|---|---|---|---|---|---|---|"]
     for c, v in summary["per_class"].items():
         lines.append(f"| {c} | {v['median_yaw_error_deg']:.1f} | {v['p90_yaw_error_deg']:.1f} | {v['chamfer_full']:.3f} | "
-                     f"{v['chamfer_cluttered']:.3f} | {100 * v['reconstruction_failed']:.0f}% | {100 * v['accept_rate']:.0f}% |")
-    lines += ["", "| non-object | accepted |", "|---|---|"]
+                     f"{v['chamfer_cluttered']:.3f} | {100 * v['reconstruction_failed']:.0f}% | "
+                     f"{_median_cd(v)} | {100 * v['accept_rate']:.0f}% |")
+    lines += ["", "| non-object | verdict CD | accepted |", "|---|---|---|"]
     for k, v in summary["non_objects"].items():
-        lines.append(f"| {k} | {100 * v['accept_rate']:.0f}% |")
+        lines.append(f"| {k} | {_median_cd(v)} | {100 * v['accept_rate']:.0f}% |")
+    lines.append("\nverdict CD: median Chamfer of the reward test's reconstruction (DESIGN §2 step 4), positive below δ_c.")
     lines.append(f"\nObjects accepted: {100 * summary['objects_accept_rate']:.0f}%; non-objects accepted: "
                  f"{100 * summary['non_objects_accept_rate']:.0f}%")
     return "\n".join(lines)

@@ -1,6 +1,8 @@
+import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 
@@ -76,3 +78,10 @@ def test_evaluate_cli_writes_table(tmp_path, cache):
                           "--cache-dir", cache], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert "| chair |" in res.stdout and (tmp_path / "r" / "eval" / "prior_eval.json").exists()
+    summary = json.loads((tmp_path / "r" / "eval" / "prior_eval.json").read_text())
+    for entry in [*summary["per_class"].values(), *summary["non_objects"].values()]:
+        # one verdict Chamfer per judged set, consistent with the accept rate at δ_c
+        cds = np.array(entry["verdict_chamfers"], dtype=float)
+        assert len(cds) == entry["n"]
+        assert np.mean(cds < summary["chamfer_threshold"]) == pytest.approx(entry["accept_rate"])
+    assert "verdict CD" in res.stdout
