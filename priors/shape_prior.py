@@ -26,7 +26,10 @@ class ShapePrior(nn.Module):
         # our option ("none" = the paper): standardise mu over the batch (running statistics at
         # evaluation). Measured here, the pooled encoder feature starts nearly the same for every
         # shape (spread across a batch ~0.001 of its size), so the decoder fits the mean shape and
-        # the encoder gets little signal; standardised, the spread is 1 from the first step
+        # the encoder gets little signal; standardised, the spread is 1 from the first step.
+        # BatchNorm makes the loss blind to a common shift of mu, so during training that shift
+        # drifts by about Adam's step while the spread is ~1e-3: the running statistics lag the
+        # final weights and must be re-measured after training (`calibrate_latent_norm`)
         self.mu_norm = nn.BatchNorm1d(latent_dim, affine=False) if latent_norm == "batch" else None
         if logvar_init is not None and kind == "vae":
             # our option (None = PyTorch's default init, as the paper): start with log sigma^2 =
@@ -42,6 +45,27 @@ class ShapePrior(nn.Module):
         if self.mu_norm is not None:
             mu = self.mu_norm(mu)
         return mu, None if logvar is None else logvar.clamp(-10.0, 10.0)
+
+    @torch.no_grad()
+    def calibrate_latent_norm(self, batches) -> int:
+        """Re-measure the latent BatchNorm's statistics with the final weights: the plain average
+        over `batches` (an iterable of (B, N, 3) canonical centred clouds), then evaluation mode.
+        Returns the number of batches used (0 and nothing changed without `latent_norm=batch`)."""
+        if self.mu_norm is None:
+            return 0
+        was_training, momentum = self.training, self.mu_norm.momentum
+        self.mu_norm.reset_running_stats()
+        self.mu_norm.momentum = None  # cumulative average over the calibration batches
+        self.train()
+        n = 0
+        for points in batches:
+            self.encode(points)
+            n += 1
+        self.mu_norm.momentum = momentum
+        self.train(was_training)
+        if n == 0:
+            raise ValueError("calibrate_latent_norm needs at least one batch")
+        return n
 
     def latent(self, points: torch.Tensor, valid: torch.Tensor | None = None, sample: bool = False) -> torch.Tensor:
         mu, logvar = self.encode(points, valid)

@@ -144,8 +144,28 @@ class PriorTrainer:
         self.sampler.clutter_strength = 1.0
         if start >= iterations and path.exists():
             load_weights(model, load_checkpoint(path, f"{PRIOR_FORMAT}-stage")["model"], path, stage)
+        if stage == "generative":
+            metrics["latent_norm_batches"] = self.calibrate_latent_norm()
         model.eval()
         return {"iterations": iterations, "resumed_from": start, "seconds": time.perf_counter() - t0, **metrics}
+
+    def calibrate_latent_norm(self) -> int:
+        """`prior.latent_norm=batch`: the latent BatchNorm statistics of the final f_G, measured on
+        `prior.latent_norm_batches` training batches like the last ones (full clutter, f_R-canonicalised),
+        from their own seeded stream, so a resumed or repeated run gets the same statistics."""
+        if self.shape_prior.mu_norm is None:
+            return 0
+        rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "prior", "latent-norm"))
+        generator = torch.Generator().manual_seed(derive_seed(int(self.cfg.seed), "prior-torch", "latent-norm"))
+        batch_size = int(self.cfg.prior.batch_size)
+
+        def clouds():
+            for _ in range(int(self.cfg.prior.latent_norm_batches)):
+                observed = self.sampler.batch(batch_size, rng, generator, with_sdf=False)["observed"]
+                with torch.no_grad():
+                    yield canonicalise(observed, self.orientation(observed))
+
+        return self.shape_prior.calibrate_latent_norm(clouds())
 
     def bundle(self) -> Path:
         """Write `checkpoints/prior.pt`: every network plus the config sections that built them."""

@@ -32,6 +32,7 @@ clutter_warmup: 0          # our option: f_G starts on clean inputs; clutter pro
                            # quarter of this many iterations, then ramp linearly to the configured ones (0 = paper)
 kl_warmup: 0               # our option: same schedule for the KL weight (0 = paper: constant kl_weight)
 latent_norm: none          # our option: none (paper) | batch: mu standardised over the batch (BatchNorm, running stats at eval)
+latent_norm_batches: 50    # with latent_norm=batch: training batches that re-measure its statistics after training
 logvar_init: null          # our option: initial log sigma^2 of the VAE posterior (null = PyTorch init, paper)
 lr: 1.0e-4
 grad_clip: 4.0

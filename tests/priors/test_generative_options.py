@@ -66,3 +66,37 @@ def test_unknown_latent_norm_is_refused():
     p = load_config(["experiment=smoke", "prior=vae", "prior.latent_norm=layer"]).prior
     with pytest.raises(ValueError, match="latent_norm"):
         build_shape_prior(p)
+
+
+def test_calibration_replaces_stale_latent_statistics_with_those_of_the_final_weights():
+    p = load_config(["experiment=smoke", "prior=vae", "prior.latent_norm=batch"]).prior
+    torch.manual_seed(0)
+    prior = build_shape_prior(p).eval()
+    clouds = torch.rand(16, int(p.encoder.n_points), 3) - 0.5
+    with torch.no_grad():
+        prior.mu_norm.running_mean.fill_(5.0)  # stale: what training's lagging average can leave
+        stale, _ = prior.encode(clouds)
+        prior.train()
+        fresh, _ = prior.encode(clouds)       # batch statistics of the final weights
+        prior.eval()
+    assert not torch.allclose(stale, fresh, atol=1e-2)
+    assert prior.calibrate_latent_norm([clouds]) == 1 and not prior.training
+    with torch.no_grad():
+        calibrated, _ = prior.encode(clouds)
+    # one calibration batch: evaluation now standardises as training did on it (BatchNorm keeps the
+    # unbiased variance, so values differ by up to sqrt(16/15) - 1 = 3%)
+    assert (calibrated - fresh).abs().max() < 0.04 * fresh.abs().max()
+    assert (stale - fresh).abs().max() > 1.0
+    assert build_shape_prior(load_config(["experiment=smoke", "prior=vae"]).prior).calibrate_latent_norm([clouds]) == 0
+
+
+def test_training_calibrates_the_latent_norm(tmp_path):
+    from src.prior_loop import PriorTrainer
+
+    cfg = load_config(["experiment=smoke", "prior=ae", "prior.latent_norm=batch", "prior.latent_norm_batches=3",
+                       f"data.cache_dir={tmp_path / 'cache'}", f"run.root={tmp_path}", "run.name=r"])
+    trainer = PriorTrainer(cfg, tmp_path / "r")
+    trainer.train_stage("orientation")
+    result = trainer.train_stage("generative")
+    assert result["latent_norm_batches"] == 3
+    assert int(trainer.shape_prior.mu_norm.num_batches_tracked) == 3 and not trainer.shape_prior.training
