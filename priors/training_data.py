@@ -28,7 +28,7 @@ class PriorBatchSampler:
         self.keys = [ObjectKey(c, split, i) for c in data_cfg.categories for i in range(n)]
         self._samples: dict[ObjectKey, ObjectSamples] = {}
         self._renderers: dict[ObjectKey, ViewRenderer] = {}
-        # multiplies the clutter probabilities (p_fragments, p_plane, p_holes); the training loop
+        # multiplies the clutter probabilities (p_fragments, p_plane, p_holes, p_cut); the training loop
         # lowers it early on under `prior.clutter_warmup` (1 = the configured clutter, the paper's)
         self.clutter_strength = 1.0
 
@@ -38,7 +38,7 @@ class PriorBatchSampler:
         if self.clutter_strength >= 1.0:
             return cfg
         s = max(0.0, float(self.clutter_strength))
-        return OmegaConf.merge(cfg, {k: s * float(cfg[k]) for k in ("p_fragments", "p_plane", "p_holes")})
+        return OmegaConf.merge(cfg, {k: s * float(cfg[k]) for k in ("p_fragments", "p_plane", "p_holes", "p_cut")})
 
     def samples(self, key: ObjectKey) -> ObjectSamples:
         if key not in self._samples:

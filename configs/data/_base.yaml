@@ -31,6 +31,8 @@ objects:
     p_holes: 0.6
     max_holes: 3
     hole_radius: [0.05, 0.15]
+    p_cut: 0.0             # our option (0 = paper): observe one side of a vertical plane only (the target stays whole)
+    cut_keep: [0.4, 0.8]   # fraction of the object's points on the observed side
 rooms:                     # synthetic room generation (appendix "Details of Our Synthetic Dataset")
   n_points: 20000
   min_objects: 4

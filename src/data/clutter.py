@@ -20,6 +20,14 @@ def add_clutter(points: np.ndarray, rng: np.random.Generator, others: list[np.nd
     """
     n = len(points)
     pts = points.copy()
+    if rng.random() < float(cfg.get("p_cut", 0.0)):
+        # our option (p_cut 0 = the paper): only the side of a random vertical plane is observed,
+        # a fraction U(cut_keep) of the points, while the SDF target stays the whole object, so the
+        # prior learns to complete; a half object is then reconstructed whole and fails the Chamfer test
+        angle = rng.uniform(0.0, 2.0 * np.pi)
+        proj = pts[:, :2] @ np.array([np.cos(angle), np.sin(angle)])
+        keep = proj <= np.quantile(proj, rng.uniform(*cfg.cut_keep))
+        pts = pts[keep][rng.choice(int(keep.sum()), size=n, replace=True)]
     if rng.random() < cfg.p_holes:
         for _ in range(int(rng.integers(1, cfg.max_holes + 1))):
             centre = pts[rng.integers(len(pts))]

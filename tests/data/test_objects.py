@@ -117,3 +117,25 @@ def test_clutter_keeps_size_and_marks_added_points(smoke_cfg, rng):
         fractions.append(1 - is_object.mean())
     assert max(fractions) > 0.1 and min(fractions) == 0.0 or min(fractions) < 0.05
     assert max(fractions) <= cfg.max_fragment_ratio + 0.25 + 1e-6
+
+
+def test_cut_observes_one_side_of_a_vertical_plane(smoke_cfg, rng):
+    from omegaconf import OmegaConf
+
+    store = ObjectStore(smoke_cfg.data, 0)
+    obj = store.samples(ObjectKey("sofa", "train", 0)).surface[:1024]
+    assert smoke_cfg.data.objects.clutter.p_cut == 0.0  # the paper's clutter has no cut
+    cfg = OmegaConf.merge(smoke_cfg.data.objects.clutter, {"p_cut": 1.0, "cut_keep": [0.5, 0.5], "p_holes": 0.0,
+                                                            "p_fragments": 0.0, "p_plane": 0.0, "noise_std": 0.0})
+    for _ in range(5):
+        pts, is_object = add_clutter(obj, rng, [], cfg)
+        assert pts.shape == (1024, 3) and is_object.all()
+        rows = {tuple(p) for p in pts}
+        assert rows <= {tuple(p) for p in obj.astype(np.float32)}          # only observed object points
+        assert 0.4 * len(obj) < len(rows) <= 0.5 * len(obj) + 1            # from half of them
+        # and that half is one side of a vertical plane: some horizontal direction separates it
+        angles = np.linspace(0, np.pi * 2, 720, endpoint=False)
+        dirs = np.stack([np.cos(angles), np.sin(angles)], 1)
+        kept = np.array(sorted(rows))
+        gap = [(obj[:, :2] @ d > (kept[:, :2] @ d).max() + 1e-6).mean() for d in dirs]
+        assert max(gap) > 0.45
