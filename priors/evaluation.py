@@ -56,6 +56,29 @@ def load_prior_bundle(path: str | Path) -> dict:
             "diffusion": diffusion}
 
 
+def yaw_symmetries(surface: np.ndarray, tolerance: float = 0.01) -> list[float]:
+    """Turns about the vertical axis (multiples of 90°, in radians, 0 included) that map an object's
+    surface samples (M, 3) onto themselves. The samples are split in two halves A, B; a turn counts
+    when Chamfer(A, turned B) (about the xy centroid) exceeds the sampling noise Chamfer(A, B) by
+    less than `tolerance` (object units). A box-like cabinet or a flat phone has a 180° twin, so
+    f_R cannot tell those turns apart."""
+    centred = surface - np.array([*surface[:, :2].mean(0), 0.0])
+    a_half, b_half = centred[0::2], centred[1::2]
+    noise = chamfer_distance(a_half, b_half)
+    turns = [0.0]
+    for k in (1, 2, 3):
+        a = k * math.pi / 2
+        rot = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+        if chamfer_distance(a_half, b_half @ rot.T) < noise + tolerance:
+            turns.append(a)
+    return turns
+
+
+def symmetric_yaw_error(error: float, turns: list[float]) -> float:
+    """|yaw error| (radians) up to the object's own symmetric turns."""
+    return min(abs(math.remainder(error - t, 2 * math.pi)) for t in turns)
+
+
 def _percentile(values, q):
     """Percentile of the finite values (a reconstruction with no zero crossing counts as inf)."""
     finite = [v for v in values if np.isfinite(v)]
@@ -86,7 +109,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
 
     bar = tqdm(total=len(sampler.keys), desc="prior/eval objects", disable=not progress)
     for category in data_cfg.categories:
-        yaw, cd_full, cd_clutter, accepted, verdict_cd = [], [], [], [], []
+        yaw, yaw_sym, cd_full, cd_clutter, accepted, verdict_cd = [], [], [], [], [], []
         for i in range(n_obj):
             key = ObjectKey(str(category), "test", i)
             truth = sampler.samples(key).surface
@@ -95,7 +118,9 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
             angles = random_angles(1, gen, float(prior_cfg.orientation.max_tilt_deg))
             observed = rotate(torch.from_numpy(cloud - cloud.mean(0)).float()[None], angles)
             pred = bundle["orientation"](observed)
-            yaw.append(math.degrees(abs(float(wrap_angle(pred[0, 0] - angles[0, 0])))))
+            error = float(wrap_angle(pred[0, 0] - angles[0, 0]))
+            yaw.append(math.degrees(abs(error)))
+            yaw_sym.append(math.degrees(symmetric_yaw_error(error, yaw_symmetries(truth))))
             full = truth[rng.choice(len(truth), n_points, replace=False)]
             cd_full.append(recon_cd(full, truth)[0])
             cd, surface = recon_cd(cloud, truth)
@@ -108,6 +133,8 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
                 titles += [f"{category}: cluttered input", f"{category}: reconstruction (CD {cd:.3f})"]
             bar.update()
         per_class[str(category)] = {"median_yaw_error_deg": _percentile(yaw, 50), "p90_yaw_error_deg": _percentile(yaw, 90),
+                                    "median_yaw_error_symmetric_deg": _percentile(yaw_sym, 50),
+                                    "symmetric_objects": float(np.mean([e < y - 1e-6 for e, y in zip(yaw_sym, yaw)])),
                                     "chamfer_full": _percentile(cd_full, 50), "chamfer_cluttered": _percentile(cd_clutter, 50),
                                     "reconstruction_failed": float(np.mean([not np.isfinite(v) for v in cd_full + cd_clutter])),
                                     "accept_rate": float(np.mean(accepted)), "n": n_obj,
@@ -137,6 +164,8 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
                "objects_accept_rate": float(np.mean([v["accept_rate"] for v in per_class.values()])),
                "non_objects_accept_rate": float(np.mean([v["accept_rate"] for v in non.values()])),
                "median_of_class_median_yaw_deg": float(np.median(all_yaw)),
+               "median_of_class_median_yaw_symmetric_deg": float(np.median(
+                   [v["median_yaw_error_symmetric_deg"] for v in per_class.values()])),
                "chamfer_threshold": float(data_cfg.chamfer_threshold)}
     out_dir = Path(out_dir)
     write_json(out_dir / "prior_eval.json", summary)
@@ -154,15 +183,20 @@ def _median_cd(entry: dict) -> str:
 
 def format_prior_table(summary: dict) -> str:
     lines = [f"Prior `{summary['kind']}` ({summary['checkpoint']}), δ_c = {summary['chamfer_threshold']}", "",
-             "| class | median yaw err (°) | p90 yaw err (°) | CD full | CD cluttered | no surface | verdict CD | accepted |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| class | median yaw err (°) | p90 yaw err (°) | median, up to symmetry (°) | CD full | CD cluttered "
+             "| no surface | verdict CD | accepted |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for c, v in summary["per_class"].items():
-        lines.append(f"| {c} | {v['median_yaw_error_deg']:.1f} | {v['p90_yaw_error_deg']:.1f} | {v['chamfer_full']:.3f} | "
+        sym = v.get("median_yaw_error_symmetric_deg", float("nan"))
+        lines.append(f"| {c} | {v['median_yaw_error_deg']:.1f} | {v['p90_yaw_error_deg']:.1f} | {sym:.1f} | {v['chamfer_full']:.3f} | "
                      f"{v['chamfer_cluttered']:.3f} | {100 * v['reconstruction_failed']:.0f}% | "
                      f"{_median_cd(v)} | {100 * v['accept_rate']:.0f}% |")
     lines += ["", "| non-object | verdict CD | accepted |", "|---|---|---|"]
     for k, v in summary["non_objects"].items():
         lines.append(f"| {k} | {_median_cd(v)} | {100 * v['accept_rate']:.0f}% |")
+    lines.append(f"\nMedian over classes of the median yaw error: {summary['median_of_class_median_yaw_deg']:.1f}°, "
+                 f"{summary.get('median_of_class_median_yaw_symmetric_deg', float('nan')):.1f}° up to each object's own "
+                 "symmetric turns (multiples of 90° that map its surface onto itself within 0.01 Chamfer).")
     lines.append("\nverdict CD: median Chamfer of the reward test's reconstruction (DESIGN §2 step 4), positive below δ_c.")
     lines.append(f"\nObjects accepted: {100 * summary['objects_accept_rate']:.0f}%; non-objects accepted: "
                  f"{100 * summary['non_objects_accept_rate']:.0f}%")

@@ -85,3 +85,26 @@ def test_evaluate_cli_writes_table(tmp_path, cache):
         assert len(cds) == entry["n"]
         assert np.mean(cds < summary["chamfer_threshold"]) == pytest.approx(entry["accept_rate"])
     assert "verdict CD" in res.stdout
+
+
+def test_yaw_symmetries_of_a_box_a_square_and_a_chair():
+    import math
+
+    from priors.evaluation import symmetric_yaw_error, yaw_symmetries
+
+    rng = np.random.default_rng(0)
+
+    def box_surface(half, n=5000):  # points pushed onto the faces of an axis-aligned box
+        p = rng.uniform(-1, 1, (n, 3))
+        face = np.abs(p).argmax(1)
+        p[np.arange(n), face] = np.sign(p[np.arange(n), face])
+        return p * half
+
+    box = box_surface([0.5, 0.2, 0.4])                 # 180° twin only
+    square = box_surface([0.3, 0.3, 0.5])              # every quarter turn
+    assert yaw_symmetries(box) == pytest.approx([0.0, math.pi])
+    assert yaw_symmetries(square) == pytest.approx([0.0, math.pi / 2, math.pi, 3 * math.pi / 2])
+    chair = np.concatenate([box, box_surface([0.5, 0.05, 0.4], 3000) + [0, 0.25, 0.8]])  # a back: none
+    assert yaw_symmetries(chair) == [0.0]
+    assert symmetric_yaw_error(math.radians(175), [0.0, math.pi]) == pytest.approx(math.radians(5))
+    assert symmetric_yaw_error(math.radians(-100), [0.0]) == pytest.approx(math.radians(100))
