@@ -20,7 +20,8 @@ def add_clutter(points: np.ndarray, rng: np.random.Generator, others: list[np.nd
     """
     n = len(points)
     pts = points.copy()
-    if rng.random() < float(cfg.get("p_cut", 0.0)):
+    p_cut = float(cfg.get("p_cut", 0.0))
+    if p_cut > 0 and rng.random() < p_cut:  # no draw when off: the paper's random stream is unchanged
         # our option (p_cut 0 = the paper): only the side of a random vertical plane is observed,
         # a fraction U(cut_keep) of the points, while the SDF target stays the whole object, so the
         # prior learns to complete; a half object is then reconstructed whole and fails the Chamfer test
