@@ -79,6 +79,19 @@ def symmetric_yaw_error(error: float, turns: list[float]) -> float:
     return min(abs(math.remainder(error - t, 2 * math.pi)) for t in turns)
 
 
+def verdict_auc(object_chamfers, non_object_chamfers) -> float:
+    """Threshold-free quality of the verdict: the probability that a single object's reconstruction
+    Chamfer is below a non-object's (ROC AUC; 0.5 = no better than chance, 1 = separable at some δ_c).
+    No reconstruction (inf) ranks last."""
+    from sklearn.metrics import roc_auc_score
+
+    if not object_chamfers or not non_object_chamfers:
+        return float("nan")
+    scores = -np.nan_to_num(np.array([*object_chamfers, *non_object_chamfers], dtype=float), posinf=1e9)
+    labels = np.r_[np.ones(len(object_chamfers)), np.zeros(len(non_object_chamfers))]
+    return float(roc_auc_score(labels, scores))
+
+
 def _percentile(values, q):
     """Percentile of the finite values (a reconstruction with no zero crossing counts as inf)."""
     finite = [v for v in values if np.isfinite(v)]
@@ -91,6 +104,8 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     prior_cfg, data_cfg, seed = bundle["prior_cfg"], bundle["data_cfg"], bundle["seed"]
     n_obj = int(objects_per_class or prior_cfg.evaluation.objects_per_class)
     n_non = int(non_objects_per_kind or prior_cfg.evaluation.non_objects_per_kind)
+    # the cut is a training augmentation (a cut object is the "half object" non-object here): off
+    data_cfg = OmegaConf.merge(data_cfg, {"objects": {"clutter": {"p_cut": 0.0}}})
     sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, "test", cache_dir or data_cfg.cache_dir, n_objects_per_class=n_obj)
     judge = ObjectnessJudge.from_config(bundle["orientation"], bundle["shape_prior"], prior_cfg,
                                         float(data_cfg.chamfer_threshold), bundle["diffusion"])
@@ -160,9 +175,12 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
             verdict_cd.append(float(verdict.chamfer))
         non[kind] = {"accept_rate": float(np.mean(verdicts)), "n": n_non, "verdict_chamfers": verdict_cd}
     all_yaw = [v["median_yaw_error_deg"] for v in per_class.values()]
+    object_cds = [c for v in per_class.values() for c in v["verdict_chamfers"]]
+    non_cds = [c for v in non.values() for c in v["verdict_chamfers"]]
     summary = {"checkpoint": str(bundle["path"]), "kind": bundle["kind"], "per_class": per_class, "non_objects": non,
                "objects_accept_rate": float(np.mean([v["accept_rate"] for v in per_class.values()])),
                "non_objects_accept_rate": float(np.mean([v["accept_rate"] for v in non.values()])),
+               "verdict_auc": verdict_auc(object_cds, non_cds),
                "median_of_class_median_yaw_deg": float(np.median(all_yaw)),
                "median_of_class_median_yaw_symmetric_deg": float(np.median(
                    [v["median_yaw_error_symmetric_deg"] for v in per_class.values()])),
@@ -198,6 +216,7 @@ def format_prior_table(summary: dict) -> str:
                  f"{summary.get('median_of_class_median_yaw_symmetric_deg', float('nan')):.1f}° up to each object's own "
                  "symmetric turns (multiples of 90° that map its surface onto itself within 0.01 Chamfer).")
     lines.append("\nverdict CD: median Chamfer of the reward test's reconstruction (DESIGN §2 step 4), positive below δ_c.")
+    lines.append(f"\nverdict AUC (objects vs non-objects by verdict CD, 0.5 = chance): {summary.get('verdict_auc', float('nan')):.3f}")
     lines.append(f"\nObjects accepted: {100 * summary['objects_accept_rate']:.0f}%; non-objects accepted: "
                  f"{100 * summary['non_objects_accept_rate']:.0f}%")
     return "\n".join(lines)

@@ -84,7 +84,7 @@ def test_evaluate_cli_writes_table(tmp_path, cache):
         cds = np.array(entry["verdict_chamfers"], dtype=float)
         assert len(cds) == entry["n"]
         assert np.mean(cds < summary["chamfer_threshold"]) == pytest.approx(entry["accept_rate"])
-    assert "verdict CD" in res.stdout
+    assert "verdict CD" in res.stdout and 0.0 <= summary["verdict_auc"] <= 1.0
 
 
 def test_yaw_symmetries_of_a_box_a_square_and_a_chair():
@@ -108,3 +108,12 @@ def test_yaw_symmetries_of_a_box_a_square_and_a_chair():
     assert yaw_symmetries(chair) == [0.0]
     assert symmetric_yaw_error(math.radians(175), [0.0, math.pi]) == pytest.approx(math.radians(5))
     assert symmetric_yaw_error(math.radians(-100), [0.0]) == pytest.approx(math.radians(100))
+
+
+def test_verdict_auc_ranks_objects_below_non_objects():
+    from priors.evaluation import verdict_auc
+
+    assert verdict_auc([0.02, 0.05], [0.2, float("inf")]) == 1.0       # separable at some δ_c
+    assert verdict_auc([0.2, float("inf")], [0.02, 0.05]) == 0.0
+    assert verdict_auc([0.05, 0.1], [0.05, 0.1]) == 0.5                 # no better than chance
+    assert np.isnan(verdict_auc([], [0.1]))
