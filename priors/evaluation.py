@@ -56,6 +56,12 @@ def load_prior_bundle(path: str | Path) -> dict:
             "diffusion": diffusion}
 
 
+def _yaw_matrix(angle: float) -> np.ndarray:
+    """(3, 3) rotation by `angle` (radians) about the vertical axis."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def yaw_symmetries(surface: np.ndarray, tolerance: float = 0.01) -> list[float]:
     """Turns about the vertical axis (multiples of 90°, in radians, 0 included) that map an object's
     surface samples (M, 3) onto themselves. The samples are split in two halves A, B; a turn counts
@@ -68,8 +74,7 @@ def yaw_symmetries(surface: np.ndarray, tolerance: float = 0.01) -> list[float]:
     turns = [0.0]
     for k in (1, 2, 3):
         a = k * math.pi / 2
-        rot = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
-        if chamfer_distance(a_half, b_half @ rot.T) < noise + tolerance:
+        if chamfer_distance(a_half, b_half @ _yaw_matrix(a).T) < noise + tolerance:
             turns.append(a)
     return turns
 
@@ -168,9 +173,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
                 pts = half_object(sampler.store, keys, rng, n_points)
             else:
                 pts = scene_crop(sampler.store, data_cfg, rng, n_points, i)
-            yaw = rng.uniform(-math.pi, math.pi)
-            rot = np.array([[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])
-            verdict = judge(pts @ rot.T, seed=i)
+            verdict = judge(pts @ _yaw_matrix(rng.uniform(-math.pi, math.pi)).T, seed=i)
             verdicts.append(verdict.positive)
             verdict_cd.append(float(verdict.chamfer))
         non[kind] = {"accept_rate": float(np.mean(verdicts)), "n": n_non, "verdict_chamfers": verdict_cd}
