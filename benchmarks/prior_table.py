@@ -5,6 +5,10 @@
 f_R is trained once (with the VAE) and shared: the AE run starts from the VAE run's f_R and the
 diffusion run from its f_R and f_G (the diffusion prior sits on the VAE), so each network is
 trained once. Writes `<out>/<experiment>/prior_table.{md,json}` with training and evaluation times.
+
+Training resumes from each run's checkpoints, and its wall time adds up across interrupted starts
+(`<run>/elapsed.json`), so `--kinds ae` and `--kinds diffusion` (once the VAE is trained) can run in
+parallel and a final call with every kind only evaluates and writes the table.
 """
 from __future__ import annotations
 
@@ -19,9 +23,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from priors.evaluation import evaluate_prior, load_prior_bundle  # noqa: E402
 from src.atomic import write_json, write_text  # noqa: E402
 from src.config import load_config  # noqa: E402
+from src.pipeline import StageClock  # noqa: E402
 from src.prior_loop import train_prior  # noqa: E402
 from src.run_dir import create_run_dir  # noqa: E402
 
+KINDS = ("vae", "ae", "diffusion")
 REUSE = {"vae": (), "ae": ("orientation",), "diffusion": ("orientation", "generative")}
 
 
@@ -30,39 +36,61 @@ def main(argv=None) -> None:
     p.add_argument("--experiment", default="quick")
     p.add_argument("--out", default="results/priors")
     p.add_argument("--runs", default="runs")
+    p.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS,
+                   help="train only these (no evaluation); with all three (the default): train, evaluate, write the table")
     p.add_argument("overrides", nargs="*", help="extra config overrides")
     args = p.parse_args(argv)
     rows, timings = {}, {}
-    vae_dir = None
-    for kind in ("vae", "ae", "diffusion"):
+    vae_dir = Path(args.runs) / f"prior-table-{args.experiment}-vae"
+    for kind in [k for k in KINDS if k in args.kinds]:
         cfg = load_config([f"prior={kind}", f"experiment={args.experiment}", f"run.root={args.runs}",
                            f"run.name=prior-table-{args.experiment}-{kind}", *args.overrides])
         run_dir = create_run_dir(cfg, "prior")
         for stage in REUSE[kind]:  # start from the VAE run's finished stage checkpoints
             src = vae_dir / "checkpoints" / f"{stage}.pt"
             if not (run_dir / "checkpoints" / f"{stage}.pt").exists():
+                if not src.exists():
+                    raise SystemExit(f"prior_table: {kind} starts from the VAE run's {src}, which is missing: "
+                                     "run --kinds vae first")
                 shutil.copy2(src, run_dir / "checkpoints" / f"{stage}.pt")
-        t0 = time.perf_counter()
-        train_prior(cfg, run_dir)
-        t_train = time.perf_counter() - t0
+        with StageClock(run_dir / "elapsed.json") as clock:  # whole training time, across resumed starts
+            train_prior(cfg, run_dir)
+        t_train = clock.seconds()
+        if set(args.kinds) != set(KINDS):
+            continue  # training only: the table comes from a call with every kind
         t0 = time.perf_counter()
         summary = evaluate_prior(load_prior_bundle(run_dir), run_dir / "eval", progress=bool(cfg.run.progress))
         timings[kind] = {"train_seconds": t_train, "eval_seconds": time.perf_counter() - t0}
         rows[kind] = summary
-        if kind == "vae":
-            vae_dir = run_dir
+    if set(rows) != set(KINDS):
+        print(f"prior_table: trained {', '.join(args.kinds)}; run with every kind for the table")
+        return
     lines = [f"`python benchmarks/prior_table.py --experiment {args.experiment}`", "",
-             "| prior | median yaw err (°) | p90 yaw err (°) | CD full | CD cluttered | objects accepted | non-objects accepted | train (s) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| prior | median yaw err (°) | p90 yaw err (°) | CD full | CD cluttered | objects accepted "
+             "| non-objects accepted | Chamfer test alone: objects / non-objects | verdict AUC | train (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for kind, s in rows.items():
         pc = s["per_class"].values()
-        med = sorted(v["median_yaw_error_deg"] for v in pc)[len(s["per_class"]) // 2]
+        med = s["median_of_class_median_yaw_deg"]
         p90 = max(v["p90_yaw_error_deg"] for v in pc)
         cdf = sum(v["chamfer_full"] for v in pc) / len(s["per_class"])
         cdc = sum(v["chamfer_cluttered"] for v in pc) / len(s["per_class"])
         lines.append(f"| {kind} | {med:.1f} | {p90:.1f} | {cdf:.3f} | {cdc:.3f} | {100 * s['objects_accept_rate']:.0f}% | "
-                     f"{100 * s['non_objects_accept_rate']:.0f}% | {timings[kind]['train_seconds']:.0f} |")
-    lines.append("\nYaw: median over classes of the per-class median; p90: worst class. CD: mean over classes.")
+                     f"{100 * s['non_objects_accept_rate']:.0f}% | {100 * s['objects_accept_rate_chamfer_only']:.0f}% / "
+                     f"{100 * s['non_objects_accept_rate_chamfer_only']:.0f}% | {s['verdict_auc']:.2f} | {timings[kind]['train_seconds']:.0f} |")
+    lines.append("\nYaw: median over classes of the per-class median; p90: worst class. CD: mean over classes. "
+                 "Accepted: the configured verdict (with `prior.objectness.latent_check`: the Chamfer test and a "
+                 "typical latent); the Chamfer test alone is the paper's. "
+                 "Verdict AUC: objects vs non-objects ranked by the reward test's Chamfer (0.5 = chance). "
+                 "Train: wall time of all the run's stages (the AE and diffusion runs reuse the VAE's f_R, "
+                 "and the diffusion run its f_G, so their times are their own stages only).")
+    kinds_rows = {k: {"objects_accept_rate": s["objects_accept_rate"], "non_objects_accept_rate": s["non_objects_accept_rate"],
+                      "non_objects": {n: v["accept_rate"] for n, v in s["non_objects"].items()}} for k, s in rows.items()}
+    lines += ["", "| prior | " + " | ".join(next(iter(kinds_rows.values()))["non_objects"]) + " |",
+              "|---|" + "---|" * len(next(iter(kinds_rows.values()))["non_objects"])]
+    for kind, r in kinds_rows.items():
+        lines.append(f"| {kind} | " + " | ".join(f"{100 * a:.0f}%" for a in r["non_objects"].values()) + " |")
+    lines.append("\nNon-objects accepted, per kind.")
     out = Path(args.out) / args.experiment
     write_json(out / "prior_table.json", {"rows": rows, "timings": timings})
     write_text(out / "prior_table.md", "\n".join(lines) + "\n")

@@ -16,6 +16,7 @@ from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from priors.build import build_diffusion, build_orientation, build_shape_prior
+from priors.latent_reference import LatentReference
 from priors.non_objects import NON_OBJECT_KINDS, floor_or_wall, half_object, scene_crop, two_objects
 from priors.objectness import ObjectnessJudge
 from priors.reconstruction import chamfer_distance, reconstruct_surface
@@ -51,7 +52,13 @@ def load_prior_bundle(path: str | Path) -> dict:
         diffusion = build_diffusion(prior_cfg)
         load_weights(diffusion, payload["diffusion"], path, "diffusion")
         diffusion.eval()
-    return {"path": path, "prior_cfg": prior_cfg, "data_cfg": data_cfg, "seed": int(payload["seed"]),
+    reference = None
+    if payload.get("latent_reference") is not None:
+        reference = LatentReference.from_state_dict(payload["latent_reference"])
+    elif bool(prior_cfg.objectness.latent_check.enabled):
+        raise GrabsError(f"{path}: prior.objectness.latent_check is on but the bundle has no latent reference; "
+                         "start its training command again (finished stages are skipped) to write one")
+    return {"path": path, "latent_reference": reference, "prior_cfg": prior_cfg, "data_cfg": data_cfg, "seed": int(payload["seed"]),
             "kind": payload["kind"], "orientation": orientation.eval(), "shape_prior": shape_prior.eval(),
             "diffusion": diffusion}
 
@@ -87,12 +94,12 @@ def symmetric_yaw_error(error: float, turns: list[float]) -> float:
 def verdict_auc(object_chamfers, non_object_chamfers) -> float:
     """Threshold-free quality of the verdict: the probability that a single object's reconstruction
     Chamfer is below a non-object's (ROC AUC; 0.5 = no better than chance, 1 = separable at some δ_c).
-    No reconstruction (inf) ranks last."""
+    No reconstruction (inf) or no value (nan) ranks last."""
     from sklearn.metrics import roc_auc_score
 
     if not object_chamfers or not non_object_chamfers:
         return float("nan")
-    scores = -np.nan_to_num(np.array([*object_chamfers, *non_object_chamfers], dtype=float), posinf=1e9)
+    scores = -np.nan_to_num(np.array([*object_chamfers, *non_object_chamfers], dtype=float), nan=1e9, posinf=1e9)
     labels = np.r_[np.ones(len(object_chamfers)), np.zeros(len(non_object_chamfers))]
     return float(roc_auc_score(labels, scores))
 
@@ -101,6 +108,16 @@ def _percentile(values, q):
     """Percentile of the finite values (a reconstruction with no zero crossing counts as inf)."""
     finite = [v for v in values if np.isfinite(v)]
     return float(np.percentile(finite, q)) if finite else float("nan")
+
+
+def _accept_rates(positives: list, typicalities: list, reference) -> dict:
+    """Acceptance of the configured verdict ("accept_rate": Chamfer test and, with a latent reference,
+    a typical latent) and of the paper's Chamfer test alone ("accept_rate_chamfer_only")."""
+    chamfer_only = np.asarray(positives, dtype=bool)
+    accepted = chamfer_only
+    if reference is not None:
+        accepted = chamfer_only & (np.nan_to_num(np.asarray(typicalities, float), nan=np.inf) <= reference.threshold)
+    return {"accept_rate": float(np.mean(accepted)), "accept_rate_chamfer_only": float(np.mean(chamfer_only))}
 
 
 @torch.no_grad()
@@ -113,7 +130,9 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     data_cfg = OmegaConf.merge(data_cfg, {"objects": {"clutter": {"p_cut": 0.0}}})
     sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, "test", cache_dir or data_cfg.cache_dir, n_objects_per_class=n_obj)
     judge = ObjectnessJudge.from_config(bundle["orientation"], bundle["shape_prior"], prior_cfg,
-                                        float(data_cfg.chamfer_threshold), bundle["diffusion"])
+                                        float(data_cfg.chamfer_threshold), bundle["diffusion"],
+                                        bundle.get("latent_reference"), latent_gate=False)
+    reference = bundle.get("latent_reference")
     rng = np.random.default_rng(derive_seed(seed, "prior-eval"))
     gen = torch.Generator().manual_seed(derive_seed(seed, "prior-eval-torch"))
     n_points, mesh = int(prior_cfg.encoder.n_points), prior_cfg.mesh
@@ -129,7 +148,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
 
     bar = tqdm(total=len(sampler.keys), desc="prior/eval objects", disable=not progress)
     for category in data_cfg.categories:
-        yaw, yaw_sym, cd_full, cd_clutter, accepted, verdict_cd = [], [], [], [], [], []
+        yaw, yaw_sym, cd_full, cd_clutter, accepted, verdict_cd, typ = [], [], [], [], [], [], []
         for i in range(n_obj):
             key = ObjectKey(str(category), "test", i)
             truth = sampler.samples(key).surface
@@ -148,6 +167,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
             verdict = judge(observed[0].numpy(), seed=i)
             accepted.append(verdict.positive)
             verdict_cd.append(float(verdict.chamfer))
+            typ.append(float(verdict.typicality))
             if i == 0 and surface is not None:
                 gallery += [cloud, surface]
                 titles += [f"{category}: cluttered input", f"{category}: reconstruction (CD {cd:.3f})"]
@@ -157,13 +177,13 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
                                     "symmetric_objects": float(np.mean([e < y - 1e-6 for e, y in zip(yaw_sym, yaw)])),
                                     "chamfer_full": _percentile(cd_full, 50), "chamfer_cluttered": _percentile(cd_clutter, 50),
                                     "reconstruction_failed": float(np.mean([not np.isfinite(v) for v in cd_full + cd_clutter])),
-                                    "accept_rate": float(np.mean(accepted)), "n": n_obj,
-                                    "verdict_chamfers": verdict_cd}
+                                    **_accept_rates(accepted, typ, reference), "n": n_obj,
+                                    "verdict_chamfers": verdict_cd, "typicalities": typ}
     bar.close()
     non: dict = {}
     keys = sampler.keys
     for kind in tqdm(NON_OBJECT_KINDS, desc="prior/eval non-objects", disable=not progress):
-        verdicts, verdict_cd = [], []
+        verdicts, verdict_cd, typ = [], [], []
         for i in range(n_non):
             if kind == "floor_or_wall":
                 pts = floor_or_wall(rng, n_points)
@@ -176,14 +196,25 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
             verdict = judge(pts @ _yaw_matrix(rng.uniform(-math.pi, math.pi)).T, seed=i)
             verdicts.append(verdict.positive)
             verdict_cd.append(float(verdict.chamfer))
-        non[kind] = {"accept_rate": float(np.mean(verdicts)), "n": n_non, "verdict_chamfers": verdict_cd}
+            typ.append(float(verdict.typicality))
+        non[kind] = {**_accept_rates(verdicts, typ, reference), "n": n_non, "verdict_chamfers": verdict_cd,
+                     "typicalities": typ}
     all_yaw = [v["median_yaw_error_deg"] for v in per_class.values()]
     object_cds = [c for v in per_class.values() for c in v["verdict_chamfers"]]
     non_cds = [c for v in non.values() for c in v["verdict_chamfers"]]
     summary = {"checkpoint": str(bundle["path"]), "kind": bundle["kind"], "per_class": per_class, "non_objects": non,
                "objects_accept_rate": float(np.mean([v["accept_rate"] for v in per_class.values()])),
                "non_objects_accept_rate": float(np.mean([v["accept_rate"] for v in non.values()])),
+               "objects_accept_rate_chamfer_only": float(np.mean([v["accept_rate_chamfer_only"] for v in per_class.values()])),
+               "non_objects_accept_rate_chamfer_only": float(np.mean([v["accept_rate_chamfer_only"] for v in non.values()])),
+               "latent_threshold": None if reference is None else reference.threshold,
                "verdict_auc": verdict_auc(object_cds, non_cds),
+               "latent_check": bundle.get("latent_reference") is not None,
+               # with the latent check: objects vs non-objects ranked by the candidate latent's k-NN
+               # distance (no candidate ranks last), the same AUC as for the Chamfer
+               "typicality_auc": (verdict_auc([t for v in per_class.values() for t in v["typicalities"]],
+                                              [t for v in non.values() for t in v["typicalities"]])
+                                  if bundle.get("latent_reference") is not None else float("nan")),
                "median_of_class_median_yaw_deg": float(np.median(all_yaw)),
                "median_of_class_median_yaw_symmetric_deg": float(np.median(
                    [v["median_yaw_error_symmetric_deg"] for v in per_class.values()])),
@@ -220,6 +251,11 @@ def format_prior_table(summary: dict) -> str:
                  "symmetric turns (multiples of 90° that map its surface onto itself within 0.01 Chamfer).")
     lines.append("\nverdict CD: median Chamfer of the reward test's reconstruction (DESIGN §2 step 4), positive below δ_c.")
     lines.append(f"\nverdict AUC (objects vs non-objects by verdict CD, 0.5 = chance): {summary.get('verdict_auc', float('nan')):.3f}")
+    if summary.get("latent_check"):
+        lines.append(f"\nLatent check on (`accepted`: Chamfer test and a typical latent, k-NN distance <= "
+                     f"{summary['latent_threshold']:.2f}): typicality AUC {summary['typicality_auc']:.3f}; "
+                     f"the Chamfer test alone (the paper's) accepts {100 * summary['objects_accept_rate_chamfer_only']:.0f}% "
+                     f"of objects and {100 * summary['non_objects_accept_rate_chamfer_only']:.0f}% of non-objects")
     lines.append(f"\nObjects accepted: {100 * summary['objects_accept_rate']:.0f}%; non-objects accepted: "
                  f"{100 * summary['non_objects_accept_rate']:.0f}%")
     return "\n".join(lines)

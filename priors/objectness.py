@@ -3,7 +3,8 @@
 1. f_R on the centred points -> angles; canonicalise.  2. f_G: encode, SDF at the points (with
 optional re-weighting rounds that re-encode the points the shape explains).  3. candidate mask
 |sdf| < δ_d.  4. encode the candidate, reconstruct by marching cubes, two-sided Chamfer between
-candidate and surface < δ_c -> positive. The steps are defined once, in the batched priors
+candidate and surface < δ_c -> positive (with `prior.objectness.latent_check`, our option, the
+candidate's latent must also be typical of single objects: `priors/latent_reference.py`). The steps are defined once, in the batched priors
 service (`priors/service.py`); this single-set form, used to judge the prior itself, is that
 service with a batch of one.
 """
@@ -26,23 +27,27 @@ class Verdict:
     chamfer: float          # inf when there was nothing to reconstruct
     mask: np.ndarray        # (N,) bool candidate points
     score: float            # 10 - chamfer for positives
+    typicality: float = float("nan")  # mean k-NN distance of the candidate latent to the latent reference (nan: none)
 
 
 class ObjectnessJudge:
     def __init__(self, orientation: OrientationNet, prior: ShapePrior, sdf_threshold: float, chamfer_threshold: float,
                  grid_resolution: int, grid_extent: float, n_surface_samples: int, reweight_rounds: bool = True,
-                 min_candidate_points: int = 50, diffusion: LatentDiffusion | None = None, ddim_steps: int = 20):
+                 min_candidate_points: int = 50, diffusion: LatentDiffusion | None = None, ddim_steps: int = 20,
+                 latent_reference=None, latent_gate: bool = True):
         self.service = PriorService(orientation, prior, sdf_threshold=sdf_threshold, chamfer_threshold=chamfer_threshold,
                                     reweight_rounds=reweight_rounds, min_candidate_points=min_candidate_points,
                                     grid_resolution=grid_resolution, grid_extent=grid_extent,
-                                    n_surface_samples=n_surface_samples, diffusion=diffusion, ddim_steps=ddim_steps)
+                                    n_surface_samples=n_surface_samples, diffusion=diffusion, ddim_steps=ddim_steps,
+                                    latent_reference=latent_reference, latent_gate=latent_gate)
 
     @classmethod
-    def from_config(cls, orientation, prior, prior_cfg, chamfer_threshold: float, diffusion=None) -> "ObjectnessJudge":
+    def from_config(cls, orientation, prior, prior_cfg, chamfer_threshold: float, diffusion=None,
+                    latent_reference=None, latent_gate: bool = True) -> "ObjectnessJudge":
         o, m = prior_cfg.objectness, prior_cfg.mesh
         return cls(orientation, prior, float(o.sdf_threshold), float(chamfer_threshold), int(m.grid_resolution),
                    float(m.grid_extent), int(m.n_surface_samples), bool(o.reweight_rounds), int(o.min_candidate_points),
-                   diffusion, int(prior_cfg.diffusion.ddim_steps))
+                   diffusion, int(prior_cfg.diffusion.ddim_steps), latent_reference, latent_gate)
 
     def latent(self, points: torch.Tensor, seed: int = 0) -> torch.Tensor:
         """Canonical centred points (1, M, 3) -> z (1, L), as the verdict encodes them."""
@@ -55,4 +60,4 @@ class ObjectnessJudge:
         points = np.asarray(points, dtype=np.float32)
         self.service.seed = int(seed)
         s = self.service.score(points[None], np.ones((1, len(points)), dtype=bool))
-        return Verdict(bool(s.positive[0]), float(s.chamfer[0]), s.mask[0], float(s.score[0]))
+        return Verdict(bool(s.positive[0]), float(s.chamfer[0]), s.mask[0], float(s.score[0]), float(s.typicality[0]))

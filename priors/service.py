@@ -3,7 +3,8 @@
 Service boundary. The reward transform only calls
 
     service.score(points (B, K, 3), valid (B, K), scene_id=None, states=None, superpoints=None,
-                  point_index=None) -> ContainerScores(reward (B,), positive (B,), chamfer (B,), mask (B, K), score (B,))
+                  point_index=None) -> ContainerScores(reward (B,), positive (B,), chamfer (B,), mask (B, K), score (B,),
+                                                         typicality (B,))
 
 so any object with that method (this in-process `PriorService`, the ground-truth `OraclePrior`
 for diagnostics, or a client of a remote service) can stand behind it. `states` (B, 3) are the
@@ -12,7 +13,8 @@ containers' (C_x, C_y, C_d); with a `scene_id` they key the verdict cache.
 Steps per container (DESIGN §2 "Reward via the frozen prior"), all batched: centre the valid
 points -> f_R -> canonicalise -> f_G encodes and queries the SDF at the points, with the authors'
 two re-weighting rounds (re-encode the points the shape explains) -> candidate |sdf| < δ_d ->
-optional superpoint vote and size checks -> encode the candidate -> SDF volume on the exact grid
+optional superpoint vote and size checks -> encode the candidate -> [our option: its latent must be
+typical of single objects, `priors/latent_reference.py`] -> SDF volume on the exact grid
 (coarse-to-fine, only for candidates that passed the cheap checks) -> marching cubes -> dense
 surface samples -> two-sided Chamfer < δ_c: reward +10, else -1. Empty, tiny (< min points) and
 non-finite containers are negative without touching the networks.
@@ -26,6 +28,7 @@ import torch
 import trimesh
 
 from priors.coarse_to_fine import sdf_volume_coarse_to_fine, sdf_volume_dense
+from priors.latent_reference import LatentReference
 from priors.reconstruction import chamfer_distance
 from priors.rotation import canonicalise
 from priors.verdict_cache import VerdictCache
@@ -44,14 +47,16 @@ class ContainerScores:
     chamfer: np.ndarray   # (B,) float32, inf where nothing was reconstructed
     mask: np.ndarray      # (B, K) bool candidate points (never padding)
     score: np.ndarray     # (B,) float32, 10 - chamfer for positives, 0 otherwise
+    typicality: np.ndarray  # (B,) float32, the candidate latent's mean k-NN distance to the latent
+                            # reference (nan where not measured: no candidate or no latent check)
 
     @classmethod
     def negative(cls, b: int, k: int) -> "ContainerScores":
         return cls(np.full(b, NEGATIVE_REWARD, np.float32), np.zeros(b, bool), np.full(b, np.inf, np.float32),
-                   np.zeros((b, k), bool), np.zeros(b, np.float32))
+                   np.zeros((b, k), bool), np.zeros(b, np.float32), np.full(b, np.nan, np.float32))
 
     def row(self, i: int) -> tuple:
-        return self.reward[i], self.positive[i], self.chamfer[i], self.mask[i], self.score[i]
+        return self.reward[i], self.positive[i], self.chamfer[i], self.mask[i], self.score[i], self.typicality[i]
 
 
 def _masked_mean(x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
@@ -78,6 +83,7 @@ class PriorService:
                  reweight_rounds: bool = True, min_candidate_points: int = 50, grid_resolution: int = 32,
                  grid_extent: float = 1.0, n_surface_samples: int = 4096, coarse_to_fine: bool = True,
                  lipschitz: float = 2.0, size_bounds: dict | None = None, diffusion=None, ddim_steps: int = 20,
+                 latent_reference: LatentReference | None = None, latent_gate: bool = True,
                  cache: VerdictCache | None = None, seed: int = 0):
         self.orientation, self.prior = orientation.eval(), prior.eval()
         self.diffusion = None if diffusion is None else diffusion.eval()
@@ -88,6 +94,10 @@ class PriorService:
         self.coarse_to_fine, self.lipschitz = bool(coarse_to_fine), float(lipschitz)
         self.size_bounds = dict(size_bounds) if size_bounds else None
         self.ddim_steps, self.cache, self.seed = int(ddim_steps), cache, int(seed)
+        # our option: candidates must also have a typical latent. latent_gate=False only measures
+        # `typicality` (every candidate is reconstructed, positives are the paper's), so one pass
+        # can report the verdict with and without the check (evaluation)
+        self.latent_reference, self.latent_gate = latent_reference, bool(latent_gate)
         self.reconstructions = 0  # marching-cubes reconstructions run (for the benchmark)
 
     @classmethod
@@ -100,7 +110,8 @@ class PriorService:
                       reweight_rounds=bool(o.reweight_rounds), min_candidate_points=int(o.min_candidate_points),
                       grid_resolution=int(m.grid_resolution), grid_extent=float(m.grid_extent),
                       n_surface_samples=int(m.n_surface_samples), diffusion=bundle.get("diffusion"),
-                      ddim_steps=int(p.diffusion.ddim_steps), seed=int(bundle.get("seed", 0)))
+                      ddim_steps=int(p.diffusion.ddim_steps), seed=int(bundle.get("seed", 0)),
+                      latent_reference=bundle.get("latent_reference"))
         if service_cfg is not None:
             kwargs.update(coarse_to_fine=bool(service_cfg.coarse_to_fine), lipschitz=float(service_cfg.lipschitz))
         kwargs.update(overrides)
@@ -139,7 +150,7 @@ class PriorService:
 
     @staticmethod
     def _set(out: ContainerScores, i: int, row: tuple) -> None:
-        out.reward[i], out.positive[i], out.chamfer[i], out.mask[i], out.score[i] = row
+        out.reward[i], out.positive[i], out.chamfer[i], out.mask[i], out.score[i], out.typicality[i] = row
 
     # --- the steps ---------------------------------------------------------------------------
     def latent(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
@@ -155,14 +166,14 @@ class PriorService:
         centre = _masked_mean(can, keep)
         return self.prior.sdf(self.latent(can - centre, keep), can - centre)
 
-    def _score_batch(self, points: torch.Tensor, valid: torch.Tensor, superpoints) -> ContainerScores:
-        b, k = valid.shape
-        out = ContainerScores.negative(b, k)
+    def _candidates(self, points: torch.Tensor, valid: torch.Tensor, superpoints):
+        """Steps 1-3 on usable rows: -> (rows (b',), mask (b', K) bool, ok (b',) bool candidates that pass
+        the cheap checks, can (b', K, 3) canonical centred points)."""
         finite = torch.isfinite(points).all(-1)
         usable = ((~finite & valid).sum(1) == 0) & (valid.sum(1) >= self.min_points)
         rows = torch.nonzero(usable).flatten()
         if len(rows) == 0:
-            return out
+            return rows, None, None, None
         v = valid[rows]
         x = torch.where(v.unsqueeze(-1), points[rows], torch.zeros(()))
         x = x - _masked_mean(x, v)
@@ -185,6 +196,26 @@ class PriorService:
         ok = mask.sum(1) >= self.min_points
         if self.size_bounds is not None:
             ok &= self._size_ok(points[rows].numpy(), mask)
+        return rows, mask, ok, can
+
+    @torch.no_grad()
+    def candidate_latents(self, points, valid) -> torch.Tensor:
+        """The latents (C, L) the verdict reconstructs from, for the containers (B, K, 3) with a
+        candidate (C <= B): what the latent reference is fitted on."""
+        points, valid = torch.as_tensor(points, dtype=torch.float32), torch.as_tensor(valid, dtype=torch.bool)
+        rows, mask, ok, can = self._candidates(points, valid, None)
+        if len(rows) == 0 or not ok.any():
+            return torch.zeros(0, self.prior.latent_dim)
+        m = torch.from_numpy(mask[ok])
+        c = can[torch.from_numpy(ok)]
+        return self.latent(c - _masked_mean(c, m), m)
+
+    def _score_batch(self, points: torch.Tensor, valid: torch.Tensor, superpoints) -> ContainerScores:
+        b, k = valid.shape
+        out = ContainerScores.negative(b, k)
+        rows, mask, ok, can = self._candidates(points, valid, superpoints)
+        if len(rows) == 0:
+            return out
         for j, i in enumerate(rows.tolist()):
             out.mask[i] = mask[j]
         cand_rows = np.flatnonzero(ok)
@@ -194,6 +225,13 @@ class PriorService:
         c = can[cand_rows]
         c = c - _masked_mean(c, m)
         z = self.latent(c, m)
+        if self.latent_reference is not None:                                 # our option: typical latents only
+            typical, dist = self.latent_reference.typical(z)
+            out.typicality[rows[cand_rows].numpy()] = dist
+            keep = np.flatnonzero(typical) if self.latent_gate else np.arange(len(cand_rows))                                    # atypical: negative, no reconstruction
+            cand_rows, m, c, z = cand_rows[keep], m[keep], c[keep], z[keep]
+            if len(cand_rows) == 0:
+                return out
         volumes = self._volumes(z)
         for j, (vol, r) in enumerate(zip(volumes, cand_rows)):
             cd = self._chamfer(c[j][m[j]].numpy(), vol)

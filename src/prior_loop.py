@@ -167,13 +167,31 @@ class PriorTrainer:
 
         return self.shape_prior.calibrate_latent_norm(clouds())
 
+    def latent_reference(self):
+        """`prior.objectness.latent_check.enabled`: the typical-latent reference of the trained
+        networks (priors/latent_reference.py), else None."""
+        lc = self.cfg.prior.objectness.latent_check
+        if not bool(lc.enabled):
+            return None
+        from priors.latent_reference import fit_reference
+        from priors.objectness import ObjectnessJudge
+
+        judge = ObjectnessJudge.from_config(self.orientation, self.shape_prior, self.cfg.prior,
+                                            float(self.cfg.data.chamfer_threshold), self.diffusion)
+        judge.service.seed = int(self.cfg.seed)
+        return fit_reference(judge.service, self.sampler, int(lc.objects_per_class), int(self.cfg.seed),
+                             float(self.cfg.prior.orientation.max_tilt_deg), int(lc.k), float(lc.quantile))
+
     def bundle(self) -> Path:
-        """Write `checkpoints/prior.pt`: every network plus the config sections that built them."""
+        """Write `checkpoints/prior.pt`: every network, the latent reference (if configured) and
+        the config sections that built them."""
+        reference = self.latent_reference()
         payload = {"format": PRIOR_FORMAT, "version": 1, "kind": str(self.cfg.prior.kind),
                    "prior_cfg": OmegaConf.to_container(self.cfg.prior, resolve=True),
                    "data_cfg": OmegaConf.to_container(self.cfg.data, resolve=True), "seed": int(self.cfg.seed),
                    "orientation": self.orientation.state_dict(), "shape_prior": self.shape_prior.state_dict(),
-                   "diffusion": None if self.diffusion is None else self.diffusion.state_dict()}
+                   "diffusion": None if self.diffusion is None else self.diffusion.state_dict(),
+                   "latent_reference": None if reference is None else reference.state_dict()}
         return save_checkpoint(self.ckpt_dir / "prior.pt", payload)
 
 

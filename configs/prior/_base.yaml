@@ -60,6 +60,11 @@ objectness:                # the reward test (DESIGN §2, steps 1-4) used to jud
   sdf_threshold: 0.02      # δ_d (δ_c depends on the data: data.chamfer_threshold)
   reweight_rounds: true    # two rounds: exp(-5|sdf|) cut 0.2, then exp(-20|sdf|) cut 0.15
   min_candidate_points: 50
+  latent_check:            # our option (off = paper): the candidate's latent must also be typical of single
+    enabled: false         # objects (priors/latent_reference.py), fitted on training objects after training
+    k: 5                   # neighbours of the mean k-NN distance
+    quantile: 0.95         # threshold: this quantile of the reference codes' own (leave-one-out) distances
+    objects_per_class: 50  # training objects per class in the reference
 evaluation:
   objects_per_class: 20    # held-out test objects per class
   non_objects_per_kind: 20

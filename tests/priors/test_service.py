@@ -68,7 +68,7 @@ def test_batched_equals_per_container_and_dense(containers):
     for i in range(4):
         one = svc.score(containers[0][i:i + 1], containers[1][i:i + 1])
         for a, b in zip(one.row(0), batched.row(i)):
-            assert np.array_equal(a, b)
+            np.testing.assert_array_equal(a, b)  # NaN (typicality not measured) equals NaN
         assert batched.positive[i] == dense.positive[i] and np.isclose(batched.chamfer[i], dense.chamfer[i], atol=1e-5)
 
 
@@ -84,7 +84,7 @@ def test_cache_hits_equal_fresh_results(containers):
     assert svc.reconstructions == recon and cache.stats()["hits"] == 4
     for i in range(4):
         for a, b in zip(first.row(i), second.row(i)):
-            assert np.array_equal(a, b)
+            np.testing.assert_array_equal(a, b)  # NaN (typicality not measured) equals NaN
 
 
 def test_empty_tiny_and_nan_containers_are_negative():
