@@ -186,7 +186,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
         verdicts, verdict_cd, typ = [], [], []
         for i in range(n_non):
             if kind == "floor_or_wall":
-                pts = floor_or_wall(rng, n_points)
+                pts = floor_or_wall(sampler.store, data_cfg, rng, n_points, i)
             elif kind == "two_objects":
                 pts = two_objects(sampler.store, keys, rng, n_points)
             elif kind == "half_object":

@@ -8,17 +8,32 @@ import numpy as np
 
 from src.data.object_store import ObjectKey, ObjectStore
 from src.data.rooms import generate_room
+from src.errors import GrabsError
 
 NON_OBJECT_KINDS = ("floor_or_wall", "two_objects", "half_object", "scene_crop")
 
 
-def floor_or_wall(rng: np.random.Generator, n: int) -> np.ndarray:
-    """A floor patch, alone or meeting a wall (an L-shaped corner)."""
-    side = rng.uniform(0.6, 1.0)
-    m = n if rng.random() < 0.5 else n // 2
-    floor = np.stack([rng.uniform(0, side, m), rng.uniform(0, side, m), np.zeros(m)], 1)
-    wall = np.stack([rng.uniform(0, side, n - m), np.zeros(n - m), rng.uniform(0, side, n - m)], 1)
-    return np.concatenate([floor, wall]) + rng.normal(scale=0.005, size=(n, 3))
+def _sample(pts: np.ndarray, rng: np.random.Generator, n: int) -> np.ndarray:
+    return pts[rng.choice(len(pts), n, replace=len(pts) < n)]
+
+
+def _room_crop(store: ObjectStore, data_cfg, rng: np.random.Generator, n: int, first_room: int, accept,
+               radius=(0.5, 0.5), rooms: int = 5) -> np.ndarray:
+    """A vertical-cylinder crop (radius U(radius)) of a test room whose instance ids satisfy
+    `accept(ids (M,)) -> bool`; up to 200 tries per room in rooms first_room, first_room + 1, ..."""
+    for r in range(first_room, first_room + rooms):
+        room = generate_room(store, data_cfg, "test", r)
+        for _ in range(200):
+            centre = room.points[rng.integers(room.num_points), :2]
+            inside = np.linalg.norm(room.points[:, :2] - centre, axis=1) < rng.uniform(*radius)
+            if inside.sum() >= 100 and accept(room.instance[inside]):
+                return _sample(room.points[inside], rng, n)
+    raise GrabsError(f"no room crop of the asked kind in test rooms {first_room}..{first_room + rooms - 1}")
+
+
+def floor_or_wall(store: ObjectStore, data_cfg, rng: np.random.Generator, n: int, index: int) -> np.ndarray:
+    """A cylinder crop (radius 0.3-0.8) of a test room holding floor and wall points only."""
+    return _room_crop(store, data_cfg, rng, n, 20_000 + index, lambda ids: not ids.any(), radius=(0.3, 0.8))
 
 
 def two_objects(store: ObjectStore, keys: list[ObjectKey], rng: np.random.Generator, n: int) -> np.ndarray:
@@ -34,20 +49,10 @@ def half_object(store: ObjectStore, keys: list[ObjectKey], rng: np.random.Genera
     surface = store.samples(keys[int(rng.integers(len(keys)))]).surface
     angle = rng.uniform(0, 2 * np.pi)
     side = surface[surface[:, :2] @ np.array([np.cos(angle), np.sin(angle)]) > 0]
-    return side[rng.choice(len(side), n, replace=len(side) < n)]
+    return _sample(side, rng, n)
 
 
 def scene_crop(store: ObjectStore, data_cfg, rng: np.random.Generator, n: int, index: int) -> np.ndarray:
     """A cylinder crop (radius 0.5) of a test room where no instance holds 60% of the points."""
-    room = generate_room(store, data_cfg, "test", 10_000 + index)
-    for _ in range(200):
-        centre = room.points[rng.integers(room.num_points), :2]
-        inside = np.linalg.norm(room.points[:, :2] - centre, axis=1) < 0.5
-        if inside.sum() < 100:
-            continue
-        counts = np.bincount(room.instance[inside])
-        if counts.max() / inside.sum() < 0.6:
-            pts = room.points[inside]
-            return pts[rng.choice(len(pts), n, replace=len(pts) < n)]
-    pts = room.points[inside]
-    return pts[rng.choice(len(pts), n, replace=len(pts) < n)]
+    return _room_crop(store, data_cfg, rng, n, 10_000 + index,
+                      lambda ids: np.bincount(ids).max() / len(ids) < 0.6)
