@@ -36,10 +36,14 @@ def main(argv=None) -> None:
     p.add_argument("--experiment", default="quick")
     p.add_argument("--out", default="results/priors")
     p.add_argument("--runs", default="runs")
-    p.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS,
-                   help="train only these (no evaluation); with all three (the default): train, evaluate, write the table")
+    p.add_argument("--kinds", default=",".join(KINDS),
+                   help="comma-separated subset of vae,ae,diffusion: train only these (no evaluation); "
+                        "with all three (the default): train, evaluate, write the table")
     p.add_argument("overrides", nargs="*", help="extra config overrides")
     args = p.parse_args(argv)
+    args.kinds = [k for k in args.kinds.split(",") if k]
+    if not args.kinds or set(args.kinds) - set(KINDS):
+        p.error(f"--kinds takes a comma-separated subset of {','.join(KINDS)}, got {','.join(args.kinds) or 'nothing'}")
     rows, timings = {}, {}
     vae_dir = Path(args.runs) / f"prior-table-{args.experiment}-vae"
     for kind in [k for k in KINDS if k in args.kinds]:

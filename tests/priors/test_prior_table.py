@@ -17,3 +17,12 @@ def test_prior_table_script_smoke(tmp_path):
     # the diffusion run reused the VAE's f_R and f_G instead of training them again
     rows = (tmp_path / "runs" / "prior-table-smoke-diffusion" / "orientation.csv")
     assert not rows.exists()
+
+
+def test_prior_table_kinds_need_the_vae_run_first(tmp_path):
+    root = Path(__file__).resolve().parents[2]
+    res = subprocess.run([sys.executable, str(root / "benchmarks" / "prior_table.py"), "--experiment", "smoke",
+                          "--out", str(tmp_path / "out"), "--runs", str(tmp_path / "runs"), "--kinds", "ae",
+                          f"data.cache_dir={tmp_path / 'cache'}"], capture_output=True, text=True)
+    assert res.returncode != 0 and "run --kinds vae first" in res.stderr
+    assert not (tmp_path / "out").exists()
