@@ -24,10 +24,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import machine, write_results  # noqa: E402
+from priors.coarse_to_fine import sdf_volume_coarse_to_fine  # noqa: E402
 from priors.evaluation import load_prior_bundle  # noqa: E402
 from priors.service import PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
 from src.config import load_config  # noqa: E402
+from src.data.mesh_extraction import grid_points  # noqa: E402
 from src.data.object_store import ObjectStore  # noqa: E402
 from src.data.rooms import generate_room  # noqa: E402
 
@@ -43,6 +45,29 @@ def containers_of(scene, rng: np.random.Generator, n: int, k: int):
         pts[i, :len(sel)], valid[i, :len(sel)] = scene.points[sel], True
         states[i] = (*centre, radius)
     return pts, valid, states
+
+
+def grid_diagnostics(service: PriorService, rooms) -> dict:
+    """How much of the 32³ grid the coarse-to-fine pass evaluates for the candidates of these
+    containers, and the decoder's largest gradient norm on the grid nodes (the exactness of the
+    coarse-to-fine grid assumes the bound `service.lipschitz`; a larger measured gradient means
+    the identical-verdicts check above is what vouches for it)."""
+    import torch
+
+    z = torch.cat([service.candidate_latents(pts, valid) for _, pts, valid, _ in rooms])
+    if len(z) == 0:
+        return {"candidates": 0, "evaluated_fraction": float("nan"), "lipschitz": service.lipschitz,
+                "max_gradient_median": float("nan"), "max_gradient_max": float("nan")}
+    fn = lambda zz, q: service.prior.sdf(zz, q)  # noqa: E731
+    _, stats = sdf_volume_coarse_to_fine(fn, z, service.grid_resolution, service.grid_extent, lipschitz=service.lipschitz)
+    nodes = torch.from_numpy(grid_points(service.grid_resolution, service.grid_extent)[0]).float()
+    grads = []
+    for i in range(len(z)):
+        q = nodes[None].clone().requires_grad_(True)
+        (g,) = torch.autograd.grad(service.prior.sdf(z[i:i + 1], q).sum(), q)
+        grads.append(float(g.norm(dim=-1).max()))
+    return {"candidates": int(len(z)), "evaluated_fraction": float(stats["fraction"]), "lipschitz": service.lipschitz,
+            "max_gradient_median": float(np.median(grads)), "max_gradient_max": float(np.max(grads))}
 
 
 def main() -> None:
@@ -89,13 +114,15 @@ def main() -> None:
             if np.isfinite(one.chamfer[0]) or np.isfinite(bat.chamfer[i]):
                 cd_diff = max(cd_diff, float(abs(one.chamfer[0] - bat.chamfer[i])))
     positives = int(sum(b.positive.sum() for b in batched_out))
+    grid = grid_diagnostics(batched, rooms)
     result = {"machine": machine(), "prior": str(bundle["path"]), "containers": n, "points": args.points,
               "positives": positives, "reconstructions": reconstructions, "identical_verdicts": same,
               "max_chamfer_difference": cd_diff,
               "naive_per_s": n / t_naive, "batched_per_s": n / t_batched, "warm_per_s": n / t_warm,
               "batched_speedup": t_naive / t_batched, "warm_speedup": t_naive / t_warm,
               "seconds_per_reconstruction_batched": t_batched / max(reconstructions, 1),
-              "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "cache": cache.stats()}
+              "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "cache": cache.stats(),
+              "grid": grid}
     lines = [f"Machine: {result['machine']}; prior {result['prior']}", "",
              "| scorer | containers/s | × naive |", "|---|---|---|",
              f"| naive per-container loop, dense grid | {result['naive_per_s']:.2f} | 1.0 |",
@@ -104,7 +131,10 @@ def main() -> None:
              f"{n} containers of {args.points} points from {args.rooms} synthetic rooms; {positives} positive; "
              f"{reconstructions} reconstructions ({result['seconds_per_reconstruction_batched']:.3f} s of batched time "
              f"each, an upper bound); identical verdicts: {same} (Chamfer within {cd_diff:.1e}); "
-             f"peak RSS {result['peak_rss_mb']:.0f} MB."]
+             f"peak RSS {result['peak_rss_mb']:.0f} MB.", "",
+             f"Coarse-to-fine on these candidates: {100 * grid['evaluated_fraction']:.0f}% of the grid nodes evaluated "
+             f"(Lipschitz bound {grid['lipschitz']:g}); largest |∇sdf| on the grid nodes, per candidate: median "
+             f"{grid['max_gradient_median']:.1f}, max {grid['max_gradient_max']:.1f}."]
     write_results(args.out, "reward", result, lines)
 
 
