@@ -2,6 +2,7 @@
 prior bundle, or (`prior=oracle`, diagnostics only) the ground-truth oracle."""
 from __future__ import annotations
 
+from envs.build import container_max_height
 from priors.evaluation import load_prior_bundle
 from priors.oracle import OraclePrior
 from priors.service import PriorService
@@ -20,5 +21,7 @@ def build_reward_service(cfg, prior_checkpoint=None):
     s = cfg.prior.service
     cache = VerdictCache(max_entries=int(s.cache_entries)) if int(s.cache_entries) > 0 else None
     bounds = cfg.data.object_size_bounds if bool(cfg.rl.reward.size_checks) else None   # null or off: no checks
+    margin, cap = cfg.rl.reward.cap_margin, container_max_height(cfg)
     return PriorService.from_bundle(bundle, float(cfg.data.chamfer_threshold), s, cache=cache,
-                                    size_bounds=None if bounds is None else dict(bounds))
+                                    size_bounds=None if bounds is None else dict(bounds),
+                                    cut_height=None if margin is None or cap is None else float(cap) - float(margin))

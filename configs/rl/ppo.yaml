@@ -15,6 +15,9 @@ reward:                    # the verdict itself: prior.objectness and data.chamf
   negative: -1.0
   size_checks: true        # the dataset's data.object_size_bounds (real scans: spread 0.15–0.6 m, height <= 1.8 m; synthetic: none)
   superpoint_vote: true
+  cap_margin: null         # our option (null = off, paper): a candidate whose top is within this of the container's
+                           # height cap is cut by the container (walls are), so negative; measured on a quick run's
+                           # buffer, 70% of the masks were wall strips cut at the 1.05 cap, objects top out at 1.0
 ppo:
   clip: 0.2
   gae_lambda: 0.5

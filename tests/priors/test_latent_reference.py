@@ -47,7 +47,7 @@ def test_service_rejects_atypical_latents_without_reconstructing():
             np.testing.assert_array_equal(a, b)
 
 
-def test_bundle_carries_the_reference(tmp_path):
+def test_bundle_carries_the_reference_to_evaluation_and_reward(tmp_path):
     from priors.evaluation import evaluate_prior, load_prior_bundle
     from src.checkpoint import load_checkpoint, save_checkpoint
     from src.config import load_config
@@ -65,6 +65,10 @@ def test_bundle_carries_the_reference(tmp_path):
     for entry in [*summary["per_class"].values(), *summary["non_objects"].values()]:
         assert len(entry["typicalities"]) == 2 and entry["accept_rate"] <= entry["accept_rate_chamfer_only"]
     assert "typical latent" in (tmp_path / "eval" / "prior_eval.md").read_text()
+    from priors.reward_service import build_reward_service
+    reward = build_reward_service(load_config(["experiment=smoke", "rl.reward.cap_margin=0.03"]), tmp_path / "r")
+    assert reward.latent_reference is not None and reward.cut_height == pytest.approx(1.05 - 0.03)
+    assert build_reward_service(load_config(["experiment=smoke"]), tmp_path / "r").cut_height is None
     path = tmp_path / "r" / "checkpoints" / "prior.pt"
     payload = load_checkpoint(path, "grabs-prior")
     payload["latent_reference"] = None

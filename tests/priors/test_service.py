@@ -152,3 +152,12 @@ def test_reward_service_from_config(tmp_path):
         build_reward_service(load_config(["experiment=smoke"]))
     with pytest.raises(GrabsError, match="checkpoint not found"):
         build_reward_service(load_config(["experiment=smoke"]), tmp_path / "none.pt")
+
+
+def test_cap_check_rejects_candidates_cut_by_the_container_top():
+    rng = np.random.default_rng(3)
+    pts, valid = _batch([_sphere(rng, 400, centre=(0.0, 0.0, 0.5))])   # top at 0.85 above the floor
+    assert _service(cut_height=0.9).score(pts, valid).positive[0]
+    cut = _service(cut_height=0.8)
+    s = cut.score(pts, valid)
+    assert not s.positive[0] and s.mask[0].any() and cut.reconstructions == 0  # negative before marching cubes
