@@ -49,14 +49,15 @@ def run_policy(overrides: list[str], policy: str, iterations: int, eval_scenes: 
     rows = list(csv.DictReader(open(root / policy / "rl.csv")))
     tail = rows[-max(1, len(rows) // 4):]
     train_scenes = {s.scene_id: s.instance for s in (f() for f in training_scenes(cfg))}
-    masks, matched = store_precision(trainer.buffer.store, train_scenes)
+    masks, matched, background = store_precision(trainer.buffer.store, train_scenes)
     t1 = time.time()
     ev = evaluate_policy(cfg, trainer.actor, trainer.encoder, trainer.service, eval_scenes, seed=int(cfg.seed) + 1)
     out = {"policy": policy, "iterations": iterations, "train_seconds": train_seconds, "eval_seconds": time.time() - t1,
            "train_success_rate_last_quarter": float(np.mean([float(r["success_rate"]) for r in tail])),
            "train_success_rate_first_quarter": float(np.mean([float(r["success_rate"]) for r in rows[:len(tail)]])),
            "buffer_masks": masks, "buffer_masks_matching_gt": matched,
-           "buffer_precision": matched / masks if masks else 0.0, **{f"eval_{k}": v for k, v in ev.items()}}
+           "buffer_precision": matched / masks if masks else 0.0,
+           "buffer_background_fraction": background / masks if masks else 0.0, **{f"eval_{k}": v for k, v in ev.items()}}
     trainer.buffer.close()
     return out
 
@@ -84,6 +85,7 @@ def main() -> None:
             ("train_success_rate_last_quarter", "success rate, training, last quarter"),
             ("eval_success_rate", f"success rate, evaluation ({len(eval_scenes)} val rooms)"),
             ("buffer_masks", "buffer masks (merged)"), ("buffer_precision", "buffer-mask precision (IoU 0.5 vs GT)"),
+            ("buffer_background_fraction", "buffer masks of floor/wall only (>= 95% of points)"),
             ("eval_masks", "evaluation masks (merged per room)"), ("eval_mask_precision", "evaluation-mask precision"),
             ("train_seconds", "RL wall time (s)")]
     ratios = {k: ratio(float(t[k]), float(r[k])) for k, _ in keys}

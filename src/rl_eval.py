@@ -15,16 +15,20 @@ from src.pseudo_masks import PseudoMaskStore
 from src.rl_rollout import RolloutStats, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
 
 
-def store_precision(store: PseudoMaskStore, instances: dict[str, np.ndarray]) -> tuple[int, int]:
-    """(masks, masks matching a GT instance) over the store's scenes found in `instances` (id -> (N,))."""
-    total = matched = 0
+def store_precision(store: PseudoMaskStore, instances: dict[str, np.ndarray],
+                    background_fraction: float = 0.95) -> tuple[int, int, int]:
+    """(masks, masks matching a GT instance, masks of background only: at least `background_fraction`
+    of their points unlabelled) over the store's scenes found in `instances` (id -> (N,)); a
+    diagnostic, never used for training."""
+    total = matched = background = 0
     for scene_id in store.scene_ids():
         if scene_id not in instances:
             continue
         masks, _ = store.load(scene_id)
         total += len(masks)
         matched += sum(mask_matches_gt(np.flatnonzero(m), instances[scene_id]) for m in masks)
-    return total, matched
+        background += sum(float(np.mean(instances[scene_id][m] == 0)) >= background_fraction for m in masks)
+    return total, matched, background
 
 
 @torch.no_grad()

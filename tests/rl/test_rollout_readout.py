@@ -43,3 +43,18 @@ def test_mask_matches_gt():
     assert not mask_matches_gt(np.arange(0, 50), inst)                     # background only
     assert not mask_matches_gt(np.arange(100, 200), inst)                  # half of 1, half of 2: IoU 1/3 each
     assert not mask_matches_gt(np.zeros(0, int), inst)
+
+
+def test_store_precision_counts_matches_and_background_masks(tmp_path):
+    from src.pseudo_masks import PseudoMaskStore
+    from src.rl_eval import store_precision
+
+    inst = np.r_[np.ones(100, int), np.full(100, 2), np.zeros(200, int)]
+    store = PseudoMaskStore(tmp_path / "masks", create=True)
+    masks = [np.arange(0, 95), np.arange(200, 400), np.r_[np.arange(100, 130), np.arange(200, 300)]]
+    for i, idx in enumerate(masks):   # object 1; floor only; a sliver of object 2 with much floor
+        m = np.zeros(400, bool)
+        m[idx] = True
+        assert store.add("room", 400, m, 9.0 - i)
+    assert store_precision(store, {"room": inst}) == (3, 1, 1)
+    assert store_precision(store, {"other": inst}) == (0, 0, 0)
