@@ -13,7 +13,7 @@ containers' (C_x, C_y, C_d); with a `scene_id` they key the verdict cache.
 Steps per container (DESIGN §2 "Reward via the frozen prior"), all batched: centre the valid
 points -> f_R -> canonicalise -> f_G encodes and queries the SDF at the points, with the authors'
 two re-weighting rounds (re-encode the points the shape explains) -> candidate |sdf| < δ_d ->
-optional superpoint vote, size checks and [our option] cap check -> encode the candidate -> [our option: its latent must be
+optional superpoint vote, size checks and [our options] cap and flatness checks -> encode the candidate -> [our option: its latent must be
 typical of single objects, `priors/latent_reference.py`] -> SDF volume on the exact grid
 (coarse-to-fine, only for candidates that passed the cheap checks) -> marching cubes -> dense
 surface samples -> two-sided Chamfer < δ_c: reward +10, else -1. Empty, tiny (< min points) and
@@ -84,7 +84,7 @@ class PriorService:
                  grid_extent: float = 1.0, n_surface_samples: int = 4096, coarse_to_fine: bool = True,
                  lipschitz: float = 2.0, size_bounds: dict | None = None, diffusion=None, ddim_steps: int = 20,
                  latent_reference: LatentReference | None = None, latent_gate: bool = True,
-                 cut_height: float | None = None,
+                 cut_height: float | None = None, min_height: float | None = None,
                  cache: VerdictCache | None = None, seed: int = 0):
         self.orientation, self.prior = orientation.eval(), prior.eval()
         self.diffusion = None if diffusion is None else diffusion.eval()
@@ -98,6 +98,8 @@ class PriorService:
         # candidate reaching `cut_height` (the container's cap minus a margin) is cut by the
         # container, so it is not a whole object inside it: negative, like a failed size check
         self.cut_height = None if cut_height is None else float(cut_height)
+        # our option: a candidate whose vertical extent is below `min_height` is flat (a floor patch)
+        self.min_height = None if min_height is None else float(min_height)
         self.ddim_steps, self.cache, self.seed = int(ddim_steps), cache, int(seed)
         # our option: candidates must also have a typical latent. latent_gate=False only measures
         # `typicality` (every candidate is reconstructed, positives are the paper's), so one pass
@@ -201,9 +203,14 @@ class PriorService:
         ok = mask.sum(1) >= self.min_points
         if self.size_bounds is not None:
             ok &= self._size_ok(points[rows].numpy(), mask)
-        if self.cut_height is not None:
-            top = torch.where(torch.from_numpy(mask), points[rows][..., 2], torch.tensor(-np.inf)).amax(1)
-            ok &= (top < self.cut_height).numpy()
+        if self.cut_height is not None or self.min_height is not None:
+            z, m = points[rows][..., 2], torch.from_numpy(mask)
+            top = torch.where(m, z, torch.tensor(-np.inf)).amax(1)
+            bottom = torch.where(m, z, torch.tensor(np.inf)).amin(1)
+            if self.cut_height is not None:
+                ok &= (top < self.cut_height).numpy()
+            if self.min_height is not None:
+                ok &= (top - bottom >= self.min_height).numpy()
         return rows, mask, ok, can
 
     @torch.no_grad()

@@ -66,9 +66,12 @@ def test_bundle_carries_the_reference_to_evaluation_and_reward(tmp_path):
         assert len(entry["typicalities"]) == 2 and entry["accept_rate"] <= entry["accept_rate_chamfer_only"]
     assert "typical latent" in (tmp_path / "eval" / "prior_eval.md").read_text()
     from priors.reward_service import build_reward_service
-    reward = build_reward_service(load_config(["experiment=smoke", "rl.reward.cap_margin=0.03"]), tmp_path / "r")
+    reward = build_reward_service(load_config(["experiment=smoke", "rl.reward.cap_margin=0.03", "rl.reward.min_height=0.05"]),
+                                  tmp_path / "r")
     assert reward.latent_reference is not None and reward.cut_height == pytest.approx(1.05 - 0.03)
-    assert build_reward_service(load_config(["experiment=smoke"]), tmp_path / "r").cut_height is None
+    assert reward.min_height == pytest.approx(0.05)
+    plain = build_reward_service(load_config(["experiment=smoke"]), tmp_path / "r")
+    assert plain.cut_height is None and plain.min_height is None
     path = tmp_path / "r" / "checkpoints" / "prior.pt"
     payload = load_checkpoint(path, "grabs-prior")
     payload["latent_reference"] = None

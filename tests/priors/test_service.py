@@ -161,3 +161,10 @@ def test_cap_check_rejects_candidates_cut_by_the_container_top():
     cut = _service(cut_height=0.8)
     s = cut.score(pts, valid)
     assert not s.positive[0] and s.mask[0].any() and cut.reconstructions == 0  # negative before marching cubes
+
+
+def test_flatness_check_rejects_floor_patches():
+    rng = np.random.default_rng(4)
+    pts, valid = _batch([_sphere(rng, 400, centre=(0.0, 0.0, 0.5))])   # 0.7 tall
+    assert _service(min_height=0.5).score(pts, valid).positive[0]
+    assert not _service(min_height=0.8).score(pts, valid).positive[0]
