@@ -13,6 +13,7 @@ parallel and a final call with every kind only evaluates and writes the table.
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 import time
@@ -20,6 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from benchmarks.common import machine  # noqa: E402
 from priors.evaluation import evaluate_prior, load_prior_bundle  # noqa: E402
 from src.atomic import write_json, write_text  # noqa: E402
 from src.config import load_config  # noqa: E402
@@ -39,6 +41,8 @@ def main(argv=None) -> None:
     p.add_argument("--kinds", default=",".join(KINDS),
                    help="comma-separated subset of vae,ae,diffusion: train only these (no evaluation); "
                         "with all three (the default): train, evaluate, write the table")
+    p.add_argument("--reuse-eval", action="store_true",
+                   help="take each run's eval/prior_eval.json when it is newer than its bundle instead of evaluating again")
     p.add_argument("overrides", nargs="*", help="extra config overrides")
     args = p.parse_args(argv)
     args.kinds = [k for k in args.kinds.split(",") if k]
@@ -63,13 +67,21 @@ def main(argv=None) -> None:
         if set(args.kinds) != set(KINDS):
             continue  # training only: the table comes from a call with every kind
         t0 = time.perf_counter()
-        summary = evaluate_prior(load_prior_bundle(run_dir), run_dir / "eval", progress=bool(cfg.run.progress))
-        timings[kind] = {"train_seconds": t_train, "eval_seconds": time.perf_counter() - t0}
+        done = run_dir / "eval" / "prior_eval.json"
+        bundle_path = run_dir / "checkpoints" / "prior.pt"
+        if args.reuse_eval and done.exists() and done.stat().st_mtime >= bundle_path.stat().st_mtime:
+            summary = json.loads(done.read_text())
+            eval_seconds = float(summary.get("eval_seconds", float("nan")))
+        else:
+            summary = evaluate_prior(load_prior_bundle(run_dir), run_dir / "eval", progress=bool(cfg.run.progress))
+            eval_seconds = time.perf_counter() - t0
+        timings[kind] = {"train_seconds": t_train, "eval_seconds": eval_seconds}
         rows[kind] = summary
     if set(rows) != set(KINDS):
         print(f"prior_table: trained {', '.join(args.kinds)}; run with every kind for the table")
         return
-    lines = [f"`python benchmarks/prior_table.py --experiment {args.experiment}`", "",
+    command = " ".join(["python benchmarks/prior_table.py", f"--experiment {args.experiment}", *args.overrides])
+    lines = [f"`{command}` on {machine()}", "",
              "| prior | median yaw err (°) | p90 yaw err (°) | CD full | CD cluttered | objects accepted "
              "| non-objects accepted | Chamfer test alone: objects / non-objects | verdict AUC | train (s) |",
              "|---|---|---|---|---|---|---|---|---|---|"]

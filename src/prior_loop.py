@@ -182,6 +182,23 @@ class PriorTrainer:
         return fit_reference(judge.service, self.sampler, int(lc.objects_per_class), int(self.cfg.seed),
                              float(self.cfg.prior.orientation.max_tilt_deg), int(lc.k), float(lc.quantile))
 
+    def bundle_if_changed(self) -> Path:
+        """`bundle()`, unless the existing bundle is newer than every stage checkpoint and was written
+        from the same prior and data config and seed (a finished run started again keeps its
+        bundle, so evaluations of it stay current)."""
+        path = self.ckpt_dir / "prior.pt"
+        stages = [self.ckpt_dir / f"{s}.pt" for s in self.cfg.prior.stages]
+        if path.exists() and all(p.exists() and p.stat().st_mtime <= path.stat().st_mtime for p in stages):
+            try:
+                old = load_checkpoint(path, PRIOR_FORMAT)
+            except GrabsError:
+                old = None
+            if old is not None and old.get("seed") == int(self.cfg.seed) and \
+                    old.get("prior_cfg") == OmegaConf.to_container(self.cfg.prior, resolve=True) and \
+                    old.get("data_cfg") == OmegaConf.to_container(self.cfg.data, resolve=True):
+                return path
+        return self.bundle()
+
     def bundle(self) -> Path:
         """Write `checkpoints/prior.pt`: every network, the latent reference (if configured) and
         the config sections that built them."""
@@ -206,6 +223,6 @@ def train_prior(cfg: DictConfig, run_dir: Path) -> dict:
             raise GrabsError(f"unknown prior stage '{stage}'; valid: {', '.join(STAGES)}")
         result = trainer.train_stage(stage)
         summary.update({f"{stage}_{k}": v for k, v in result.items()})
-    summary["checkpoint"] = str(trainer.bundle())
+    summary["checkpoint"] = str(trainer.bundle_if_changed())
     trainer.logger.close()
     return summary

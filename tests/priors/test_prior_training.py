@@ -117,3 +117,16 @@ def test_verdict_auc_ranks_objects_below_non_objects():
     assert verdict_auc([0.2, float("inf")], [0.02, 0.05]) == 0.0
     assert verdict_auc([0.05, 0.1], [0.05, 0.1]) == 0.5                 # no better than chance
     assert np.isnan(verdict_auc([], [0.1]))
+
+
+def test_a_finished_run_started_again_keeps_its_bundle(tmp_path, cache):
+    base = ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r"]
+    train_prior(load_config(base), tmp_path / "r")
+    bundle = tmp_path / "r" / "checkpoints" / "prior.pt"
+    first = bundle.stat().st_mtime_ns
+    train_prior(load_config(base), tmp_path / "r")
+    assert bundle.stat().st_mtime_ns == first                    # nothing changed: the bundle is kept
+    train_prior(load_config(base + ["prior.objectness.latent_check.enabled=true",
+                                    "prior.objectness.latent_check.objects_per_class=4"]), tmp_path / "r")
+    assert bundle.stat().st_mtime_ns != first                    # another config: a new bundle
+    assert load_prior_bundle(bundle)["latent_reference"] is not None
