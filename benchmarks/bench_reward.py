@@ -104,19 +104,25 @@ def main() -> None:
     warm_out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]
     t_warm = time.perf_counter() - t0
 
-    # a verdict = positive flag + candidate mask; Chamfer distances can differ in the last digits
-    # (batched encoders round differently), so their largest difference is reported instead
-    same, cd_diff = True, 0.0
+    # a verdict = positive flag + candidate mask. Batched encoders round differently from batch-1
+    # calls (BLAS over other row counts), so a candidate mask can differ by a point that sits at
+    # |sdf| = δ_d and a Chamfer in its last digits: both are reported, not hidden
+    same_positive, mask_mismatch, mask_diff, cd_diff = True, 0, 0, 0.0
     for per, bat, warm in zip(naive_out, batched_out, warm_out):
         for i, one in enumerate(per):
-            same &= bool(one.positive[0] == bat.positive[i] == warm.positive[i])
-            same &= bool(np.array_equal(one.mask[0], bat.mask[i]) and np.array_equal(bat.mask[i], warm.mask[i]))
+            same_positive &= bool(one.positive[0] == bat.positive[i] == warm.positive[i])
+            diff = int((one.mask[0] != bat.mask[i]).sum())
+            mask_mismatch += int(diff > 0 or not np.array_equal(bat.mask[i], warm.mask[i]))
+            mask_diff = max(mask_diff, diff)
             if np.isfinite(one.chamfer[0]) or np.isfinite(bat.chamfer[i]):
                 cd_diff = max(cd_diff, float(abs(one.chamfer[0] - bat.chamfer[i])))
+    same = same_positive and mask_mismatch == 0
     positives = int(sum(b.positive.sum() for b in batched_out))
     grid = grid_diagnostics(batched, rooms)
     result = {"machine": machine(), "prior": str(bundle["path"]), "containers": n, "points": args.points,
               "positives": positives, "reconstructions": reconstructions, "identical_verdicts": same,
+              "identical_positives": same_positive, "containers_with_mask_differences": mask_mismatch,
+              "max_mask_difference_points": mask_diff,
               "max_chamfer_difference": cd_diff,
               "naive_per_s": n / t_naive, "batched_per_s": n / t_batched, "warm_per_s": n / t_warm,
               "batched_speedup": t_naive / t_batched, "warm_speedup": t_naive / t_warm,
@@ -130,7 +136,8 @@ def main() -> None:
              f"| batched service, warm cache | {result['warm_per_s']:.0f} | {result['warm_speedup']:.0f} |", "",
              f"{n} containers of {args.points} points from {args.rooms} synthetic rooms; {positives} positive; "
              f"{reconstructions} reconstructions ({result['seconds_per_reconstruction_batched']:.3f} s of batched time "
-             f"each, an upper bound); identical verdicts: {same} (Chamfer within {cd_diff:.1e}); "
+             f"each, an upper bound); identical positives: {same_positive}; candidate masks differ in {mask_mismatch} "
+             f"containers by at most {mask_diff} points; Chamfer within {cd_diff:.1e}; "
              f"peak RSS {result['peak_rss_mb']:.0f} MB.", "",
              f"Coarse-to-fine on these candidates: {100 * grid['evaluated_fraction']:.0f}% of the grid nodes evaluated "
              f"(Lipschitz bound {grid['lipschitz']:g}); largest |∇sdf| on the grid nodes, per candidate: median "
