@@ -25,7 +25,8 @@ def make_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], service, seed: 
                         min_radius=float(c.min_radius), max_radius=float(c.max_radius),
                         max_height=container_max_height(cfg), min_points=int(c.min_points),
                         move_step=float(rl.move_step), resize_ratio=float(rl.resize_ratio),
-                        seed=int(cfg.seed if seed is None else seed))
+                        seed=int(cfg.seed if seed is None else seed),
+                        floor_margin=None if c.floor_margin is None else float(c.floor_margin))
     reward = PriorReward(service, positive=float(rl.reward.positive), negative=float(rl.reward.negative),
                          superpoint_vote=bool(rl.reward.superpoint_vote))
     return TransformedEnv(base, Compose(reward, StepCounter(max_steps=int(rl.max_steps))))

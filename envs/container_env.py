@@ -40,7 +40,8 @@ class ContainerEnv(EnvBase):
     def __init__(self, scenes: Sequence[Scene | Callable[[], Scene]], *, n_agents: int = 50, n_points: int = 1024,
                  block_radius: float = 2.0, init_radius: float = 1.5, min_radius: float = 0.15,
                  max_radius: float = 1.5, max_height: float | None = 1.8, min_points: int = 50,
-                 move_step: float = 0.3, resize_ratio: float = 0.75, seed: int = 0):
+                 move_step: float = 0.3, resize_ratio: float = 0.75, seed: int = 0,
+                 floor_margin: float | None = None):
         super().__init__(batch_size=torch.Size([n_agents]))
         if len(scenes) == 0:
             raise GrabsError("ContainerEnv needs at least one scene")
@@ -50,6 +51,7 @@ class ContainerEnv(EnvBase):
         self.block_radius, self.init_radius = float(block_radius), float(init_radius)
         self.min_radius, self.max_radius = float(min_radius), float(max_radius)
         self.max_height = None if max_height is None else float(max_height)
+        self.floor_margin = None if floor_margin is None else float(floor_margin)  # our option: no floor points
         self.min_points, self.move_step, self.ratio = int(min_points), float(move_step), float(resize_ratio)
         self.scene: Scene | None = None
         self.scenes_started = 0            # scenes visited so far (the cursor of the seeded order)
@@ -99,7 +101,10 @@ class ContainerEnv(EnvBase):
         self.scene = scene
         self.xyz = torch.from_numpy(scene.points)
         self.floor = float(self.xyz[:, 2].min())
-        self.anchors = block_anchors(self.xyz[:, :2], self.n_agents)
+        above = self.xyz                                 # anchors among the points a container can hold
+        if self.floor_margin is not None and (self.xyz[:, 2] - self.floor > self.floor_margin).any():
+            above = self.xyz[self.xyz[:, 2] - self.floor > self.floor_margin]
+        self.anchors = block_anchors(above[:, :2], self.n_agents)
         self.block_index, self.block_valid = block_members(self.xyz[:, :2], self.anchors, self.block_radius)
         self.block_xyz = self.xyz[self.block_index]     # (A, Nb, 3), for the move checks
         self.cur_state = torch.zeros(self.n_agents, 3)
@@ -115,7 +120,8 @@ class ContainerEnv(EnvBase):
     def _observe(self, rows: torch.Tensor) -> None:
         """Re-sample the K slots of agents `rows` (1-D long) from their current containers."""
         points, valid, index = container_slots(self.xyz, self.block_index[rows], self.block_valid[rows],
-                                               self.cur_state[rows], self.floor, self.max_height, self.k, self._gen)
+                                               self.cur_state[rows], self.floor, self.max_height, self.k, self._gen,
+                                               self.floor_margin)
         self._obs["points"][rows], self._obs["valid"][rows], self._obs["point_index"][rows] = points, valid, index
 
     def _output(self, reward: torch.Tensor | None = None) -> TensorDict:
@@ -153,7 +159,8 @@ class ContainerEnv(EnvBase):
         size = tensordict["action", "size"].reshape(self.n_agents).long()
         proposal = self.propose(move, size)
         in_block = ((proposal[:, :2] - self.anchors) ** 2).sum(1) <= self.block_radius ** 2 + 1e-9
-        counts = in_container(self.block_xyz, self.block_valid, proposal, self.floor, self.max_height).sum(1)
+        counts = in_container(self.block_xyz, self.block_valid, proposal, self.floor, self.max_height,
+                              self.floor_margin).sum(1)
         accept = in_block & (counts > self.min_points)
         self.cur_state = torch.where(accept.unsqueeze(1), proposal, self.cur_state)
         self._observe(torch.arange(self.n_agents))

@@ -7,6 +7,9 @@ container:
   max_radius: 1.5
   max_height: null         # m above the floor; null = the dataset's data.container_max_height
   min_points: 50           # a move leaving <= this many points inside is rejected
+  floor_margin: null       # our option (null = off, paper): containers leave out points within this height of the
+                           # floor. With the cap and flatness checks on, 95% of the background points in a quick run's
+                           # masks were floor points (z = 0), and 84% of its wrong masks were object + floor
 move_step: 0.3             # Δs
 resize_ratio: 0.75         # ×0.75 / ÷0.75
 max_steps: 8

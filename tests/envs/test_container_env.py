@@ -63,6 +63,17 @@ def test_observation_is_the_container():
     assert torch.allclose(td["container"][:, :2], torch.zeros(4, 2)) and (td["container"][:, 2] == 1.5).all()
 
 
+def test_floor_margin_leaves_the_floor_out():
+    td = _env().reset()
+    z = td["points"][..., 2][td["valid"]]
+    assert (z == 0).any()                                  # the floor is in the plain containers
+    td = _env(floor_margin=0.02).reset()
+    valid = td["valid"]
+    assert (td["points"][..., 2][valid] > 0.02).all() and (valid.sum(-1) > 50).all()
+    idx = td["point_index"][valid]
+    assert (torch.from_numpy(_room(0).instance)[idx] > 0).all()  # only box points remain in this room
+
+
 def test_moves_resizes_and_rejections():
     env = _env(block_radius=0.35, init_radius=1.0, min_radius=0.15, max_radius=1.5, min_points=5)
     td = env.reset()
