@@ -23,7 +23,7 @@ reward:                    # the verdict itself: prior.objectness and data.chamf
                            # buffer, 70% of the masks were wall strips cut at the 1.05 cap, objects top out at 1.0
   min_height: null         # our option (null = off, paper): a candidate less tall than this is flat (a floor patch):
                            # negative. With the cap check on, 29% of a quick run's masks were floor patches of height 0;
-                           # the flattest objects in those rooms (rifles, airplanes) are 0.14 tall
+                           # the flattest object candidates in 8 quick test rooms (rifles) were 0.14 tall
 ppo:
   clip: 0.2
   gae_lambda: 0.5
