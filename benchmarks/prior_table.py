@@ -71,7 +71,7 @@ def main(argv=None) -> None:
         bundle_path = run_dir / "checkpoints" / "prior.pt"
         if args.reuse_eval and done.exists() and done.stat().st_mtime >= bundle_path.stat().st_mtime:
             summary = json.loads(done.read_text())
-            eval_seconds = float(summary.get("eval_seconds", float("nan")))
+            eval_seconds = None  # not evaluated in this call
         else:
             summary = evaluate_prior(load_prior_bundle(run_dir), run_dir / "eval", progress=bool(cfg.run.progress))
             eval_seconds = time.perf_counter() - t0
@@ -100,12 +100,10 @@ def main(argv=None) -> None:
                  "Verdict AUC: objects vs non-objects ranked by the reward test's Chamfer (0.5 = chance). "
                  "Train: wall time of all the run's stages (the AE and diffusion runs reuse the VAE's f_R, "
                  "and the diffusion run its f_G, so their times are their own stages only).")
-    kinds_rows = {k: {"objects_accept_rate": s["objects_accept_rate"], "non_objects_accept_rate": s["non_objects_accept_rate"],
-                      "non_objects": {n: v["accept_rate"] for n, v in s["non_objects"].items()}} for k, s in rows.items()}
-    lines += ["", "| prior | " + " | ".join(next(iter(kinds_rows.values()))["non_objects"]) + " |",
-              "|---|" + "---|" * len(next(iter(kinds_rows.values()))["non_objects"])]
-    for kind, r in kinds_rows.items():
-        lines.append(f"| {kind} | " + " | ".join(f"{100 * a:.0f}%" for a in r["non_objects"].values()) + " |")
+    non_kinds = list(rows["vae"]["non_objects"])
+    lines += ["", "| prior | " + " | ".join(non_kinds) + " |", "|---|" + "---|" * len(non_kinds)]
+    for kind, s in rows.items():
+        lines.append(f"| {kind} | " + " | ".join(f"{100 * s['non_objects'][n]['accept_rate']:.0f}%" for n in non_kinds) + " |")
     lines.append("\nNon-objects accepted, per kind.")
     out = Path(args.out) / args.experiment
     write_json(out / "prior_table.json", {"rows": rows, "timings": timings})

@@ -101,10 +101,11 @@ class ContainerEnv(EnvBase):
         self.scene = scene
         self.xyz = torch.from_numpy(scene.points)
         self.floor = float(self.xyz[:, 2].min())
-        above = self.xyz                                 # anchors among the points a container can hold
-        if self.floor_margin is not None and (self.xyz[:, 2] - self.floor > self.floor_margin).any():
-            above = self.xyz[self.xyz[:, 2] - self.floor > self.floor_margin]
-        self.anchors = block_anchors(above[:, :2], self.n_agents)
+        holdable = self.xyz                              # anchors among the points a container can hold
+        if self.floor_margin is not None:
+            above = self.xyz[:, 2] - self.floor > self.floor_margin
+            holdable = self.xyz[above] if above.any() else self.xyz
+        self.anchors = block_anchors(holdable[:, :2], self.n_agents)
         self.block_index, self.block_valid = block_members(self.xyz[:, :2], self.anchors, self.block_radius)
         self.block_xyz = self.xyz[self.block_index]     # (A, Nb, 3), for the move checks
         self.cur_state = torch.zeros(self.n_agents, 3)

@@ -129,10 +129,10 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     # the cut is a training augmentation (a cut object is the "half object" non-object here): off
     data_cfg = OmegaConf.merge(data_cfg, {"objects": {"clutter": {"p_cut": 0.0}}})
     sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, "test", cache_dir or data_cfg.cache_dir, n_objects_per_class=n_obj)
+    reference = bundle.get("latent_reference")
     judge = ObjectnessJudge.from_config(bundle["orientation"], bundle["shape_prior"], prior_cfg,
                                         float(data_cfg.chamfer_threshold), bundle["diffusion"],
-                                        bundle.get("latent_reference"), latent_gate=False)
-    reference = bundle.get("latent_reference")
+                                        reference, latent_gate=False)
     rng = np.random.default_rng(derive_seed(seed, "prior-eval"))
     gen = torch.Generator().manual_seed(derive_seed(seed, "prior-eval-torch"))
     n_points, mesh = int(prior_cfg.encoder.n_points), prior_cfg.mesh
@@ -209,12 +209,12 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
                "non_objects_accept_rate_chamfer_only": float(np.mean([v["accept_rate_chamfer_only"] for v in non.values()])),
                "latent_threshold": None if reference is None else reference.threshold,
                "verdict_auc": verdict_auc(object_cds, non_cds),
-               "latent_check": bundle.get("latent_reference") is not None,
+               "latent_check": reference is not None,
                # with the latent check: objects vs non-objects ranked by the candidate latent's k-NN
                # distance (no candidate ranks last), the same AUC as for the Chamfer
                "typicality_auc": (verdict_auc([t for v in per_class.values() for t in v["typicalities"]],
                                               [t for v in non.values() for t in v["typicalities"]])
-                                  if bundle.get("latent_reference") is not None else float("nan")),
+                                  if reference is not None else float("nan")),
                "median_of_class_median_yaw_deg": float(np.median(all_yaw)),
                "median_of_class_median_yaw_symmetric_deg": float(np.median(
                    [v["median_yaw_error_symmetric_deg"] for v in per_class.values()])),

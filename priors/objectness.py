@@ -4,9 +4,9 @@
 optional re-weighting rounds that re-encode the points the shape explains).  3. candidate mask
 |sdf| < δ_d.  4. encode the candidate, reconstruct by marching cubes, two-sided Chamfer between
 candidate and surface < δ_c -> positive (with `prior.objectness.latent_check`, our option, the
-candidate's latent must also be typical of single objects: `priors/latent_reference.py`). The steps are defined once, in the batched priors
-service (`priors/service.py`); this single-set form, used to judge the prior itself, is that
-service with a batch of one.
+candidate's latent must also be typical of single objects: `priors/latent_reference.py`). The
+steps are defined once, in the batched priors service (`priors/service.py`); this single-set
+form, used to judge the prior itself, is that service with a batch of one.
 """
 from __future__ import annotations
 

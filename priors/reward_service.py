@@ -22,6 +22,9 @@ def build_reward_service(cfg, prior_checkpoint=None):
     cache = VerdictCache(max_entries=int(s.cache_entries)) if int(s.cache_entries) > 0 else None
     bounds = cfg.data.object_size_bounds if bool(cfg.rl.reward.size_checks) else None   # null or off: no checks
     margin, cap = cfg.rl.reward.cap_margin, container_max_height(cfg)
+    if margin is not None and cap is None:
+        raise GrabsError("rl.reward.cap_margin needs a container height cap (rl.container.max_height or "
+                         "data.container_max_height), and both are null")
     return PriorService.from_bundle(bundle, float(cfg.data.chamfer_threshold), s, cache=cache,
                                     size_bounds=None if bounds is None else dict(bounds),
                                     cut_height=None if margin is None or cap is None else float(cap) - float(margin),

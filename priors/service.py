@@ -13,8 +13,9 @@ containers' (C_x, C_y, C_d); with a `scene_id` they key the verdict cache.
 Steps per container (DESIGN §2 "Reward via the frozen prior"), all batched: centre the valid
 points -> f_R -> canonicalise -> f_G encodes and queries the SDF at the points, with the authors'
 two re-weighting rounds (re-encode the points the shape explains) -> candidate |sdf| < δ_d ->
-optional superpoint vote, size checks and [our options] cap and flatness checks -> encode the candidate -> [our option: its latent must be
-typical of single objects, `priors/latent_reference.py`] -> SDF volume on the exact grid
+optional superpoint vote, size checks and [our options] cap and flatness checks -> encode the
+candidate -> [our option: its latent must be typical of single objects, `priors/latent_reference.py`]
+-> SDF volume on the exact grid
 (coarse-to-fine, only for candidates that passed the cheap checks) -> marching cubes -> dense
 surface samples -> two-sided Chamfer < δ_c: reward +10, else -1. Empty, tiny (< min points) and
 non-finite containers are negative without touching the networks.
@@ -243,10 +244,11 @@ class PriorService:
         if self.latent_reference is not None:                                 # our option: typical latents only
             typical, dist = self.latent_reference.typical(z)
             out.typicality[rows[cand_rows].numpy()] = dist
-            keep = np.flatnonzero(typical) if self.latent_gate else np.arange(len(cand_rows))                                    # atypical: negative, no reconstruction
-            cand_rows, m, c, z = cand_rows[keep], m[keep], c[keep], z[keep]
-            if len(cand_rows) == 0:
-                return out
+            if self.latent_gate:                                              # atypical: negative, no reconstruction
+                keep = np.flatnonzero(typical)
+                cand_rows, m, c, z = cand_rows[keep], m[keep], c[keep], z[keep]
+                if len(cand_rows) == 0:
+                    return out
         volumes = self._volumes(z)
         for j, (vol, r) in enumerate(zip(volumes, cand_rows)):
             cd = self._chamfer(c[j][m[j]].numpy(), vol)

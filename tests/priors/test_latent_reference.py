@@ -72,6 +72,9 @@ def test_bundle_carries_the_reference_to_evaluation_and_reward(tmp_path):
     assert reward.min_height == pytest.approx(0.05)
     plain = build_reward_service(load_config(["experiment=smoke"]), tmp_path / "r")
     assert plain.cut_height is None and plain.min_height is None
+    with pytest.raises(GrabsError, match="cap_margin needs a container height cap"):
+        build_reward_service(load_config(["experiment=smoke", "rl.reward.cap_margin=0.03",
+                                          "data.container_max_height=null"]), tmp_path / "r")
     path = tmp_path / "r" / "checkpoints" / "prior.pt"
     payload = load_checkpoint(path, "grabs-prior")
     payload["latent_reference"] = None
