@@ -75,7 +75,7 @@ def main() -> None:
     p.add_argument("--name", default="rl")
     p.add_argument("--out", default="results/rl")
     p.add_argument("--runs", default="runs/bench-rl", help="run directories of the two trainings")
-    args = p.parse_args()
+    args = p.parse_intermixed_args()  # options may sit between the overrides
     cfg = load_config(args.overrides)
     eval_scenes = list(iter_scenes(cfg.data, "val", int(cfg.seed), limit=args.eval_scenes))
     root = Path(args.runs) / args.name

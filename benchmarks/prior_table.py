@@ -44,7 +44,7 @@ def main(argv=None) -> None:
     p.add_argument("--reuse-eval", action="store_true",
                    help="take each run's eval/prior_eval.json when it is newer than its bundle instead of evaluating again")
     p.add_argument("overrides", nargs="*", help="extra config overrides")
-    args = p.parse_args(argv)
+    args = p.parse_intermixed_args(argv)  # options may sit between the overrides
     args.kinds = [k for k in args.kinds.split(",") if k]
     if not args.kinds or set(args.kinds) - set(KINDS):
         p.error(f"--kinds takes a comma-separated subset of {','.join(KINDS)}, got {','.join(args.kinds) or 'nothing'}")

@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("stage", help=f"one of: {', '.join(STAGES)}")
     p.add_argument("overrides", nargs="*", help="group choices and dotted overrides, e.g. experiment=smoke rl.ppo.clip=0.2")
     p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
-    args = p.parse_args(argv)
+    args = p.parse_intermixed_args(argv)  # options may sit between the overrides
     if args.stage not in STAGES:
         raise GrabsError(f"unknown stage '{args.stage}'; available: {', '.join(STAGES)}")
     cfg = load_config(args.overrides)

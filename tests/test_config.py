@@ -79,6 +79,10 @@ def test_cli_print_config_and_errors():
     assert ok.returncode == 0, ok.stderr
     printed = OmegaConf.create(ok.stdout)
     assert printed.rl.ppo.clip == 0.25 and printed.policy.kind == "pointnet"
+    mixed = subprocess.run([sys.executable, "-m", "src.train", "data", "policy=pointnet", "--print-config",
+                            "rl.ppo.clip=0.25"], capture_output=True, text=True)  # an option between overrides
+    assert mixed.returncode == 0, mixed.stderr
+    assert OmegaConf.create(mixed.stdout).rl.ppo.clip == 0.25
     bad = subprocess.run([sys.executable, "-m", "src.train", "data", "rl.ppo.clipp=0.2"], capture_output=True, text=True)
     assert bad.returncode == 2
     assert bad.stderr.strip().startswith("error: command line: unknown config key 'rl.ppo.clipp'")

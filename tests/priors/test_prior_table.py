@@ -22,7 +22,8 @@ def test_prior_table_script_smoke(tmp_path):
 def test_prior_table_kinds_need_the_vae_run_first(tmp_path):
     root = Path(__file__).resolve().parents[2]
     res = subprocess.run([sys.executable, str(root / "benchmarks" / "prior_table.py"), "--experiment", "smoke",
-                          "--out", str(tmp_path / "out"), "--runs", str(tmp_path / "runs"), "--kinds", "ae",
-                          f"data.cache_dir={tmp_path / 'cache'}"], capture_output=True, text=True)
+                          "--out", str(tmp_path / "out"), f"data.cache_dir={tmp_path / 'cache'}",
+                          "--runs", str(tmp_path / "runs"), "--kinds", "ae", "seed=0"],
+                         capture_output=True, text=True)  # overrides may sit between the options
     assert res.returncode != 0 and "run --kinds vae first" in res.stderr
     assert not (tmp_path / "out").exists()
