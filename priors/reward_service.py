@@ -27,5 +27,5 @@ def build_reward_service(cfg, prior_checkpoint=None):
                          "data.container_max_height), and both are null")
     return PriorService.from_bundle(bundle, float(cfg.data.chamfer_threshold), s, cache=cache,
                                     size_bounds=None if bounds is None else dict(bounds),
-                                    cut_height=None if margin is None or cap is None else float(cap) - float(margin),
+                                    cut_height=None if margin is None else float(cap) - float(margin),
                                     min_height=None if cfg.rl.reward.min_height is None else float(cfg.rl.reward.min_height))

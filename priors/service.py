@@ -183,7 +183,8 @@ class PriorService:
         if len(rows) == 0:
             return rows, None, None, None
         v = valid[rows]
-        x = torch.where(v.unsqueeze(-1), points[rows], torch.zeros(()))
+        pts = points[rows]                                                    # (b', K, 3) scene frame
+        x = torch.where(v.unsqueeze(-1), pts, torch.zeros(()))
         x = x - _masked_mean(x, v)
         can = canonicalise(x, self.orientation(x, v))                         # (b', K, 3)
         keep = v.clone()
@@ -203,9 +204,9 @@ class PriorService:
             mask = np.stack([superpoint_vote(mask[j], v[j].numpy(), sp[j]) for j in range(len(rows))])
         ok = mask.sum(1) >= self.min_points
         if self.size_bounds is not None:
-            ok &= self._size_ok(points[rows].numpy(), mask)
+            ok &= self._size_ok(pts.numpy(), mask)
         if self.cut_height is not None or self.min_height is not None:
-            z, m = points[rows][..., 2], torch.from_numpy(mask)
+            z, m = pts[..., 2], torch.from_numpy(mask)
             top = torch.where(m, z, torch.tensor(-np.inf)).amax(1)
             bottom = torch.where(m, z, torch.tensor(np.inf)).amin(1)
             if self.cut_height is not None:
