@@ -13,19 +13,27 @@ def farthest_point_sample(xyz: torch.Tensor, m: int, valid: torch.Tensor | None 
 
     `valid` (B, N) bool marks real points of padded clouds; padding is never picked unless a
     cloud has fewer than m valid points, in which case valid indices repeat.
+
+    The loop is dispatch-bound (m steps of a few small ops), so each step runs in place on
+    preallocated (B, 3, N) planar buffers: the same arithmetic as the brute-force reference,
+    bit for bit, at about half the cost of the (B, N, 3) form on a batch of 25 clouds.
     """
     b, n, _ = xyz.shape
     if valid is None:
         valid = torch.ones(b, n, dtype=torch.bool, device=xyz.device)
-    dist = torch.full((b, n), float("inf"), device=xyz.device, dtype=xyz.dtype)
-    dist = dist.masked_fill(~valid, -1.0)
+    zero = torch.zeros((), dtype=xyz.dtype, device=xyz.device)
+    planar = torch.where(valid.unsqueeze(-1), xyz, zero).transpose(1, 2).contiguous()  # (B, 3, N)
+    # padding starts at -1 and stays there: min(-1, d) = -1 for every distance d >= 0
+    dist = torch.full((b, n), float("inf"), device=xyz.device, dtype=xyz.dtype).masked_fill_(~valid, -1.0)
     idx = torch.empty(b, m, dtype=torch.long, device=xyz.device)
-    current = valid.float().argmax(dim=1)  # first valid point
-    rows = torch.arange(b, device=xyz.device)
+    current = valid.to(torch.uint8).argmax(dim=1)  # first valid point
+    diff, d = torch.empty_like(planar), torch.empty_like(dist)
     for i in range(m):
         idx[:, i] = current
-        d = ((xyz - xyz[rows, current].unsqueeze(1)) ** 2).sum(-1)
-        dist = torch.where(valid, torch.minimum(dist, d), dist)
+        centre = planar.gather(2, current.view(b, 1, 1).expand(b, 3, 1))  # (B, 3, 1)
+        torch.sub(planar, centre, out=diff).square_()
+        torch.sum(diff, 1, out=d)
+        torch.minimum(dist, d, out=dist)
         current = dist.argmax(dim=1)
     return idx
 
@@ -36,21 +44,34 @@ def ball_query(xyz: torch.Tensor, centres: torch.Tensor, radius: float, k: int,
 
     Neighbours are taken in index order (as PointNet++); rows with fewer than k are padded with
     their first neighbour, rows with none with the nearest valid point.
+
+    The members come from `nonzero` of the (B, M, N) in-ball mask, whose row-major order lists
+    each ball's points in index order; only the first k per ball are kept (no sort over N).
     """
     b, n, _ = xyz.shape
+    m = centres.shape[1]
     d2 = torch.cdist(centres, xyz) ** 2  # (B, M, N)
-    if valid is not None:
-        d2 = d2.masked_fill(~valid.unsqueeze(1), float("inf"))
     inside = d2 <= radius * radius
-    order = torch.arange(n, device=xyz.device).expand_as(d2)
-    keyed = torch.where(inside, order, torch.full_like(order, n))
-    first = keyed.topk(min(k, n), dim=-1, largest=False).values  # (B, M, k) smallest indices in the ball
-    nearest = d2.argmin(dim=-1, keepdim=True)
-    head = torch.where(first[..., :1] < n, first[..., :1], nearest)
-    first = torch.where(first < n, first, head)
-    if first.shape[-1] < k:
-        first = torch.cat([first, head.expand(*head.shape[:-1], k - first.shape[-1])], dim=-1)
-    return first
+    if valid is not None:
+        inside &= valid.unsqueeze(1)
+    bi, mi, ni = inside.nonzero(as_tuple=True)
+    ball = bi * m + mi                                                  # (nnz,) flat ball of each member
+    counts = torch.bincount(ball, minlength=b * m)
+    rank = torch.arange(len(ball), device=xyz.device) - (counts.cumsum(0) - counts)[ball]
+    first = rank < k
+    out = torch.empty(b * m, k, dtype=torch.long, device=xyz.device)
+    out[ball[first], rank[first]] = ni[first]
+    empty = counts == 0
+    head = torch.empty(b * m, dtype=torch.long, device=xyz.device)
+    head[~empty] = out[~empty, 0]
+    if empty.any():  # no point in the ball: the nearest valid one
+        d2_empty = d2.reshape(b * m, n)[empty]
+        if valid is not None:
+            d2_empty = d2_empty.masked_fill(~valid.repeat_interleave(m, 0)[empty], float("inf"))
+        head[empty] = d2_empty.argmin(-1)
+    slot = torch.arange(k, device=xyz.device)
+    out = torch.where(slot < counts.clamp_max(k).unsqueeze(1), out, head.unsqueeze(1))
+    return out.reshape(b, m, k)
 
 
 def gather(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:

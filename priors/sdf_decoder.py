@@ -12,8 +12,8 @@ class ResidualBlock(nn.Module):
         super().__init__()
         self.fc1, self.fc2 = nn.Linear(width, width), nn.Linear(width, width)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x + self.fc2(torch.relu(self.fc1(torch.relu(x))))
+    def forward(self, x: torch.Tensor) -> torch.Tensor:  # in place on fresh tensors only: x stays intact
+        return self.fc2(torch.relu_(self.fc1(torch.relu(x)))).add_(x)
 
 
 def fourier_features(xyz: torch.Tensor, n_frequencies: int) -> torch.Tensor:
@@ -41,11 +41,24 @@ class SDFDecoder(nn.Module):
                  latent_scale: float = 1.0):
         super().__init__()
         self.fourier_frequencies, self.latent_scale = int(fourier_frequencies), float(latent_scale)
-        self.inp = nn.Linear(latent_dim + 3 + 6 * self.fourier_frequencies, width)
+        self.query_dim = 3 + 6 * self.fourier_frequencies
+        self.inp = nn.Linear(latent_dim + self.query_dim, width)
         self.blocks = nn.Sequential(*[ResidualBlock(width) for _ in range(n_blocks)])
         self.out = nn.Linear(width, 1)
 
+    def condition(self, z: torch.Tensor) -> torch.Tensor:
+        """z (B, L) -> the first layer's latent part plus its bias (B, width).
+
+        The first layer sees concat(z, enc(xyz)), so it splits into W_z z + b, once per shape,
+        and W_x enc(xyz) per query: a volume of R^3 queries never multiplies z again."""
+        w_z = self.inp.weight[:, :self.inp.in_features - self.query_dim]
+        return nn.functional.linear(self.latent_scale * z, w_z, self.inp.bias)
+
+    def from_condition(self, c: torch.Tensor, queries: torch.Tensor) -> torch.Tensor:
+        """c (B, width) from `condition`, queries (B, Q, 3) -> signed distance (B, Q)."""
+        w_x = self.inp.weight[:, self.inp.in_features - self.query_dim:]
+        h = nn.functional.linear(fourier_features(queries, self.fourier_frequencies), w_x).add_(c.unsqueeze(1))
+        return self.out(torch.relu_(self.blocks(h))).squeeze(-1)
+
     def forward(self, z: torch.Tensor, queries: torch.Tensor) -> torch.Tensor:
-        zq = (self.latent_scale * z).unsqueeze(1).expand(-1, queries.shape[1], -1)
-        h = self.inp(torch.cat([zq, fourier_features(queries, self.fourier_frequencies)], dim=-1))
-        return self.out(torch.relu(self.blocks(h))).squeeze(-1)
+        return self.from_condition(self.condition(z), queries)

@@ -274,10 +274,16 @@ class PriorService:
 
     def _volumes(self, z: torch.Tensor) -> np.ndarray:
         """SDF volumes (B, R, R, R) of latents z (B, L) on the exact marching-cubes grid."""
-        fn = lambda zz, q: self.prior.sdf(zz, q)  # noqa: E731
+        # the grid passes each shape's decoder condition (B, width) instead of z: the latent's
+        # share of the first layer is computed once per shape, not once per grid node
+        # (a prior without that split, e.g. an analytic test prior, is queried with z itself)
+        if hasattr(self.prior, "sdf_condition"):
+            c, fn = self.prior.sdf_condition(z), self.prior.sdf_from_condition
+        else:
+            c, fn = z, self.prior.sdf
         if self.coarse_to_fine:
-            return sdf_volume_coarse_to_fine(fn, z, self.grid_resolution, self.grid_extent, lipschitz=self.lipschitz)[0]
-        return sdf_volume_dense(fn, z, self.grid_resolution, self.grid_extent)
+            return sdf_volume_coarse_to_fine(fn, c, self.grid_resolution, self.grid_extent, lipschitz=self.lipschitz)[0]
+        return sdf_volume_dense(fn, c, self.grid_resolution, self.grid_extent)
 
     def _chamfer(self, cand: np.ndarray, volume: np.ndarray) -> float:
         """Two-sided Chamfer between candidate points (M, 3) and the surface of an SDF volume (inf: none)."""

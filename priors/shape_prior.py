@@ -77,6 +77,14 @@ class ShapePrior(nn.Module):
         """z (B, L), queries (B, Q, 3) -> (B, Q)."""
         return self.decoder(z, queries)
 
+    def sdf_condition(self, z: torch.Tensor) -> torch.Tensor:
+        """z (B, L) -> the decoder's per-shape condition (B, width), for many queries per shape."""
+        return self.decoder.condition(z)
+
+    def sdf_from_condition(self, c: torch.Tensor, queries: torch.Tensor) -> torch.Tensor:
+        """c (B, width) from `sdf_condition`, queries (B, Q, 3) -> (B, Q): the same as `sdf`."""
+        return self.decoder.from_condition(c, queries)
+
 
 def sdf_loss(pred: torch.Tensor, target: torch.Tensor, far_error: float = 0.1, far_weight: float = 0.5) -> torch.Tensor:
     """L1 on SDF values; errors of at least `far_error` count `far_weight` times."""

@@ -26,6 +26,22 @@ def test_shapes(smoke_cfg):
     assert time_embedding(torch.tensor([0.0, 1.0]), 8).shape == (2, 8)
 
 
+def test_decoder_split_first_layer_is_the_concatenated_layer():
+    """The decoder's per-shape condition + per-query part equals its first layer on concat(z, enc(xyz)),
+    and gradients still reach every weight (training uses the same path)."""
+    from priors.sdf_decoder import SDFDecoder, fourier_features
+
+    torch.manual_seed(0)
+    dec = SDFDecoder(latent_dim=8, width=16, n_blocks=2, fourier_frequencies=2, latent_scale=0.1)
+    z, q = torch.randn(3, 8), torch.rand(3, 11, 3) - 0.5
+    h = dec.inp(torch.cat([0.1 * z.unsqueeze(1).expand(-1, 11, -1), fourier_features(q, 2)], dim=-1))
+    reference = dec.out(torch.relu(dec.blocks(h))).squeeze(-1)
+    assert torch.allclose(dec.from_condition(dec.condition(z), q), reference, atol=1e-6)
+    assert torch.equal(dec(z, q), dec.from_condition(dec.condition(z), q))
+    dec(z, q).sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in dec.parameters())
+
+
 def test_ae_is_deterministic(smoke_cfg):
     from src.config import load_config
 
