@@ -7,6 +7,7 @@ from torchrl.envs import Compose, StepCounter, TransformedEnv
 
 from envs.container_env import ContainerEnv
 from envs.prior_reward import PriorReward
+from envs.structure import StructurePlanes
 from src.data.scene import Scene
 
 
@@ -26,7 +27,8 @@ def make_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], service, seed: 
                         max_height=container_max_height(cfg), min_points=int(c.min_points),
                         move_step=float(rl.move_step), resize_ratio=float(rl.resize_ratio),
                         seed=int(cfg.seed if seed is None else seed),
-                        floor_margin=None if c.floor_margin is None else float(c.floor_margin))
+                        floor_margin=None if c.floor_margin is None else float(c.floor_margin),
+                        structure=StructurePlanes.from_config(c.get("structure")))
     reward = PriorReward(service, positive=float(rl.reward.positive), negative=float(rl.reward.negative),
                          superpoint_vote=bool(rl.reward.superpoint_vote))
     return TransformedEnv(base, Compose(reward, StepCounter(max_steps=int(rl.max_steps))))

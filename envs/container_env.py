@@ -13,7 +13,9 @@ Observation (per agent):
 Action: ("action", "move") in {pause, +x, -x, +y, -y} by Δs, ("action", "size") in {keep, reduce,
 enlarge} by ×ratio / ÷ratio, radius clamped to [min_radius, max_radius]. An action whose centre
 leaves the block or whose container would hold <= `min_points` points is rejected (the container
-stays). Reward is 0 here: the `PriorReward` transform writes it and `terminated`; `StepCounter`
+stays). With `floor_margin` or `structure` (our options) the floor or the room's large planes
+are not block members: no container holds them, and masks expanded over a block leave them out.
+Reward is 0 here: the `PriorReward` transform writes it and `terminated`; `StepCounter`
 writes `truncated`.
 """
 from __future__ import annotations
@@ -27,6 +29,7 @@ from torchrl.data import Binary, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from envs.container_geometry import block_anchors, block_members, container_slots, in_container
+from envs.structure import StructurePlanes
 from src.data.scene import Scene
 from src.errors import GrabsError
 from src.seeding import derive_seed
@@ -41,7 +44,7 @@ class ContainerEnv(EnvBase):
                  block_radius: float = 2.0, init_radius: float = 1.5, min_radius: float = 0.15,
                  max_radius: float = 1.5, max_height: float | None = 1.8, min_points: int = 50,
                  move_step: float = 0.3, resize_ratio: float = 0.75, seed: int = 0,
-                 floor_margin: float | None = None):
+                 floor_margin: float | None = None, structure: StructurePlanes | None = None):
         super().__init__(batch_size=torch.Size([n_agents]))
         if len(scenes) == 0:
             raise GrabsError("ContainerEnv needs at least one scene")
@@ -52,6 +55,7 @@ class ContainerEnv(EnvBase):
         self.min_radius, self.max_radius = float(min_radius), float(max_radius)
         self.max_height = None if max_height is None else float(max_height)
         self.floor_margin = None if floor_margin is None else float(floor_margin)  # our option: no floor points
+        self.structure = structure  # our option: no points of the room's large planes (envs/structure.py)
         self.min_points, self.move_step, self.ratio = int(min_points), float(move_step), float(resize_ratio)
         self.scene: Scene | None = None
         self.scenes_started = 0            # scenes visited so far (the cursor of the seeded order)
@@ -101,12 +105,22 @@ class ContainerEnv(EnvBase):
         self.scene = scene
         self.xyz = torch.from_numpy(scene.points)
         self.floor = float(self.xyz[:, 2].min())
-        holdable = self.xyz                              # anchors among the points a container can hold
+        # the points a container can hold: blocks (and so containers, and the masks expanded over
+        # them) never include the others
+        holdable = torch.ones(len(self.xyz), dtype=torch.bool)
         if self.floor_margin is not None:
-            above = self.xyz[:, 2] - self.floor > self.floor_margin
-            holdable = self.xyz[above] if above.any() else self.xyz
-        self.anchors = block_anchors(holdable[:, :2], self.n_agents)
-        self.block_index, self.block_valid = block_members(self.xyz[:, :2], self.anchors, self.block_radius)
+            holdable &= self.xyz[:, 2] - self.floor > self.floor_margin
+        if self.structure is not None:
+            planes = self.structure.mask(scene.points, seed=derive_seed(self.seed, "structure", scene.scene_id))
+            holdable &= torch.from_numpy(~planes)
+        if int(holdable.sum()) <= self.min_points:
+            raise GrabsError(f"scene {scene.scene_id}: {int(holdable.sum())} points left off the floor and structure, "
+                             f"a container needs > {self.min_points}")
+        self.holdable = holdable
+        members = torch.nonzero(holdable).flatten()
+        self.anchors = block_anchors(self.xyz[members, :2], self.n_agents)
+        local, self.block_valid = block_members(self.xyz[members, :2], self.anchors, self.block_radius)
+        self.block_index = members[local]                # (A, Nb) scene indices (padding: masked by valid)
         self.block_xyz = self.xyz[self.block_index]     # (A, Nb, 3), for the move checks
         self.cur_state = torch.zeros(self.n_agents, 3)
         self._obs = {"points": torch.zeros(self.n_agents, self.k, 3), "valid": torch.zeros(self.n_agents, self.k, dtype=torch.bool),
@@ -121,8 +135,7 @@ class ContainerEnv(EnvBase):
     def _observe(self, rows: torch.Tensor) -> None:
         """Re-sample the K slots of agents `rows` (1-D long) from their current containers."""
         points, valid, index = container_slots(self.xyz, self.block_index[rows], self.block_valid[rows],
-                                               self.cur_state[rows], self.floor, self.max_height, self.k, self._gen,
-                                               self.floor_margin)
+                                               self.cur_state[rows], self.floor, self.max_height, self.k, self._gen)
         self._obs["points"][rows], self._obs["valid"][rows], self._obs["point_index"][rows] = points, valid, index
 
     def _output(self, reward: torch.Tensor | None = None) -> TensorDict:
@@ -160,8 +173,7 @@ class ContainerEnv(EnvBase):
         size = tensordict["action", "size"].reshape(self.n_agents).long()
         proposal = self.propose(move, size)
         in_block = ((proposal[:, :2] - self.anchors) ** 2).sum(1) <= self.block_radius ** 2 + 1e-9
-        counts = in_container(self.block_xyz, self.block_valid, proposal, self.floor, self.max_height,
-                              self.floor_margin).sum(1)
+        counts = in_container(self.block_xyz, self.block_valid, proposal, self.floor, self.max_height).sum(1)
         accept = in_block & (counts > self.min_points)
         self.cur_state = torch.where(accept.unsqueeze(1), proposal, self.cur_state)
         self._observe(torch.arange(self.n_agents))

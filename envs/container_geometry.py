@@ -31,16 +31,14 @@ def block_members(xy: torch.Tensor, anchors: torch.Tensor, block_radius: float) 
 
 
 def in_container(block_xyz: torch.Tensor, block_valid: torch.Tensor, state: torch.Tensor,
-                 floor: float, max_height: float | None, floor_margin: float | None = None) -> torch.Tensor:
+                 floor: float, max_height: float | None) -> torch.Tensor:
     """Which block points (A, Nb, 3) lie in containers state (A, 3) = (C_x, C_y, C_d): (A, Nb) bool.
-    Heights above the floor: at most `max_height`, and with `floor_margin` (our option) above it, so
-    the floor's own points are left out of every container."""
+    Heights above the floor: at most `max_height`. (Points a container may not hold, e.g. the
+    floor with the env's `floor_margin`, are not block members at all.)"""
     d2 = ((block_xyz[..., :2] - state[:, None, :2]) ** 2).sum(-1)
     inside = block_valid & (d2 < state[:, 2:3] ** 2)
     if max_height is not None:
         inside &= block_xyz[..., 2] - floor <= max_height
-    if floor_margin is not None:
-        inside &= block_xyz[..., 2] - floor > floor_margin
     return inside
 
 
@@ -57,14 +55,14 @@ def sample_slots(inside: torch.Tensor, k: int, generator: torch.Generator) -> tu
 
 
 def container_slots(xyz: torch.Tensor, block_index: torch.Tensor, block_valid: torch.Tensor, state: torch.Tensor,
-                    floor: float, max_height: float | None, k: int, generator: torch.Generator,
-                    floor_margin: float | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                    floor: float, max_height: float | None, k: int, generator: torch.Generator
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """What an agent sees: K points of each container, sampled from its block.
 
     xyz (N, 3) scene points; block_index / block_valid (A, Nb) each block's scene indices; state
     (A, 3) containers -> points (A, K, 3) relative to (C_x, C_y, floor) (zeros at padding), valid
     (A, K), scene index (A, K) (0 at padding)."""
-    inside = in_container(xyz[block_index], block_valid, state, floor, max_height, floor_margin)
+    inside = in_container(xyz[block_index], block_valid, state, floor, max_height)
     cols, valid = sample_slots(inside, k, generator)
     index = torch.where(valid, torch.gather(block_index, 1, cols), torch.zeros((), dtype=torch.long))
     origin = torch.cat([state[:, :2], torch.full((len(state), 1), floor)], 1).unsqueeze(1)

@@ -10,6 +10,11 @@ container:
   floor_margin: null       # our option (null = off, paper): containers leave out points within this height of the
                            # floor. With the cap and flatness checks on, 95% of the background points in a quick run's
                            # masks were floor points (z = 0), and 84% of its wrong masks were object + floor
+  structure:               # our option (distance null = off, paper): containers leave out the room's large planes
+    distance: null         # (floor, walls; envs/structure.py), m from a RANSAC plane. Measured on a quick run's buffer
+    min_fraction: 0.05     # with the other checks on, most wrong masks were object + wall. A plane counts while it holds
+    min_extent: 1.5        # this share of the scene's points and spans this many m
+    max_planes: 8
 move_step: 0.3             # Δs
 resize_ratio: 0.75         # ×0.75 / ÷0.75
 max_steps: 8
