@@ -56,6 +56,7 @@ class ContainerEnv(EnvBase):
         self.max_height = None if max_height is None else float(max_height)
         self.floor_margin = None if floor_margin is None else float(floor_margin)  # our option: no floor points
         self.structure = structure  # our option: no points of the room's large planes (envs/structure.py)
+        self._structure_masks: dict[str, np.ndarray] = {}  # scene id -> (N,) bool, ~N bytes a scene
         self.min_points, self.move_step, self.ratio = int(min_points), float(move_step), float(resize_ratio)
         self.scene: Scene | None = None
         self.scenes_started = 0            # scenes visited so far (the cursor of the seeded order)
@@ -110,9 +111,11 @@ class ContainerEnv(EnvBase):
         holdable = torch.ones(len(self.xyz), dtype=torch.bool)
         if self.floor_margin is not None:
             holdable &= self.xyz[:, 2] - self.floor > self.floor_margin
-        if self.structure is not None:
-            planes = self.structure.mask(scene.points, seed=derive_seed(self.seed, "structure", scene.scene_id))
-            holdable &= torch.from_numpy(~planes)
+        if self.structure is not None:  # seeded per scene, so a revisit reuses the first answer
+            if scene.scene_id not in self._structure_masks:
+                self._structure_masks[scene.scene_id] = self.structure.mask(
+                    scene.points, seed=derive_seed(self.seed, "structure", scene.scene_id))
+            holdable &= torch.from_numpy(~self._structure_masks[scene.scene_id])
         if int(holdable.sum()) <= self.min_points:
             raise GrabsError(f"scene {scene.scene_id}: {int(holdable.sum())} points left off the floor and structure, "
                              f"a container needs > {self.min_points}")
