@@ -76,3 +76,14 @@ def test_env_containers_and_masks_leave_the_structure_out():
         assert len(got) and not structure[got].any()
     plain = ContainerEnv([room], n_agents=4, n_points=256, max_height=None)
     assert plain.reset()["valid"].any() and plain.holdable.all()
+
+
+def test_config_turns_the_planes_on_in_the_built_env():
+    from envs.build import make_env
+    from priors.oracle import OraclePrior
+
+    cfg = load_config(["experiment=smoke", "rl.container.structure.distance=0.03"])
+    env = make_env(cfg, [_walled_room()], OraclePrior())
+    assert env.base_env.structure == StructurePlanes(distance=0.03, min_fraction=0.05, min_extent=1.5, max_planes=8)
+    env.reset()
+    assert (~env.base_env.holdable.numpy())[_walled_room().instance == 0].mean() > 0.99
