@@ -195,9 +195,12 @@ class PriorService:
             active &= new_keep.sum(1) >= self.min_points                      # a round that keeps too few stops
             if not active.any():
                 break
-            a = torch.nonzero(active).flatten()
-            keep[a] = new_keep[a]
-            sdf[a] = self._sdf_at_points(can[a], keep[a])
+            # rows whose kept points did not change would re-encode the same input: their SDF stands
+            # (measured: about half the rows in the first round keep every point)
+            a = torch.nonzero(active & (new_keep != keep).any(1)).flatten()
+            if len(a):
+                keep[a] = new_keep[a]
+                sdf[a] = self._sdf_at_points(can[a], keep[a])
         mask = (v & (sdf.abs() < self.sdf_threshold)).numpy()
         if superpoints is not None:
             sp = np.asarray(superpoints)[rows.numpy()]
