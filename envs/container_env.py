@@ -101,9 +101,6 @@ class ContainerEnv(EnvBase):
         item = self.scenes[self.scene_order_index(self.scenes_started)]
         scene = item() if callable(item) else item
         self.scenes_started += 1
-        if scene.num_points <= self.min_points:
-            raise GrabsError(f"scene {scene.scene_id}: {scene.num_points} points, a container needs > {self.min_points}")
-        self.scene = scene
         self.xyz = torch.from_numpy(scene.points)
         self.floor = float(self.xyz[:, 2].min())
         # the points a container can hold: blocks (and so containers, and the masks expanded over
@@ -117,9 +114,9 @@ class ContainerEnv(EnvBase):
                     scene.points, seed=derive_seed(self.seed, "structure", scene.scene_id))
             holdable &= torch.from_numpy(~self._structure_masks[scene.scene_id])
         if int(holdable.sum()) <= self.min_points:
-            raise GrabsError(f"scene {scene.scene_id}: {int(holdable.sum())} points left off the floor and structure, "
-                             f"a container needs > {self.min_points}")
-        self.holdable = holdable
+            raise GrabsError(f"scene {scene.scene_id}: {int(holdable.sum())} of its {scene.num_points} points can be held "
+                             f"(floor margin and structure planes leave out the rest), a container needs > {self.min_points}")
+        self.scene, self.holdable = scene, holdable
         members = torch.nonzero(holdable).flatten()
         self.anchors = block_anchors(self.xyz[members, :2], self.n_agents)
         local, self.block_valid = block_members(self.xyz[members, :2], self.anchors, self.block_radius)
