@@ -26,7 +26,8 @@ class LatentDiffusion(nn.Module):
                  time_dim: int = 128, timesteps: int = 1000, beta_start: float = 1e-4, beta_end: float = 0.02):
         super().__init__()
         self.encoder, self.latent_dim, self.time_dim, self.timesteps = encoder, latent_dim, time_dim, timesteps
-        self.denoiser = mlp([latent_dim + encoder.out_dim + time_dim] + [width] * (layers - 1) + [latent_dim], last_act=False)
+        self.denoiser = mlp([latent_dim + encoder.out_dim + time_dim] + [width] * (layers - 1) + [latent_dim], last_act=False,
+                            per_shape=True)
         betas = torch.linspace(beta_start, beta_end, timesteps)
         self.register_buffer("alpha_bar", torch.cumprod(1.0 - betas, dim=0))
 

@@ -6,15 +6,18 @@ from typing import Sequence
 import torch
 from torch import nn
 
+from priors.per_shape_linear import PerShapeLinear
 from priors.point_ops import ball_query, farthest_point_sample, gather
 
 
-def mlp(dims: Sequence[int], last_act: bool = True, norm: bool = False) -> nn.Sequential:
+def mlp(dims: Sequence[int], last_act: bool = True, norm: bool = False, per_shape: bool = False) -> nn.Sequential:
     """Linear layers with ReLU between them; `norm` adds LayerNorm before each ReLU (it keeps the
-    signal from fading through the stacked point MLPs; BatchNorm would couple samples)."""
+    signal from fading through the stacked point MLPs; BatchNorm would couple samples).
+    `per_shape`: for (B, C) per-shape vectors, rows computed one at a time (`priors/per_shape_linear.py`)."""
     layers: list[nn.Module] = []
+    linear = PerShapeLinear if per_shape else nn.Linear
     for i in range(len(dims) - 1):
-        layers.append(nn.Linear(dims[i], dims[i + 1]))
+        layers.append(linear(dims[i], dims[i + 1]))
         if i < len(dims) - 2 or last_act:
             if norm:
                 layers.append(nn.LayerNorm(dims[i + 1]))
@@ -74,7 +77,7 @@ class PointEncoder(nn.Module):
         # PointNet++'s final "group all": each centroid's feature with its absolute position, so the
         # pooled vector knows where local shapes sit (what orientation needs)
         self.group_all = mlp([in_dim + 3, in_dim, in_dim], norm=True)
-        self.head = mlp([in_dim, out_dim, out_dim], last_act=False, norm=True)
+        self.head = mlp([in_dim, out_dim, out_dim], last_act=False, norm=True, per_shape=True)
         self.out_dim = out_dim
 
     @classmethod

@@ -14,7 +14,7 @@ class OrientationNet(nn.Module):
     def __init__(self, encoder: PointEncoder, hidden: int = 128):
         super().__init__()
         self.encoder = encoder
-        self.head = mlp([encoder.out_dim, hidden, 6], last_act=False)
+        self.head = mlp([encoder.out_dim, hidden, 6], last_act=False, per_shape=True)
 
     def sin_cos(self, points: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
         """points (B, N, 3), centred -> unnormalised (sin, cos) per angle (B, 3, 2)."""

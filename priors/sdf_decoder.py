@@ -6,6 +6,8 @@ import math
 import torch
 from torch import nn
 
+from priors.per_shape_linear import linear_per_row
+
 
 class ResidualBlock(nn.Module):
     def __init__(self, width: int):
@@ -52,7 +54,7 @@ class SDFDecoder(nn.Module):
         The first layer sees concat(z, enc(xyz)), so it splits into W_z z + b, once per shape,
         and W_x enc(xyz) per query: a volume of R^3 queries never multiplies z again."""
         w_z = self.inp.weight[:, :self.inp.in_features - self.query_dim]
-        return nn.functional.linear(self.latent_scale * z, w_z, self.inp.bias)
+        return linear_per_row(self.latent_scale * z, w_z, self.inp.bias)  # rows independent of the batch
 
     def from_condition(self, c: torch.Tensor, queries: torch.Tensor) -> torch.Tensor:
         """c (B, width) from `condition`, queries (B, Q, 3) -> signed distance (B, Q)."""

@@ -5,6 +5,7 @@ import torch
 from torch import nn
 
 from priors.encoder import PointEncoder
+from priors.per_shape_linear import PerShapeLinear
 from priors.sdf_decoder import SDFDecoder
 
 
@@ -21,7 +22,7 @@ class ShapePrior(nn.Module):
             raise ValueError(f"ShapePrior latent_norm must be none or batch, got {latent_norm!r}")
         self.kind, self.latent_dim = kind, latent_dim
         self.encoder = encoder
-        self.to_latent = nn.Linear(encoder.out_dim, 2 * latent_dim if kind == "vae" else latent_dim)
+        self.to_latent = PerShapeLinear(encoder.out_dim, 2 * latent_dim if kind == "vae" else latent_dim)
         self.decoder = SDFDecoder(latent_dim, width, n_blocks, fourier_frequencies, latent_scale)
         # our option ("none" = the paper): standardise mu over the batch (running statistics at
         # evaluation). Measured here, the pooled encoder feature starts nearly the same for every
@@ -43,7 +44,9 @@ class ShapePrior(nn.Module):
         h = self.to_latent(self.encoder(points, valid))
         mu, logvar = (h, None) if self.kind == "ae" else h.chunk(2, dim=-1)
         if self.mu_norm is not None:
-            mu = self.mu_norm(mu)
+            # with running statistics each row is normalised alone: the batch-norm kernel, like a
+            # matrix product, rounds by batch size (`priors/per_shape_linear.py`)
+            mu = self.mu_norm(mu) if self.training else torch.cat([self.mu_norm(row) for row in mu.split(1)])
         return mu, None if logvar is None else logvar.clamp(-10.0, 10.0)
 
     @torch.no_grad()

@@ -77,6 +77,7 @@ def test_trained_prior_batched_equals_per_container(trained):
     batched = service.score(objects, valid)
     for i in range(len(objects)):
         one = service.score(objects[i:i + 1], valid[i:i + 1])
+        # bit for bit: no container's verdict depends on the containers scored with it
         assert one.positive[0] == batched.positive[i]
-        assert np.isclose(one.chamfer[0], batched.chamfer[i], atol=2e-3)
-        assert (one.mask[0] != batched.mask[i]).sum() <= 2  # BLAS rounding of other row counts
+        assert one.chamfer[0] == batched.chamfer[i]
+        assert np.array_equal(one.mask[0], batched.mask[i])
