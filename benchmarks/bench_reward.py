@@ -2,7 +2,7 @@
 service with a warm verdict cache — on the same containers from synthetic rooms, in one run.
 
   python benchmarks/bench_reward.py PRIOR_BUNDLE [--rooms 4] [--per-room 50] [--points 1024]
-                                    [--out results/bench]
+                                    [--out results/bench] [--objects-cache DIR]
 
 Containers: per room, `--per-room` cylinders at random scene points with radii on the action
 lattice (1.5 x 0.75^k), their points subsampled or padded to `--points`. The naive loop scores one
@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks.common import machine, write_results  # noqa: E402
 from priors.coarse_to_fine import sdf_volume_coarse_to_fine  # noqa: E402
 from priors.evaluation import load_prior_bundle  # noqa: E402
-from priors.service import PriorService  # noqa: E402
+from priors.service import STAGES, PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
 from src.config import load_config  # noqa: E402
 from src.data.mesh_extraction import grid_points  # noqa: E402
@@ -70,17 +70,18 @@ def grid_diagnostics(service: PriorService, rooms) -> dict:
             "max_gradient_median": float(np.median(grads)), "max_gradient_max": float(np.max(grads))}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("prior", help="a prior bundle (checkpoints/prior.pt) or its run directory")
     p.add_argument("--rooms", type=int, default=4)
     p.add_argument("--per-room", type=int, default=50)
     p.add_argument("--points", type=int, default=1024)
     p.add_argument("--out", default="results/bench")
-    args = p.parse_args()
+    p.add_argument("--objects-cache", default=None, help="cache the generated objects there (default: no cache)")
+    args = p.parse_args(argv)
     bundle = load_prior_bundle(args.prior)
     data_cfg = load_config(["experiment=quick"]).data
-    store = ObjectStore(data_cfg, 0)
+    store = ObjectStore(data_cfg, 0, cache_dir=args.objects_cache)
     rng = np.random.default_rng(0)
     rooms = []
     for r in range(args.rooms):
@@ -103,6 +104,8 @@ def main() -> None:
     t0 = time.perf_counter()
     warm_out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]
     t_warm = time.perf_counter() - t0
+    stages = {name: {**svc.stage_seconds, "other": total - sum(svc.stage_seconds.values())}
+              for name, svc, total in (("naive", naive, t_naive), ("batched", batched, t_batched))}
 
     # a verdict = positive flag + candidate mask. Batched encoders round differently from batch-1
     # calls (BLAS over other row counts), so a candidate mask can differ by a point that sits at
@@ -128,7 +131,11 @@ def main() -> None:
               "batched_speedup": t_naive / t_batched, "warm_speedup": t_naive / t_warm,
               "seconds_per_reconstruction_batched": t_batched / max(reconstructions, 1),
               "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "cache": cache.stats(),
-              "grid": grid}
+              "grid": grid, "stage_seconds": stages,
+              # what batching could reach at best if a step cost the batched service nothing
+              "speedup_bound_free_grid": t_naive / (t_batched - stages["batched"]["grid"]),
+              "speedup_bound_free_grid_and_surface": t_naive / (t_batched - stages["batched"]["grid"]
+                                                                - stages["batched"]["surface"])}
     lines = [f"Machine: {result['machine']}; prior {result['prior']}", "",
              "| scorer | containers/s | × naive |", "|---|---|---|",
              f"| naive per-container loop, dense grid | {result['naive_per_s']:.2f} | 1.0 |",
@@ -141,8 +148,17 @@ def main() -> None:
              f"peak RSS {result['peak_rss_mb']:.0f} MB.", "",
              f"Coarse-to-fine on these candidates: {100 * grid['evaluated_fraction']:.0f}% of the grid nodes evaluated "
              f"(Lipschitz bound {grid['lipschitz']:g}); largest |∇sdf| on the grid nodes, per candidate: median "
-             f"{grid['max_gradient_median']:.1f}, max {grid['max_gradient_max']:.1f}."]
+             f"{grid['max_gradient_median']:.1f}, max {grid['max_gradient_max']:.1f}.", "",
+             "Where the time goes (wall seconds over all containers, the same run):", "",
+             "| step | naive loop (s) | batched service (s) | × |", "|---|---|---|---|"]
+    for step in (*STAGES, "other"):
+        a, b = stages["naive"][step], stages["batched"][step]
+        lines.append(f"| {step} | {a:.3f} | {b:.3f} | {a / b if b > 0 else float('nan'):.1f} |")
+    lines += [f"| total | {t_naive:.3f} | {t_batched:.3f} | {result['batched_speedup']:.1f} |", "",
+              f"Bound: were the grid free, batched would reach {result['speedup_bound_free_grid']:.1f}× the naive loop; "
+              f"were the grid and the surface step free, {result['speedup_bound_free_grid_and_surface']:.1f}×."]
     write_results(args.out, "reward", result, lines)
+    return result
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ def farthest_point_sample(xyz: torch.Tensor, m: int, valid: torch.Tensor | None 
 
     The loop is dispatch-bound (m steps of a few small ops), so each step runs in place on
     preallocated (B, 3, N) planar buffers: the same arithmetic as the brute-force reference,
-    bit for bit, at about half the cost of the (B, N, 3) form on a batch of 25 clouds.
+    bit for bit, at about a third of the cost of the (B, N, 3) form on a batch of 25 clouds.
     """
     b, n, _ = xyz.shape
     if valid is None:
@@ -25,17 +25,28 @@ def farthest_point_sample(xyz: torch.Tensor, m: int, valid: torch.Tensor | None 
     planar = torch.where(valid.unsqueeze(-1), xyz, zero).transpose(1, 2).contiguous()  # (B, 3, N)
     # padding starts at -1 and stays there: min(-1, d) = -1 for every distance d >= 0
     dist = torch.full((b, n), float("inf"), device=xyz.device, dtype=xyz.dtype).masked_fill_(~valid, -1.0)
-    idx = torch.empty(b, m, dtype=torch.long, device=xyz.device)
+    idx = torch.empty(m, b, dtype=torch.long, device=xyz.device)  # rows: contiguous writes
     current = valid.to(torch.uint8).argmax(dim=1)  # first valid point
     diff, d = torch.empty_like(planar), torch.empty_like(dist)
+    best = torch.empty(b, dtype=xyz.dtype, device=xyz.device)
+    # two spellings of one step, bit for bit the same (tested): on wide batches explicit adds
+    # (dx² + dy² + dz², the order torch.sum uses over the axis) and torch.max (argmax's
+    # first-maximum rule) cost 30% less per step (measured on 25 x 1024); on one cloud, where each
+    # op is dispatch-bound, torch.sum and argmax are the cheaper calls
+    wide = b * n >= 8192
     for i in range(m):
-        idx[:, i] = current
+        idx[i] = current
         centre = planar.gather(2, current.view(b, 1, 1).expand(b, 3, 1))  # (B, 3, 1)
         torch.sub(planar, centre, out=diff).square_()
-        torch.sum(diff, 1, out=d)
-        torch.minimum(dist, d, out=dist)
-        current = dist.argmax(dim=1)
-    return idx
+        if wide:
+            torch.add(diff[:, 0], diff[:, 1], out=d).add_(diff[:, 2])
+            torch.minimum(dist, d, out=dist)
+            torch.max(dist, 1, out=(best, current))
+        else:
+            torch.sum(diff, 1, out=d)
+            torch.minimum(dist, d, out=dist)
+            current = dist.argmax(dim=1)
+    return idx.t()
 
 
 def ball_query(xyz: torch.Tensor, centres: torch.Tensor, radius: float, k: int,
@@ -50,7 +61,7 @@ def ball_query(xyz: torch.Tensor, centres: torch.Tensor, radius: float, k: int,
     """
     b, n, _ = xyz.shape
     m = centres.shape[1]
-    d2 = torch.cdist(centres, xyz) ** 2  # (B, M, N)
+    d2 = torch.cdist(centres, xyz).square_()  # (B, M, N); in place: the same bits as ** 2
     inside = d2 <= radius * radius
     if valid is not None:
         inside &= valid.unsqueeze(1)

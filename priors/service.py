@@ -22,6 +22,8 @@ non-finite containers are negative without touching the networks.
 """
 from __future__ import annotations
 
+import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +39,7 @@ from src.data.mesh_extraction import mesh_from_volume
 
 POSITIVE_REWARD, NEGATIVE_REWARD = 10.0, -1.0
 REWEIGHT_ROUNDS = ((5.0, 0.2), (20.0, 0.15))  # (sharpness, weight cut) of the authors' two rounds
+STAGES = ("orientation", "encoder", "sdf_points", "grid", "surface")
 
 
 @dataclass
@@ -107,6 +110,10 @@ class PriorService:
         # can report the verdict with and without the check (evaluation)
         self.latent_reference, self.latent_gate = latent_reference, bool(latent_gate)
         self.reconstructions = 0  # marching-cubes reconstructions run (for the benchmark)
+        # wall seconds per step, summed over calls (for the benchmark's breakdown): orientation
+        # (f_R + canonicalise), encoder (f_G latents), sdf_points (the decoder at the container
+        # points), grid (SDF volumes), surface (marching cubes, samples, Chamfer)
+        self.stage_seconds = {k: 0.0 for k in STAGES}
 
     @classmethod
     def from_bundle(cls, bundle: dict, chamfer_threshold: float, service_cfg=None, cache: VerdictCache | None = None,
@@ -124,6 +131,14 @@ class PriorService:
             kwargs.update(coarse_to_fine=bool(service_cfg.coarse_to_fine), lipschitz=float(service_cfg.lipschitz))
         kwargs.update(overrides)
         return cls(bundle["orientation"], bundle["shape_prior"], cache=cache, **kwargs)
+
+    @contextmanager
+    def _timed(self, stage: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.stage_seconds[stage] += time.perf_counter() - t0
 
     # --- the interface -----------------------------------------------------------------------
     @torch.no_grad()
@@ -163,6 +178,10 @@ class PriorService:
     # --- the steps ---------------------------------------------------------------------------
     def latent(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         """Canonical centred points (B, K, 3) with mask (B, K) -> z (B, L): mu, or a seeded DDIM sample."""
+        with self._timed("encoder"):
+            return self._latent(x, m)
+
+    def _latent(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         if self.diffusion is None:
             return self.prior.latent(x, m)
         noise = torch.stack([torch.randn(self.diffusion.latent_dim, generator=torch.Generator().manual_seed(self.seed))
@@ -172,7 +191,9 @@ class PriorService:
     def _sdf_at_points(self, can: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
         """SDF (B, K) at all points, of the shape encoded from the `keep` points (centred on them)."""
         centre = _masked_mean(can, keep)
-        return self.prior.sdf(self.latent(can - centre, keep), can - centre)
+        z = self.latent(can - centre, keep)
+        with self._timed("sdf_points"):
+            return self.prior.sdf(z, can - centre)
 
     def _candidates(self, points: torch.Tensor, valid: torch.Tensor, superpoints):
         """Steps 1-3 on usable rows: -> (rows (b',), mask (b', K) bool, ok (b',) bool candidates that pass
@@ -186,7 +207,8 @@ class PriorService:
         pts = points[rows]                                                    # (b', K, 3) scene frame
         x = torch.where(v.unsqueeze(-1), pts, torch.zeros(()))
         x = x - _masked_mean(x, v)
-        can = canonicalise(x, self.orientation(x, v))                         # (b', K, 3)
+        with self._timed("orientation"):
+            can = canonicalise(x, self.orientation(x, v))                     # (b', K, 3)
         keep = v.clone()
         sdf = self._sdf_at_points(can, keep)
         active = torch.ones(len(rows), dtype=torch.bool)
@@ -253,9 +275,11 @@ class PriorService:
                 cand_rows, m, c, z = cand_rows[keep], m[keep], c[keep], z[keep]
                 if len(cand_rows) == 0:
                     return out
-        volumes = self._volumes(z)
+        with self._timed("grid"):
+            volumes = self._volumes(z)
         for j, (vol, r) in enumerate(zip(volumes, cand_rows)):
-            cd = self._chamfer(c[j][m[j]].numpy(), vol)
+            with self._timed("surface"):
+                cd = self._chamfer(c[j][m[j]].numpy(), vol)
             i = int(rows[r])
             out.chamfer[i] = cd
             if cd < self.chamfer_threshold:

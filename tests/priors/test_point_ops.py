@@ -26,6 +26,18 @@ def test_fps_matches_brute_force(n, m):
         assert idx[b].tolist() == fps_reference(xyz[b].numpy().astype(np.float64), m)
 
 
+def test_fps_wide_batch_equals_each_cloud_alone():
+    """Wide batches take other ops than one cloud (faster there): the same picks, ties included."""
+    g = torch.Generator().manual_seed(3)
+    xyz = (torch.rand(12, 1024, 3, generator=g) * 8).round() / 8   # a coarse lattice: many equal distances
+    valid = torch.rand(12, 1024, generator=g) > 0.25
+    idx = farthest_point_sample(xyz, 128, valid)
+    for b in range(12):
+        assert torch.equal(idx[b], farthest_point_sample(xyz[b:b + 1], 128, valid[b:b + 1])[0])
+    first = farthest_point_sample(xyz[:, :200], 50)[0]              # narrow: as the brute-force loop
+    assert first.tolist() == fps_reference(xyz[0, :200].numpy().astype(np.float64), 50)
+
+
 def test_fps_never_picks_padding():
     xyz = torch.rand(2, 40, 3)
     valid = torch.zeros(2, 40, dtype=torch.bool)
