@@ -35,6 +35,12 @@ import torch
 
 from src.data.mesh_extraction import grid_points
 
+# decoder rows per network call. Measured on the quick decoder (3 x 128), 2 threads: 1.15 us per
+# query for calls of 2048-16384 rows, 1.6 at 32768, 2.0 at 65536, 2.5 at 131072 (activations
+# spill the caches). A fixed size, not one per shape: a batch of 25 shapes at 4096 rows each
+# ran at 2.5 us per query
+ROWS_PER_CALL = 8192
+
 SDFFn = Callable[[torch.Tensor | None, torch.Tensor], torch.Tensor]  # (z (B, L) | None, q (B, Q, 3)) -> (B, Q)
 
 
@@ -86,7 +92,7 @@ def _evaluate(sdf_fn: SDFFn, z: torch.Tensor | None, points: torch.Tensor, flat:
     points (R^3, 3) float32 grid; flat: B index arrays of different lengths.
     packing "pad": calls of (B, <= chunk, 3); shorter lists are padded with their first index (or
     node 0) and the padded results dropped. "ragged": all shapes' queries in one row each,
-    sdf_fn(z[shape of each query] (N, L), queries (N, 1, 3)) with N <= chunk * B, so no work is
+    sdf_fn(z[shape of each query] (N, L), queries (N, 1, 3)) with N <= chunk, so no work is
     wasted on padding when shapes need very different counts (the same contract: N "shapes" of
     one query). Returns (B value arrays float32, queries sent incl. padding, calls).
     """
@@ -96,9 +102,11 @@ def _evaluate(sdf_fn: SDFFn, z: torch.Tensor | None, points: torch.Tensor, flat:
         owner = np.concatenate([np.full(len(f), b, dtype=np.int64) for b, f in enumerate(flat)])
         idx = np.concatenate(flat).astype(np.int64)
         values = np.empty(len(idx), dtype=np.float32)
-        step = chunk * len(flat)
-        for lo in range(0, len(idx), step):
-            sl = slice(lo, lo + step)
+        # equal calls of at most `chunk` rows: no short last call (a matrix product on a handful of
+        # rows takes another kernel, which rounds differently from the dense grid's)
+        cuts = np.linspace(0, len(idx), -(-len(idx) // chunk) + 1).round().astype(int)
+        for lo, hi in zip(cuts[:-1], cuts[1:]):
+            sl = slice(lo, hi)
             v = sdf_fn(z[torch.from_numpy(owner[sl])], points[torch.from_numpy(idx[sl])][:, None, :])
             values[sl] = _to_numpy(v)[:, 0]
             sent, calls = sent + len(idx[sl]), calls + 1
@@ -141,7 +149,7 @@ def sdf_volume_dense(sdf_fn: SDFFn, z: torch.Tensor | None, resolution: int, ext
 @torch.no_grad()
 def sdf_volume_coarse_to_fine(sdf_fn: SDFFn, z: torch.Tensor | None, resolution: int, extent: float,
                               coarse_resolution: int = 9, coarse_step: int | None = None, lipschitz: float = 1.0,
-                              level: float = 0.0, chunk: int = 4096, packing: str = "ragged"
+                              level: float = 0.0, chunk: int | None = None, packing: str = "ragged"
                               ) -> tuple[np.ndarray, dict]:
     """SDF volumes of B shapes on `grid_points(resolution, extent)`, evaluated coarse to fine.
 
@@ -149,10 +157,10 @@ def sdf_volume_coarse_to_fine(sdf_fn: SDFFn, z: torch.Tensor | None, resolution:
     (then B = 1 and sdf_fn gets None). coarse_step: the first level's step (a power of two);
     default: the largest giving >= coarse_resolution nodes per axis. lipschitz: the assumed
     Lipschitz bound of the SDF (see the module docstring); level: the iso-level marching cubes
-    will use. chunk: queries per shape per network call (4096: measured fastest for the paper
-    decoder on one thread, large calls spill the caches); packing: "ragged" (default: each
-    query its own row, z gathered per query, no padding) or "pad" ((B, Q, 3) calls padded to
-    the longest list of the batch), see `_evaluate`.
+    will use. chunk: queries per network call, per shape with "pad" (default 4096) and in all
+    with "ragged" (default `ROWS_PER_CALL`); larger calls spill the caches. packing: "ragged"
+    (default: each query its own row, z gathered per query, no padding) or "pad" ((B, Q, 3)
+    calls padded to the longest list of the batch), see `_evaluate`.
 
     Returns (volumes (B, R, R, R) float32, stats) with stats: "evaluated" (B,) nodes evaluated
     per shape, "dense" R^3, "fraction" mean evaluated / dense, "queries_sent" (with padding),
@@ -167,6 +175,7 @@ def sdf_volume_coarse_to_fine(sdf_fn: SDFFn, z: torch.Tensor | None, resolution:
         raise ValueError(f"coarse_step must be a power of two, got {step}")
     if packing not in ("pad", "ragged"):
         raise ValueError(f"packing must be pad or ragged, got {packing!r}")
+    chunk = int(chunk) if chunk is not None else (ROWS_PER_CALL if packing == "ragged" else 4096)
     if not lipschitz >= 0:  # 0 = refine on sign changes only (unsafe for thin parts); inf = dense
         raise ValueError(f"lipschitz must be >= 0, got {lipschitz}")
     pts_np, spacing = grid_points(R, extent)

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 import trimesh
 
-from priors.coarse_to_fine import sdf_volume_coarse_to_fine, sdf_volume_dense
+from priors.coarse_to_fine import ROWS_PER_CALL, sdf_volume_coarse_to_fine, sdf_volume_dense
 from priors.latent_reference import LatentReference
 from priors.reconstruction import chamfer_distance
 from priors.rotation import canonicalise
@@ -191,9 +191,11 @@ class PriorService:
     def _sdf_at_points(self, can: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
         """SDF (B, K) at all points, of the shape encoded from the `keep` points (centred on them)."""
         centre = _masked_mean(can, keep)
-        z = self.latent(can - centre, keep)
-        with self._timed("sdf_points"):
-            return self.prior.sdf(z, can - centre)
+        q = can - centre
+        z = self.latent(q, keep)
+        with self._timed("sdf_points"):  # in calls of about ROWS_PER_CALL decoder rows (cache-sized)
+            per_call = max(1, ROWS_PER_CALL // q.shape[1])
+            return torch.cat([self.prior.sdf(z[i:i + per_call], q[i:i + per_call]) for i in range(0, len(q), per_call)])
 
     def _candidates(self, points: torch.Tensor, valid: torch.Tensor, superpoints):
         """Steps 1-3 on usable rows: -> (rows (b',), mask (b', K) bool, ok (b',) bool candidates that pass
