@@ -2,14 +2,16 @@
 service with a warm verdict cache — on the same containers from synthetic rooms, in one run.
 
   python benchmarks/bench_reward.py PRIOR_BUNDLE [--rooms 4] [--per-room 50] [--points 1024]
-                                    [--out results/bench] [--objects-cache DIR]
+                                    [--repeats 3] [--out results/bench] [--objects-cache DIR]
 
 Containers: per room, `--per-room` cylinders at random scene points with radii on the action
 lattice (1.5 x 0.75^k), their points subsampled or padded to `--points`. The naive loop scores one
 container at a time on the dense grid (the authors' way); the batched service scores each room's
 containers in one call with the coarse-to-fine grid; the warm pass repeats it with every verdict
-cached. Verdicts must be identical in all three (checked, and reported). Writes `reward.json`
-and `reward.md`.
+cached. The three take turns `--repeats` times; each reports its median run. Verdicts must be
+identical in all three and across repeats, bit for bit (checked, and reported). The breakdown
+times each step of the service (`PriorService.stage_seconds`). Writes `reward.json` and
+`reward.md`.
 """
 from __future__ import annotations
 
@@ -76,6 +78,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--rooms", type=int, default=4)
     p.add_argument("--per-room", type=int, default=50)
     p.add_argument("--points", type=int, default=1024)
+    p.add_argument("--repeats", type=int, default=3, help="timed runs per scorer, taking turns; the median is reported")
     p.add_argument("--out", default="results/bench")
     p.add_argument("--objects-cache", default=None, help="cache the generated objects there (default: no cache)")
     args = p.parse_args(argv)
@@ -90,26 +93,33 @@ def main(argv: list[str] | None = None) -> dict:
     threshold = float(bundle["data_cfg"]["chamfer_threshold"])
     n = args.rooms * args.per_room
 
-    naive = PriorService.from_bundle(bundle, threshold, coarse_to_fine=False)
-    t0 = time.perf_counter()
-    naive_out = [[naive.score(pts[i:i + 1], valid[i:i + 1]) for i in range(len(pts))] for _, pts, valid, _ in rooms]
-    t_naive = time.perf_counter() - t0
-
-    cache = VerdictCache(max_entries=100_000)
-    batched = PriorService.from_bundle(bundle, threshold, cache=cache)
-    t0 = time.perf_counter()
-    batched_out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]
-    t_batched = time.perf_counter() - t0
-    reconstructions = batched.reconstructions
-    t0 = time.perf_counter()
-    warm_out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]
-    t_warm = time.perf_counter() - t0
+    # the scorers take turns, `--repeats` times (machine drift hits both alike); each reports its
+    # median run, and the breakdown is that run's
+    runs = {"naive": [], "batched": [], "warm": []}
+    for _ in range(args.repeats):
+        naive = PriorService.from_bundle(bundle, threshold, coarse_to_fine=False)
+        t0 = time.perf_counter()
+        out = [[naive.score(pts[i:i + 1], valid[i:i + 1]) for i in range(len(pts))] for _, pts, valid, _ in rooms]
+        runs["naive"].append((time.perf_counter() - t0, naive, out))
+        batched = PriorService.from_bundle(bundle, threshold, cache=VerdictCache(max_entries=100_000))
+        t0 = time.perf_counter()
+        out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]
+        runs["batched"].append((time.perf_counter() - t0, batched, out))
+        t0 = time.perf_counter()
+        out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]
+        runs["warm"].append((time.perf_counter() - t0, batched, out))
+    median = {k: sorted(v, key=lambda r: r[0])[len(v) // 2] for k, v in runs.items()}
+    (t_naive, naive, naive_out), (t_batched, batched, batched_out) = median["naive"], median["batched"]
+    t_warm, _, warm_out = median["warm"]
+    cache, reconstructions = batched.cache, batched.reconstructions
     stages = {name: {**svc.stage_seconds, "other": total - sum(svc.stage_seconds.values())}
               for name, svc, total in (("naive", naive, t_naive), ("batched", batched, t_batched))}
 
-    # a verdict = positive flag + candidate mask. Batched encoders round differently from batch-1
-    # calls (BLAS over other row counts), so a candidate mask can differ by a point that sits at
-    # |sdf| = δ_d and a Chamfer in its last digits: both are reported, not hidden
+    # a verdict = positive flag + candidate mask + Chamfer: batching must not change one (no
+    # container's result depends on the containers scored with it), so they are compared bit for
+    # bit, over every repeat
+    consistent = all(np.array_equal(a.mask, b.mask) and np.array_equal(a.chamfer, b.chamfer)
+                     for k in ("batched", "warm") for r in runs[k] for a, b in zip(r[2], batched_out))
     same_positive, mask_mismatch, mask_diff, cd_diff = True, 0, 0, 0.0
     for per, bat, warm in zip(naive_out, batched_out, warm_out):
         for i, one in enumerate(per):
@@ -119,7 +129,7 @@ def main(argv: list[str] | None = None) -> dict:
             mask_diff = max(mask_diff, diff)
             if np.isfinite(one.chamfer[0]) or np.isfinite(bat.chamfer[i]):
                 cd_diff = max(cd_diff, float(abs(one.chamfer[0] - bat.chamfer[i])))
-    same = same_positive and mask_mismatch == 0
+    same = same_positive and mask_mismatch == 0 and consistent
     positives = int(sum(b.positive.sum() for b in batched_out))
     grid = grid_diagnostics(batched, rooms)
     result = {"machine": machine(), "prior": str(bundle["path"]), "containers": n, "points": args.points,
@@ -128,6 +138,7 @@ def main(argv: list[str] | None = None) -> dict:
               "max_mask_difference_points": mask_diff,
               "max_chamfer_difference": cd_diff,
               "naive_per_s": n / t_naive, "batched_per_s": n / t_batched, "warm_per_s": n / t_warm,
+              "repeats": args.repeats, "run_seconds": {k: [r[0] for r in v] for k, v in runs.items()},
               "batched_speedup": t_naive / t_batched, "warm_speedup": t_naive / t_warm,
               "seconds_per_reconstruction_batched": t_batched / max(reconstructions, 1),
               "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "cache": cache.stats(),
@@ -141,9 +152,10 @@ def main(argv: list[str] | None = None) -> dict:
              f"| naive per-container loop, dense grid | {result['naive_per_s']:.2f} | 1.0 |",
              f"| batched service, coarse-to-fine grid | {result['batched_per_s']:.2f} | {result['batched_speedup']:.1f} |",
              f"| batched service, warm cache | {result['warm_per_s']:.0f} | {result['warm_speedup']:.0f} |", "",
-             f"{n} containers of {args.points} points from {args.rooms} synthetic rooms; {positives} positive; "
+             f"{n} containers of {args.points} points from {args.rooms} synthetic rooms, median of {args.repeats} "
+             f"runs per scorer (taking turns); {positives} positive; "
              f"{reconstructions} reconstructions ({result['seconds_per_reconstruction_batched']:.3f} s of batched time "
-             f"each, an upper bound); identical positives: {same_positive}; candidate masks differ in {mask_mismatch} "
+             f"each, an upper bound); identical verdicts, bit for bit over all repeats: {same}; identical positives: {same_positive}; candidate masks differ in {mask_mismatch} "
              f"containers by at most {mask_diff} points; Chamfer within {cd_diff:.1e}; "
              f"peak RSS {result['peak_rss_mb']:.0f} MB.", "",
              f"Coarse-to-fine on these candidates: {100 * grid['evaluated_fraction']:.0f}% of the grid nodes evaluated "

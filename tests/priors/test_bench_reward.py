@@ -9,10 +9,10 @@ FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "quick_prior.pt"
 
 
 def test_bench_reward_on_the_trained_prior(tmp_path):
-    result = main([str(FIXTURE), "--rooms", "1", "--per-room", "8", "--points", "512",
+    result = main([str(FIXTURE), "--rooms", "1", "--per-room", "8", "--points", "512", "--repeats", "2",
                    "--out", str(tmp_path / "out"), "--objects-cache", str(tmp_path / "objects")])
     saved = json.loads((tmp_path / "out" / "reward.json").read_text())
-    assert saved["containers"] == 8 and saved["batched_per_s"] == result["batched_per_s"]
+    assert saved["containers"] == 8 and len(saved["run_seconds"]["naive"]) == 2 and saved["batched_per_s"] == result["batched_per_s"]
     assert saved["identical_verdicts"] and saved["max_mask_difference_points"] == 0
     assert saved["cache"]["hits"] == 8                      # the warm pass: every verdict cached
     for scorer, total in (("naive", 8 / saved["naive_per_s"]), ("batched", 8 / saved["batched_per_s"])):
