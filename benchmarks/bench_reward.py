@@ -2,7 +2,8 @@
 service with a warm verdict cache — on the same containers from synthetic rooms, in one run.
 
   python benchmarks/bench_reward.py PRIOR_BUNDLE [--rooms 4] [--per-room 50] [--points 1024]
-                                    [--repeats 3] [--out results/bench] [--objects-cache DIR]
+                                    [--lipschitz 2] [--repeats 3] [--out results/bench]
+                                    [--objects-cache DIR]
 
 Containers: per room, `--per-room` cylinders at random scene points with radii on the action
 lattice (1.5 x 0.75^k), their points subsampled or padded to `--points`. The naive loop scores one
@@ -78,6 +79,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--rooms", type=int, default=4)
     p.add_argument("--per-room", type=int, default=50)
     p.add_argument("--points", type=int, default=1024)
+    p.add_argument("--lipschitz", type=float, default=2.0, help="the coarse-to-fine grid's bound (prior.service.lipschitz)")
     p.add_argument("--repeats", type=int, default=3, help="timed runs per scorer, taking turns; the median is reported")
     p.add_argument("--out", default="results/bench")
     p.add_argument("--objects-cache", default=None, help="cache the generated objects there (default: no cache)")
@@ -101,7 +103,8 @@ def main(argv: list[str] | None = None) -> dict:
         t0 = time.perf_counter()
         out = [[naive.score(pts[i:i + 1], valid[i:i + 1]) for i in range(len(pts))] for _, pts, valid, _ in rooms]
         runs["naive"].append((time.perf_counter() - t0, naive, out))
-        batched = PriorService.from_bundle(bundle, threshold, cache=VerdictCache(max_entries=100_000))
+        batched = PriorService.from_bundle(bundle, threshold, cache=VerdictCache(max_entries=100_000),
+                                           lipschitz=args.lipschitz)
         t0 = time.perf_counter()
         out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]
         runs["batched"].append((time.perf_counter() - t0, batched, out))
@@ -155,7 +158,8 @@ def main(argv: list[str] | None = None) -> dict:
              f"{n} containers of {args.points} points from {args.rooms} synthetic rooms, median of {args.repeats} "
              f"runs per scorer (taking turns); {positives} positive; "
              f"{reconstructions} reconstructions ({result['seconds_per_reconstruction_batched']:.3f} s of batched time "
-             f"each, an upper bound); identical verdicts, bit for bit over all repeats: {same}; identical positives: {same_positive}; candidate masks differ in {mask_mismatch} "
+             f"each, an upper bound); identical verdicts, bit for bit over all repeats: {same}; "
+             f"identical positives: {same_positive}; candidate masks differ in {mask_mismatch} "
              f"containers by at most {mask_diff} points; Chamfer within {cd_diff:.1e}; "
              f"peak RSS {result['peak_rss_mb']:.0f} MB.", "",
              f"Coarse-to-fine on these candidates: {100 * grid['evaluated_fraction']:.0f}% of the grid nodes evaluated "

@@ -18,9 +18,16 @@ from torch.nn import functional as F
 
 
 def linear_per_row(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
-    """F.linear on each row of x (B, in) alone -> (B, out), the same bits as a batch of one."""
+    """F.linear on each row of x (B, in) alone -> (B, out), the same bits as a batch of one.
+
+    Runs of equal consecutive rows are computed once: a ragged grid evaluation passes each
+    shape's latent once per query (thousands of copies, grouped by shape)."""
     if x.dim() != 2 or x.shape[0] <= 1:
         return F.linear(x, weight, bias)
+    first = torch.ones(x.shape[0], dtype=torch.bool, device=x.device)
+    first[1:] = (x[1:] != x[:-1]).any(1)
+    if not bool(first.all()):
+        return linear_per_row(x[first], weight, bias)[first.cumsum(0) - 1]
     return torch.cat([F.linear(row, weight, bias) for row in x.split(1)])
 
 

@@ -27,6 +27,9 @@ def test_linear_per_row_is_the_batch_of_one_and_trains():
     # the same parameters as nn.Linear: checkpoints of either load into the other
     assert set(lin.state_dict()) == set(torch.nn.Linear(128, 128).state_dict())
     assert linear_per_row(torch.randn(3, 4, 128), lin.weight).shape == (3, 4, 128)  # other shapes: plain
+    # repeated rows (a ragged grid call: each shape's latent once per query) are computed once
+    copies = x.detach()[torch.tensor([0, 0, 0, 3, 3, 1, 0, 0])]
+    assert torch.equal(lin(copies), out.detach()[torch.tensor([0, 0, 0, 3, 3, 1, 0, 0])])
 
 
 @torch.no_grad()
