@@ -61,8 +61,8 @@ def grid_diagnostics(service: PriorService, rooms) -> dict:
     if len(z) == 0:
         return {"candidates": 0, "evaluated_fraction": float("nan"), "lipschitz": service.lipschitz,
                 "max_gradient_median": float("nan"), "max_gradient_max": float("nan")}
-    fn = lambda zz, q: service.prior.sdf(zz, q)  # noqa: E731
-    _, stats = sdf_volume_coarse_to_fine(fn, z, service.grid_resolution, service.grid_extent, lipschitz=service.lipschitz)
+    _, stats = sdf_volume_coarse_to_fine(service.prior.sdf_from_condition, service.prior.sdf_condition(z),
+                                         service.grid_resolution, service.grid_extent, lipschitz=service.lipschitz)
     nodes = torch.from_numpy(grid_points(service.grid_resolution, service.grid_extent)[0]).float()
     grads = []
     for i in range(len(z)):
@@ -119,20 +119,23 @@ def main(argv: list[str] | None = None) -> dict:
               for name, svc, total in (("naive", naive, t_naive), ("batched", batched, t_batched))}
 
     # a verdict = positive flag + candidate mask + Chamfer: batching must not change one (no
-    # container's result depends on the containers scored with it), so they are compared bit for
-    # bit, over every repeat
-    consistent = all(np.array_equal(a.mask, b.mask) and np.array_equal(a.chamfer, b.chamfer)
-                     for k in ("batched", "warm") for r in runs[k] for a, b in zip(r[2], batched_out))
-    same_positive, mask_mismatch, mask_diff, cd_diff = True, 0, 0, 0.0
-    for per, bat, warm in zip(naive_out, batched_out, warm_out):
-        for i, one in enumerate(per):
-            same_positive &= bool(one.positive[0] == bat.positive[i] == warm.positive[i])
-            diff = int((one.mask[0] != bat.mask[i]).sum())
-            mask_mismatch += int(diff > 0 or not np.array_equal(bat.mask[i], warm.mask[i]))
-            mask_diff = max(mask_diff, diff)
-            if np.isfinite(one.chamfer[0]) or np.isfinite(bat.chamfer[i]):
-                cd_diff = max(cd_diff, float(abs(one.chamfer[0] - bat.chamfer[i])))
-    same = same_positive and mask_mismatch == 0 and consistent
+    # container's result depends on the containers scored with it), so every run of every scorer
+    # is compared with the naive loop's, bit for bit
+    def verdicts(out, per_container: bool):
+        rows = [o for room in out for o in room] if per_container else out
+        cat = lambda f: np.concatenate([f(o) for o in rows])  # noqa: E731
+        return cat(lambda o: o.positive), cat(lambda o: o.mask), cat(lambda o: o.chamfer)
+
+    ref_pos, ref_mask, ref_cd = verdicts(naive_out, True)
+    every = [verdicts(r[2], k == "naive") for k, v in runs.items() for r in v]
+    same_positive = all(np.array_equal(pos, ref_pos) for pos, _, _ in every)
+    same = all(np.array_equal(pos, ref_pos) and np.array_equal(mask, ref_mask) and np.array_equal(cd, ref_cd)
+               for pos, mask, cd in every)
+    _, bat_mask, bat_cd = verdicts(batched_out, False)
+    per_row = (bat_mask != ref_mask).sum(1)
+    mask_mismatch, mask_diff = int((per_row > 0).sum()), int(per_row.max())
+    both = np.isfinite(ref_cd) | np.isfinite(bat_cd)
+    cd_diff = float(np.abs(ref_cd[both] - bat_cd[both]).max()) if both.any() else 0.0
     positives = int(sum(b.positive.sum() for b in batched_out))
     grid = grid_diagnostics(batched, rooms)
     result = {"machine": machine(), "prior": str(bundle["path"]), "containers": n, "points": args.points,

@@ -184,8 +184,8 @@ class PriorService:
     def _latent(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         if self.diffusion is None:
             return self.prior.latent(x, m)
-        noise = torch.stack([torch.randn(self.diffusion.latent_dim, generator=torch.Generator().manual_seed(self.seed))
-                             for _ in range(x.shape[0])])  # the same draw per row: batching never changes a result
+        draw = torch.randn(self.diffusion.latent_dim, generator=torch.Generator().manual_seed(self.seed))
+        noise = draw.expand(x.shape[0], -1)  # the same draw per row: batching never changes a result
         return self.diffusion.sample(x, self.ddim_steps, valid=m, noise=noise)
 
     def _sdf_at_points(self, can: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
