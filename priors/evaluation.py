@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from priors.build import build_diffusion, build_orientation, build_shape_prior
 from priors.latent_reference import LatentReference
-from priors.non_objects import NON_OBJECT_KINDS, floor_or_wall, half_object, scene_crop, two_objects
+from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
 from priors.reconstruction import chamfer_distance, reconstruct_surface
 from priors.rotation import random_angles, rotate, wrap_angle
@@ -185,14 +185,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     for kind in tqdm(NON_OBJECT_KINDS, desc="prior/eval non-objects", disable=not progress):
         verdicts, verdict_cd, typ = [], [], []
         for i in range(n_non):
-            if kind == "floor_or_wall":
-                pts = floor_or_wall(sampler.store, data_cfg, rng, n_points, i)
-            elif kind == "two_objects":
-                pts = two_objects(sampler.store, keys, rng, n_points)
-            elif kind == "half_object":
-                pts = half_object(sampler.store, keys, rng, n_points)
-            else:
-                pts = scene_crop(sampler.store, data_cfg, rng, n_points, i)
+            pts = non_object(kind, sampler.store, data_cfg, keys, rng, n_points, i)
             verdict = judge(pts @ _yaw_matrix(rng.uniform(-math.pi, math.pi)).T, seed=i)
             verdicts.append(verdict.positive)
             verdict_cd.append(float(verdict.chamfer))

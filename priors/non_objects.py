@@ -18,22 +18,23 @@ def _sample(pts: np.ndarray, rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def _room_crop(store: ObjectStore, data_cfg, rng: np.random.Generator, n: int, first_room: int, accept,
-               radius=(0.5, 0.5), rooms: int = 5) -> np.ndarray:
-    """A vertical-cylinder crop (radius U(radius)) of a test room whose instance ids satisfy
+               radius=(0.5, 0.5), rooms: int = 5, split: str = "test") -> np.ndarray:
+    """A vertical-cylinder crop (radius U(radius)) of a room of `split` whose instance ids satisfy
     `accept(ids (M,)) -> bool`; up to 200 tries per room in rooms first_room, first_room + 1, ..."""
     for r in range(first_room, first_room + rooms):
-        room = generate_room(store, data_cfg, "test", r)
+        room = generate_room(store, data_cfg, split, r)
         for _ in range(200):
             centre = room.points[rng.integers(room.num_points), :2]
             inside = np.linalg.norm(room.points[:, :2] - centre, axis=1) < rng.uniform(*radius)
             if inside.sum() >= 100 and accept(room.instance[inside]):
                 return _sample(room.points[inside], rng, n)
-    raise GrabsError(f"no room crop of the asked kind in test rooms {first_room}..{first_room + rooms - 1}")
+    raise GrabsError(f"no room crop of the asked kind in {split} rooms {first_room}..{first_room + rooms - 1}")
 
 
-def floor_or_wall(store: ObjectStore, data_cfg, rng: np.random.Generator, n: int, index: int) -> np.ndarray:
-    """A cylinder crop (radius 0.3-0.8) of a test room holding floor and wall points only."""
-    return _room_crop(store, data_cfg, rng, n, 20_000 + index, lambda ids: not ids.any(), radius=(0.3, 0.8))
+def floor_or_wall(store: ObjectStore, data_cfg, rng: np.random.Generator, n: int, index: int,
+                  split: str = "test") -> np.ndarray:
+    """A cylinder crop (radius 0.3-0.8) of a room holding floor and wall points only."""
+    return _room_crop(store, data_cfg, rng, n, 20_000 + index, lambda ids: not ids.any(), radius=(0.3, 0.8), split=split)
 
 
 def two_objects(store: ObjectStore, keys: list[ObjectKey], rng: np.random.Generator, n: int) -> np.ndarray:
@@ -52,7 +53,23 @@ def half_object(store: ObjectStore, keys: list[ObjectKey], rng: np.random.Genera
     return _sample(side, rng, n)
 
 
-def scene_crop(store: ObjectStore, data_cfg, rng: np.random.Generator, n: int, index: int) -> np.ndarray:
-    """A cylinder crop (radius 0.5) of a test room where no instance holds 60% of the points."""
+def scene_crop(store: ObjectStore, data_cfg, rng: np.random.Generator, n: int, index: int,
+               split: str = "test") -> np.ndarray:
+    """A cylinder crop (radius 0.5) of a room where no instance holds 60% of the points."""
     return _room_crop(store, data_cfg, rng, n, 10_000 + index,
-                      lambda ids: np.bincount(ids).max() / len(ids) < 0.6)
+                      lambda ids: np.bincount(ids).max() / len(ids) < 0.6, split=split)
+
+
+def non_object(kind: str, store: ObjectStore, data_cfg, keys: list[ObjectKey], rng: np.random.Generator, n: int,
+               index: int, split: str = "test") -> np.ndarray:
+    """Set `index` of a non-object kind (one of NON_OBJECT_KINDS) -> (n, 3); rooms of `split`,
+    objects from `keys`."""
+    if kind == "floor_or_wall":
+        return floor_or_wall(store, data_cfg, rng, n, index, split)
+    if kind == "two_objects":
+        return two_objects(store, keys, rng, n)
+    if kind == "half_object":
+        return half_object(store, keys, rng, n)
+    if kind == "scene_crop":
+        return scene_crop(store, data_cfg, rng, n, index, split)
+    raise GrabsError(f"unknown non-object kind {kind!r}; valid: {', '.join(NON_OBJECT_KINDS)}")

@@ -89,10 +89,22 @@ class ShapePrior(nn.Module):
         return self.decoder.from_condition(c, queries)
 
 
-def sdf_loss(pred: torch.Tensor, target: torch.Tensor, far_error: float = 0.1, far_weight: float = 0.5) -> torch.Tensor:
-    """L1 on SDF values; errors of at least `far_error` count `far_weight` times."""
+def sdf_loss(pred: torch.Tensor, target: torch.Tensor, far_error: float = 0.1, far_weight: float = 0.5,
+             balance_sign: bool = False) -> torch.Tensor:
+    """L1 on SDF values (B, Q); errors of at least `far_error` count `far_weight` times.
+
+    `balance_sign` (our option, False = the paper): per shape, the queries inside (target < 0) and
+    outside weigh half of the loss each. Thin parts (chair legs, rifles, wings) have few inside
+    samples; measured on a trained quick prior, the L1 then settles on a small positive SDF over
+    the whole part, so marching cubes finds no surface there."""
     err = (pred - target).abs()
     weight = torch.where(err >= far_error, torch.full_like(err, far_weight), torch.ones_like(err))
+    if balance_sign:
+        inside = (target < 0).to(err.dtype)
+        frac_in = inside.mean(-1, keepdim=True)
+        has_both = (frac_in > 0) & (frac_in < 1)  # a shape whose queries are all on one side keeps its weights
+        sided = torch.where(inside > 0, 0.5 / frac_in.clamp_min(1e-6), 0.5 / (1 - frac_in).clamp_min(1e-6))
+        weight = weight * torch.where(has_both, sided, torch.ones_like(sided))
     return (weight * err).mean()
 
 

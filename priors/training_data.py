@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from src.data.clutter import add_clutter
+from src.data.clutter import add_clutter, structure_cloud
 from src.data.object_store import ObjectKey, ObjectSamples, ObjectStore
 from src.data.partial_views import ViewRenderer, partial_point_cloud
 from priors.rotation import random_angles, rotate
@@ -71,20 +71,33 @@ class PriorBatchSampler:
         return (np.concatenate([s.near_points[i], s.uniform_points[j]]),
                 np.concatenate([s.near_sdf[i], s.uniform_sdf[j]]))
 
-    def batch(self, b: int, rng: np.random.Generator, generator: torch.Generator, with_sdf: bool = True) -> dict:
+    def batch(self, b: int, rng: np.random.Generator, generator: torch.Generator, with_sdf: bool = True,
+              negatives: bool | None = None) -> dict:
         """A batch dict: observed (B, N, 3), canonical (B, N, 3), angles (B, 3), is_object (B, N),
-        and with `with_sdf` queries (B, Q, 3), sdf (B, Q), both centred like the inputs."""
+        and with `with_sdf` queries (B, Q, 3), sdf (B, Q), both centred like the inputs.
+        `negatives` (default: `with_sdf`, i.e. f_G's batches, not f_R's) admits `prior.negatives`."""
         keys = [self.keys[int(i)] for i in rng.choice(len(self.keys), b)]
+        neg = self.prior_cfg.negatives
+        p_negative = float(neg.p) if (with_sdf if negatives is None else negatives) else 0.0
         clouds, masks, queries, sdfs = [], [], [], []
         for key in keys:
-            cloud, is_object = self.input_cloud(key, rng)
+            # our option (p 0 = the paper, and no draw): a sample of room structure only, whose
+            # target is "no surface anywhere" (every query at +empty_sdf), so a floor or a wall
+            # alone decodes to nothing and fails the verdict
+            negative = p_negative > 0 and rng.random() < p_negative
+            if negative:
+                cloud = structure_cloud(rng, int(self.prior_cfg.encoder.n_points), tuple(neg.size),
+                                        float(neg.wall_height), float(self.data_cfg.objects.clutter.noise_std))
+                is_object = np.zeros(len(cloud), dtype=bool)
+            else:
+                cloud, is_object = self.input_cloud(key, rng)
             centre = cloud.mean(axis=0)
             clouds.append(cloud - centre)
             masks.append(is_object)
             if with_sdf:
                 q, d = self.queries(key, rng)
                 queries.append(q - centre)
-                sdfs.append(d)
+                sdfs.append(np.full_like(d, float(neg.empty_sdf)) if negative else d)
         canonical = torch.from_numpy(np.stack(clouds)).float()
         angles = random_angles(b, generator, float(self.prior_cfg.orientation.max_tilt_deg))
         out = {"observed": rotate(canonical, angles), "canonical": canonical, "angles": angles,

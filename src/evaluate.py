@@ -1,6 +1,7 @@
 """`python -m src.evaluate WHAT ...` — evaluation entry points.
 
   python -m src.evaluate prior runs/quick-vae/checkpoints/prior.pt [--out DIR] [--objects-per-class N]
+  python -m src.evaluate curves runs/quick-vae [runs/other ...] --out curves.png   (prior.validation curves)
   python -m src.evaluate seg runs/seg-gt/checkpoints/seg.pt [--split test] [--limit N] [--out STEM]
   python -m src.evaluate seg --pred DIR --gt DIR [--chair-id ID] [--min-points 100] [--out STEM]
   python -m src.evaluate baseline hdbscan experiment=quick [--split test] [--limit N] [--out STEM]
@@ -25,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     sub = p.add_subparsers(dest="what", required=True)
     prior = sub.add_parser("prior", help="orientation error, reconstructions and the objectness verdict")
     prior.add_argument("checkpoint", help="a prior bundle (checkpoints/prior.pt) or its run directory")
-    prior.add_argument("--out", default=None, help="output folder (default: <run>/eval)")
+    prior.add_argument("--out", default=None, help="output folder (default: <run>/eval, or results/priors/<name> "
+                                                   "for a bundle outside a run's checkpoints/)")
     prior.add_argument("--objects-per-class", type=int, default=None)
     prior.add_argument("--non-objects-per-kind", type=int, default=None)
     prior.add_argument("--cache-dir", default=None, help="object cache (default: the training run's data.cache_dir)")
@@ -59,7 +61,20 @@ def main(argv: list[str] | None = None) -> int:
     base.add_argument("--min-points", type=int, default=100)
     base.add_argument("--out", default=None, help="output stem (default: results/baselines/<name>_<split>)")
     base.add_argument("--no-progress", action="store_true")
+    curves = sub.add_parser("curves", help="verdict AUC and accept rates of prior runs against training time")
+    curves.add_argument("runs", nargs="+", help="prior run directories trained with prior.validation.every > 0")
+    curves.add_argument("--out", required=True, help="PNG to write (its numbers go beside it as .json)")
+    curves.add_argument("--labels", default=None, help="comma-separated legend names (default: run folder names)")
+    curves.add_argument("--offset-hours", default=None,
+                        help="comma-separated training hours before each run's first row (e.g. the prior it was fine-tuned from)")
     args = p.parse_args(argv)
+    if args.what == "curves":
+        from priors.curves import plot_curves
+
+        labels = args.labels.split(",") if args.labels else None
+        offsets = [float(x) for x in args.offset_hours.split(",")] if args.offset_hours else None
+        print(f"wrote {plot_curves([Path(r) for r in args.runs], Path(args.out), labels, offsets)}")
+        return 0
     if args.what == "baseline":
         return _evaluate_baseline(args)
     if args.what == "seg":
@@ -67,7 +82,9 @@ def main(argv: list[str] | None = None) -> int:
     from priors.evaluation import evaluate_prior, format_prior_table, load_prior_bundle
 
     bundle = load_prior_bundle(args.checkpoint)
-    out = Path(args.out) if args.out else bundle["path"].parent.parent / "eval"
+    path = bundle["path"]
+    default = path.parent.parent / "eval" if path.parent.name == "checkpoints" else Path("results") / "priors" / path.stem
+    out = Path(args.out) if args.out else default
     summary = evaluate_prior(bundle, out, args.objects_per_class, args.non_objects_per_kind, args.cache_dir,
                              progress=not args.no_progress)
     print(format_prior_table(summary))

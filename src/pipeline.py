@@ -117,9 +117,12 @@ class Pipeline:
         cfg = self.cfg
         self.stage("data", lambda d: run_data_stage(cfg, d))
         self.oracle = cfg.prior.kind == "oracle"          # diagnostics only: ground-truth verdicts
-        if not self.oracle:
+        pretrained = None if self.oracle or not cfg.prior.pretrained else Path(str(cfg.prior.pretrained))
+        if pretrained is not None:
+            self.stage("prior", lambda d: self._evaluate_pretrained(pretrained, d))
+        elif not self.oracle:
             self.stage("prior", lambda d: train_prior(cfg, d))
-        prior_ckpt = None if self.oracle else str(self.root / "prior" / "checkpoints" / "prior.pt")
+        prior_ckpt = None if self.oracle else str(pretrained or self.root / "prior" / "checkpoints" / "prior.pt")
         self.rl_cfg = _with(cfg, **{"rl.prior_checkpoint": prior_ckpt})
         self.stage("rl", self._rl)
         self.stage("seg", lambda d: self._seg(d, "pseudo", self.root / "rl" / "pseudo_masks"))
@@ -128,6 +131,24 @@ class Pipeline:
         self.stage("seg_gt", lambda d: self._seg(d, "gt", None))
         rows = self.stage("eval", self._evaluate_rows)
         return self.write_table(rows)
+
+    def _evaluate_pretrained(self, path: Path, run_dir: Path) -> dict:
+        """`prior.pretrained`: the prior stage only evaluates that bundle (`src.evaluate prior`'s table
+        in `<run>/prior/eval/`); stage 2 then uses it."""
+        from priors.evaluation import evaluate_prior, load_prior_bundle
+        from src.errors import GrabsError
+
+        if not path.exists():
+            raise GrabsError(f"prior.pretrained: {path} does not exist (set prior.pretrained=null to train a prior)")
+        bundle = load_prior_bundle(path)
+        if bundle["kind"] != str(self.cfg.prior.kind):
+            raise GrabsError(f"prior.pretrained: {path} is a {bundle['kind']} prior but prior={self.cfg.prior.kind}; "
+                             "choose the matching prior or set prior.pretrained=null to train one")
+        e = self.cfg.prior.evaluation
+        s = evaluate_prior(bundle, run_dir / "eval", int(e.objects_per_class), int(e.non_objects_per_kind),
+                           str(self.cfg.data.cache_dir), progress=bool(self.cfg.run.progress))
+        return {"pretrained": str(path), **{k: s[k] for k in ("verdict_auc", "objects_accept_rate", "non_objects_accept_rate",
+                                                               "median_of_class_median_yaw_symmetric_deg")}}
 
     def _rl(self, run_dir: Path) -> dict:
         from src.rl_loop import RLTrainer

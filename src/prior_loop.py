@@ -63,7 +63,43 @@ class PriorTrainer:
         self.orientation = build_orientation(cfg.prior)
         self.shape_prior = build_shape_prior(cfg.prior)
         self.diffusion = build_diffusion(cfg.prior) if cfg.prior.kind == "diffusion" else None
+        if cfg.prior.init_from:
+            self._init_from(Path(str(cfg.prior.init_from)))
         self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
+        self._validation = None  # built on first use: VerdictValidation of prior.validation
+
+    def _init_from(self, path: Path) -> None:
+        """`prior.init_from`: f_R and f_G weights of an existing bundle (same networks) as the start."""
+        if path.is_dir():
+            path = path / "checkpoints" / "prior.pt"
+        payload = load_checkpoint(path, PRIOR_FORMAT)
+        load_weights(self.orientation, payload["orientation"], path, "orientation")
+        load_weights(self.shape_prior, payload["shape_prior"], path, "shape prior")
+
+    def validation(self):
+        """The fixed validation set of `prior.validation` (None when `every` is 0)."""
+        v = self.cfg.prior.validation
+        if int(v.every) <= 0:
+            return None
+        if self._validation is None:
+            from priors.validation import VerdictValidation
+
+            self._validation = VerdictValidation(self.cfg.data, self.cfg.prior, int(self.cfg.seed), int(v.objects_per_class),
+                                                 int(v.non_objects_per_kind), self.cfg.data.cache_dir, str(v.split))
+        return self._validation
+
+    def validate(self, stage: str, iteration: int, train_seconds: float) -> dict:
+        """Log the verdict on the validation set (stream `validation`) against training wall time.
+        The latent BatchNorm is re-measured first, from a stream seeded by the iteration, so a
+        resumed run logs the same numbers; training never reads those statistics."""
+        validation = self.validation()
+        if stage == "generative":
+            strength, self.sampler.clutter_strength = self.sampler.clutter_strength, 1.0
+            self.calibrate_latent_norm(iteration)
+            self.sampler.clutter_strength = strength
+        metrics = validation.measure(self.orientation, self.shape_prior, self.diffusion if stage == "diffusion" else None)
+        self.logger.log("validation", iteration, stage=stage, train_seconds=round(train_seconds, 3), **metrics)
+        return metrics
 
     def model_of(self, stage: str) -> torch.nn.Module:
         return {"orientation": self.orientation, "generative": self.shape_prior, "diffusion": self.diffusion}[stage]
@@ -85,7 +121,8 @@ class PriorTrainer:
             mu, logvar = self.shape_prior.encode(inputs)
             z = mu if logvar is None else mu + torch.randn(mu.shape, generator=generator) * (0.5 * logvar).exp()
             queries = _to_frame_of(batch["queries"], batch["angles"], pred_angles)
-            l_sdf = sdf_loss(self.shape_prior.sdf(z, queries), batch["sdf"], float(p.sdf_loss.far_error), float(p.sdf_loss.far_weight))
+            l_sdf = sdf_loss(self.shape_prior.sdf(z, queries), batch["sdf"], float(p.sdf_loss.far_error), float(p.sdf_loss.far_weight),
+                             bool(p.sdf_loss.balance_sign))
             kl = kl_divergence(mu, logvar)
             loss = l_sdf + kl_factor * float(p.kl_weight) * kl
             return loss, {"loss": loss.item(), "sdf_l1": l_sdf.item(), "kl": kl.item()}
@@ -104,7 +141,7 @@ class PriorTrainer:
         rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "prior", stage))
         generator = torch.Generator().manual_seed(derive_seed(int(self.cfg.seed), "prior-torch", stage))
         path = self.ckpt_dir / f"{stage}.pt"
-        start = 0
+        start, clock = 0, 0.0  # clock: training wall seconds of this stage over every start
         if path.exists():  # resume
             state = load_checkpoint(path, f"{PRIOR_FORMAT}-stage")
             load_weights(model, state["model"], path, stage)
@@ -112,6 +149,7 @@ class PriorTrainer:
             rng.bit_generator.state = state["numpy_rng"]
             generator.set_state(state["torch_rng"])
             start = int(state["iteration"])
+            clock = float(state.get("train_seconds", 0.0))
         for other in STAGES[: STAGES.index(stage)]:  # earlier stages are frozen inputs
             if self.model_of(other) is not None:
                 self.model_of(other).eval().requires_grad_(False)
@@ -124,6 +162,11 @@ class PriorTrainer:
         p = self.cfg.prior
         clutter_warmup = int(p.get("clutter_warmup", 0) or 0) if stage == "generative" else 0
         kl_warmup = int(p.get("kl_warmup", 0) or 0) if stage == "generative" else 0
+        validate_every = int(p.validation.every) if stage in ("generative", "diffusion") else 0
+        if validate_every and start == 0:
+            self.validate(stage, 0, 0.0)  # where the curve starts
+            model.train()
+        tick = time.perf_counter()
         for it in bar:
             # our options (0 = the paper's constant schedule): clutter and KL weight ramp in
             self.sampler.clutter_strength = warmup_factor(it, clutter_warmup)
@@ -137,10 +180,19 @@ class PriorTrainer:
             if (it + 1) % log_every == 0 or it + 1 == iterations:
                 self.logger.log(stage, it + 1, **metrics)
                 bar.set_postfix(loss=f"{metrics['loss']:.4f}")
+            if validate_every and ((it + 1) % validate_every == 0 or it + 1 == iterations):
+                now = time.perf_counter()
+                clock, tick = clock + now - tick, now
+                self.validate(stage, it + 1, clock)
+                model.train()
+                tick = time.perf_counter()  # validation time is not training time
             if (it + 1) % every == 0 or it + 1 == iterations:
+                now = time.perf_counter()
+                clock, tick = clock + now - tick, now
                 save_checkpoint(path, {"format": f"{PRIOR_FORMAT}-stage", "stage": stage, "iteration": it + 1,
                                        "model": model.state_dict(), "optimiser": optimiser.state_dict(),
-                                       "numpy_rng": rng.bit_generator.state, "torch_rng": generator.get_state()})
+                                       "numpy_rng": rng.bit_generator.state, "torch_rng": generator.get_state(),
+                                       "train_seconds": clock})
         self.sampler.clutter_strength = 1.0
         if start >= iterations and path.exists():
             load_weights(model, load_checkpoint(path, f"{PRIOR_FORMAT}-stage")["model"], path, stage)
@@ -149,19 +201,21 @@ class PriorTrainer:
         model.eval()
         return {"iterations": iterations, "resumed_from": start, "seconds": time.perf_counter() - t0, **metrics}
 
-    def calibrate_latent_norm(self) -> int:
+    def calibrate_latent_norm(self, iteration: int | None = None) -> int:
         """`prior.latent_norm=batch`: the latent BatchNorm statistics of the final f_G, measured on
         `prior.latent_norm_batches` training batches like the last ones (full clutter, f_R-canonicalised),
-        from their own seeded stream, so a resumed or repeated run gets the same statistics."""
+        from their own seeded stream, so a resumed or repeated run gets the same statistics.
+        `iteration` (validation during training) seeds a stream of its own per iteration."""
         if self.shape_prior.mu_norm is None:
             return 0
-        rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "prior", "latent-norm"))
-        generator = torch.Generator().manual_seed(derive_seed(int(self.cfg.seed), "prior-torch", "latent-norm"))
+        tag = ("latent-norm",) if iteration is None else ("latent-norm", int(iteration))
+        rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "prior", *tag))
+        generator = torch.Generator().manual_seed(derive_seed(int(self.cfg.seed), "prior-torch", *tag))
         batch_size = int(self.cfg.prior.batch_size)
 
         def clouds():
             for _ in range(int(self.cfg.prior.latent_norm_batches)):
-                observed = self.sampler.batch(batch_size, rng, generator, with_sdf=False)["observed"]
+                observed = self.sampler.batch(batch_size, rng, generator, with_sdf=False, negatives=True)["observed"]
                 with torch.no_grad():
                     yield canonicalise(observed, self.orientation(observed))
 
@@ -216,6 +270,9 @@ def train_prior(cfg: DictConfig, run_dir: Path) -> dict:
     """Train the configured stages (`prior.stages`) in order and write the bundle."""
     if cfg.prior.kind == "oracle":
         raise GrabsError("prior=oracle has nothing to train: it answers from ground truth (diagnostics only)")
+    if cfg.prior.pretrained:
+        print(f"[prior] prior.pretrained={cfg.prior.pretrained} is what the pipeline uses; `train prior` trains a new "
+              "prior regardless")
     trainer = PriorTrainer(cfg, run_dir)
     summary: dict = {}
     for stage in cfg.prior.stages:

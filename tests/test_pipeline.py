@@ -67,3 +67,25 @@ def test_stage_clock_adds_the_time_of_earlier_interrupted_runs(tmp_path):
     with clock:
         time.sleep(0.05)
     assert clock.seconds() >= first + 0.05 and json.loads(path.read_text())["seconds"] >= first + 0.05
+
+
+def test_pretrained_prior_is_evaluated_not_trained(tmp_path):
+    """prior.pretrained: the prior stage evaluates the bundle (no training) and stage 2 scores with it;
+    a missing bundle or one of another kind is a one-line error."""
+    from pathlib import Path
+
+    from src.errors import GrabsError
+    from src.pipeline import Pipeline
+
+    fixture = Path(__file__).resolve().parent / "fixtures" / "quick_prior.pt"
+    base = ["experiment=smoke", f"data.cache_dir={tmp_path / 'cache'}", f"run.root={tmp_path}"]
+    pipe = Pipeline(load_config(base + [f"prior.pretrained={fixture}"]), tmp_path / "p")
+    summary = pipe.stage("prior", lambda d: pipe._evaluate_pretrained(fixture, d))
+    assert summary["pretrained"] == str(fixture) and 0.0 <= summary["verdict_auc"] <= 1.0
+    assert (tmp_path / "p" / "prior" / "eval" / "prior_eval.json").exists()
+    assert not (tmp_path / "p" / "prior" / "checkpoints" / "generative.pt").exists()  # nothing was trained
+    with pytest.raises(GrabsError, match="does not exist"):
+        pipe._evaluate_pretrained(tmp_path / "none.pt", tmp_path / "q")
+    other = Pipeline(load_config(base + ["prior=ae", f"prior.pretrained={fixture}"]), tmp_path / "a")
+    with pytest.raises(GrabsError, match="is a vae prior but prior=ae"):
+        other._evaluate_pretrained(fixture, tmp_path / "a")

@@ -1,5 +1,7 @@
 # Stage 1 object-centric network (paper §3.2, appendix A). Shared by every prior kind.
 kind: null                 # vae | ae | diffusion
+pretrained: null           # a prior bundle for the pipeline: its prior stage then only evaluates it and stage 2
+                           # uses it (null: the pipeline trains one; `train prior` always trains)
 encoder:                   # PointNet++ set abstraction + self-attention after each level
   n_points: 1024           # input points per object
   sa_npoints: [512, 128, 32]
@@ -27,12 +29,20 @@ sdf_loss:
   near_fraction: 0.9
   far_error: 0.1           # errors >= this are weighted far_weight
   far_weight: 0.5
+  balance_sign: false      # our option: per shape, inside and outside queries weigh half the loss each (false = paper)
 kl_weight: 1.0e-4
 clutter_warmup: 0          # our option: f_G starts on clean inputs; clutter probabilities are 0 for the first
                            # quarter of this many iterations, then ramp linearly to the configured ones (0 = paper)
 kl_warmup: 0               # our option: same schedule for the KL weight (0 = paper: constant kl_weight)
 latent_norm: none          # our option: none (paper) | batch: mu standardised over the batch (BatchNorm, running stats at eval)
 latent_norm_batches: 50    # with latent_norm=batch: training batches that re-measure its statistics after training
+negatives:                 # our option: training samples of room structure only (a floor patch, maybe one or
+  p: 0.0                   # two walls) with probability p, whose SDF target is +empty_sdf everywhere (no
+  empty_sdf: 0.1           # surface), so structure alone reconstructs to nothing (0 = paper)
+  size: [0.6, 1.6]         # floor patch side lengths
+  wall_height: 1.2
+init_from: null            # our option: a prior bundle whose f_R and f_G weights start this run (fine-tuning);
+                           # a stage that resumes from its own checkpoint takes that instead
 logvar_init: null          # our option: initial log sigma^2 of the VAE posterior (null = PyTorch init, paper)
 lr: 1.0e-4
 grad_clip: 4.0
@@ -68,6 +78,11 @@ objectness:                # the reward test (DESIGN §2, steps 1-4) used to jud
 evaluation:
   objects_per_class: 20    # held-out test objects per class
   non_objects_per_kind: 20
+validation:                # learning curves on the target: the verdict on a fixed, seeded set of
+  every: 0                 # the validation split, logged to validation.csv every this many f_G /
+  split: val               # diffusion iterations (0 = off), against training wall time
+  objects_per_class: 8
+  non_objects_per_kind: 10
 service:                   # the priors service that scores containers for the RL reward (priors/service.py)
   coarse_to_fine: true     # SDF volume evaluated near the level set only (same mesh as the dense grid)
   lipschitz: 2.0           # refinement margin's slope bound: measured max gradient of a fitted decoder 1.5

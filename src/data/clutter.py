@@ -72,3 +72,23 @@ def add_clutter(points: np.ndarray, rng: np.random.Generator, others: list[np.nd
         is_object[slots] = False
     pts = pts + rng.normal(scale=cfg.noise_std, size=pts.shape)
     return pts.astype(np.float32), is_object
+
+
+def structure_cloud(rng: np.random.Generator, n: int, size: tuple[float, float], wall_height: float,
+                    noise_std: float) -> np.ndarray:
+    """A cloud (n, 3) of room structure only, no object: a floor patch of side U(size), with no,
+    one or two walls standing on its edges (a corner), up to `wall_height`. For the prior's
+    negatives (`prior.negatives`): inputs that hold no object at all."""
+    side = rng.uniform(*size, size=2)
+    walls = int(rng.integers(3))
+    height = rng.uniform(0.3, 1.0) * wall_height
+    areas = np.array([side[0] * side[1], side[0] * height, side[1] * height])[: 1 + walls]
+    counts = rng.multinomial(n, areas / areas.sum())
+    parts = [np.stack([rng.uniform(0, side[0], counts[0]), rng.uniform(0, side[1], counts[0]), np.zeros(counts[0])], 1)]
+    if walls >= 1:  # along the x edge
+        parts.append(np.stack([rng.uniform(0, side[0], counts[1]), np.zeros(counts[1]), rng.uniform(0, height, counts[1])], 1))
+    if walls == 2:  # along the y edge: a corner
+        parts.append(np.stack([np.zeros(counts[2]), rng.uniform(0, side[1], counts[2]), rng.uniform(0, height, counts[2])], 1))
+    pts = np.concatenate(parts)
+    pts = pts + rng.normal(scale=noise_std, size=pts.shape)
+    return pts[rng.permutation(n)].astype(np.float32)

@@ -100,3 +100,40 @@ def test_training_calibrates_the_latent_norm(tmp_path):
     result = trainer.train_stage("generative")
     assert result["latent_norm_batches"] == 3
     assert int(trainer.shape_prior.mu_norm.num_batches_tracked) == 3 and not trainer.shape_prior.training
+
+
+def test_negatives_are_structure_only_with_an_empty_target(tmp_path):
+    """prior.negatives.p: f_G batches hold floor/wall-only clouds whose every SDF target is
+    +empty_sdf; f_R batches never do, and p = 0 draws nothing (the paper's stream is unchanged)."""
+    base = ["experiment=smoke", f"data.cache_dir={tmp_path}"]
+    cfg = load_config(base + ["prior.negatives.p=1.0", "prior.negatives.empty_sdf=0.1"])
+    sampler = PriorBatchSampler(cfg.data, cfg.prior, 0, "train", cfg.data.cache_dir)
+    b = sampler.batch(4, np.random.default_rng(0), torch.Generator().manual_seed(0))
+    assert torch.all(b["sdf"] == 0.1) and not b["is_object"].any()
+    heights = b["canonical"][..., 2].amax(1) - b["canonical"][..., 2].amin(1)
+    assert (heights <= cfg.prior.negatives.wall_height + 0.05).all()
+    orientation = sampler.batch(4, np.random.default_rng(0), torch.Generator().manual_seed(0), with_sdf=False)
+    assert orientation["is_object"].any()  # f_R trains on objects only
+    off = load_config(base)
+    assert off.prior.negatives.p == 0.0
+    paper = PriorBatchSampler(off.data, off.prior, 0, "train", off.data.cache_dir)
+    zero = PriorBatchSampler(off.data, load_config(base + ["prior.negatives.p=0.0"]).prior, 0, "train", off.data.cache_dir)
+    a = paper.batch(3, np.random.default_rng(1), torch.Generator().manual_seed(1))
+    c = zero.batch(3, np.random.default_rng(1), torch.Generator().manual_seed(1))
+    assert torch.equal(a["observed"], c["observed"]) and torch.equal(a["sdf"], c["sdf"])
+
+
+def test_init_from_starts_from_a_bundle_and_rejects_other_networks(tmp_path):
+    import pytest
+
+    from src.errors import GrabsError
+    from src.prior_loop import PriorTrainer, train_prior
+
+    base = ["experiment=smoke", f"data.cache_dir={tmp_path / 'cache'}", f"run.root={tmp_path}"]
+    train_prior(load_config(base + ["run.name=a"]), tmp_path / "a")
+    bundle = tmp_path / "a" / "checkpoints" / "prior.pt"
+    start = PriorTrainer(load_config(base + ["run.name=b", f"prior.init_from={bundle}"]), tmp_path / "b")
+    saved = torch.load(bundle, weights_only=False)["shape_prior"]
+    assert all(torch.equal(v, start.shape_prior.state_dict()[k]) for k, v in saved.items())
+    with pytest.raises(GrabsError, match="shape"):
+        PriorTrainer(load_config(base + ["run.name=c", f"prior.init_from={bundle}", "prior.decoder.width=48"]), tmp_path / "c")

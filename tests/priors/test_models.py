@@ -69,6 +69,19 @@ def test_losses_are_zero_when_perfect():
     assert sdf_loss(torch.tensor([0.2]), torch.tensor([0.0])).item() == pytest.approx(0.1)
 
 
+def test_balanced_sign_loss_weighs_inside_and_outside_equally():
+    """One inside query among four: balanced, its error weighs as much as the three outside ones."""
+    target = torch.tensor([[-0.01, 0.02, 0.03, 0.04]])
+    inside_err = target + torch.tensor([[0.02, 0.0, 0.0, 0.0]])    # only the inside query is off by 0.02
+    outside_err = target + torch.tensor([[0.0, 0.02, 0.02, 0.02]])  # the three outside ones are
+    assert sdf_loss(inside_err, target).item() == pytest.approx(0.005)
+    assert sdf_loss(inside_err, target, balance_sign=True).item() == pytest.approx(0.5 / 0.25 * 0.02 / 4)
+    assert sdf_loss(inside_err, target, balance_sign=True).item() == pytest.approx(
+        sdf_loss(outside_err, target, balance_sign=True).item())
+    all_out = torch.tensor([[0.01, 0.02]])  # one side only: the plain loss
+    assert sdf_loss(all_out + 0.01, all_out, balance_sign=True).item() == pytest.approx(0.01)
+
+
 class SpherePrior(torch.nn.Module):
     """A stand-in prior whose every latent decodes to a sphere of radius 0.3."""
 

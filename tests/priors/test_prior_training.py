@@ -130,3 +130,34 @@ def test_a_finished_run_started_again_keeps_its_bundle(tmp_path, cache):
                                     "prior.objectness.latent_check.objects_per_class=4"]), tmp_path / "r")
     assert bundle.stat().st_mtime_ns != first                    # another config: a new bundle
     assert load_prior_bundle(bundle)["latent_reference"] is not None
+
+
+def test_validation_curve_is_logged_and_survives_a_resume(tmp_path, cache):
+    """prior.validation.every logs the verdict on the fixed validation set against training time;
+    a run stopped and started again logs the same verdicts as one that ran straight through."""
+    args = ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "prior.iterations=4",
+            "prior.validation.every=2", "prior.validation.objects_per_class=1", "prior.validation.non_objects_per_kind=1",
+            "prior.latent_norm=batch", "prior.latent_norm_batches=2"]
+    train_prior(load_config(args + ["run.name=straight"]), tmp_path / "straight")
+    train_prior(load_config(args + ["run.name=split", "prior.iterations=2"]), tmp_path / "split")
+    train_prior(load_config(args + ["run.name=split"]), tmp_path / "split")
+    import csv
+
+    def rows(run):
+        with open(tmp_path / run / "validation.csv") as fh:
+            return list(csv.DictReader(fh))
+
+    straight, split = rows("straight"), rows("split")
+    assert [r["step"] for r in straight] == ["0", "2", "4"] and [r["step"] for r in split] == ["0", "2", "4"]
+    for key in ("verdict_auc", "objects_accept_rate", "non_objects_accept_rate", "median_of_class_median_yaw_deg",
+                "accept_half_object"):
+        assert [r[key] for r in straight] == [r[key] for r in split]
+    assert float(split[0]["train_seconds"]) == 0 < float(split[1]["train_seconds"]) <= float(split[2]["train_seconds"])  # the clock continues over starts
+    from priors.curves import plot_curves
+
+    png = plot_curves([tmp_path / "straight", tmp_path / "split"], tmp_path / "curves.png", offsets_hours=[0.0, 1.0])
+    assert png.stat().st_size > 0
+    saved = json.loads((tmp_path / "curves.json").read_text())["runs"]
+    assert [r["verdict_auc"] for r in saved["split"]["rows"]] == [float(r["verdict_auc"]) for r in split]
+    with pytest.raises(GrabsError, match="validation.csv does not exist"):
+        plot_curves([tmp_path / "none"], tmp_path / "x.png")

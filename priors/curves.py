@@ -1,0 +1,60 @@
+"""Learning curves on the Stage-1 target: the `validation.csv` of prior runs against training time.
+
+`python -m src.evaluate curves RUN [RUN ...] --out FILE.png` draws, per run, the verdict AUC and
+the accept rates of objects and non-objects on the validation set against training hours, and
+writes the same numbers as JSON beside the picture.
+"""
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from src.atomic import write_json
+from src.errors import GrabsError
+
+PANELS = (("verdict_auc", "verdict AUC"), ("objects_accept_rate", "objects accepted"),
+          ("non_objects_accept_rate", "non-objects accepted"), ("median_of_class_median_yaw_deg", "median yaw error (°)"))
+
+
+def read_curve(run: Path) -> list[dict]:
+    """Rows of `<run>/validation.csv` as floats (step, train_seconds and the verdict's numbers)."""
+    path = Path(run) / "validation.csv"
+    if not path.exists():
+        raise GrabsError(f"{path} does not exist: train with prior.validation.every > 0 to log the curve")
+    with open(path, newline="") as fh:
+        rows = [{k: (v if k == "stage" else float(v)) for k, v in r.items()} for r in csv.DictReader(fh)]
+    if not rows:
+        raise GrabsError(f"{path} holds no row yet")
+    return rows
+
+
+def plot_curves(runs: list[Path], out: Path, labels: list[str] | None = None, offsets_hours: list[float] | None = None) -> Path:
+    """One line per run in each panel of PANELS against training hours (plus `offsets_hours`, the
+    training that came before a run's first row, e.g. the prior a fine-tune started from).
+    Writes `out` (PNG) and `out` with suffix .json."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = labels or [Path(r).name for r in runs]
+    offsets_hours = offsets_hours or [0.0] * len(runs)
+    if not len(labels) == len(offsets_hours) == len(runs):
+        raise GrabsError("give one label and one offset per run")
+    curves = {label: read_curve(r) for label, r in zip(labels, runs)}
+    fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 3.4))
+    for (key, title), ax in zip(PANELS, axes):
+        for (label, rows), offset in zip(curves.items(), offsets_hours):
+            ax.plot([offset + r["train_seconds"] / 3600 for r in rows], [r[key] for r in rows], marker=".", label=label)
+        ax.set_title(title)
+        ax.set_xlabel("training hours (2 CPU cores)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    write_json(out.with_suffix(".json"), {"runs": {label: {"path": str(r), "offset_hours": o, "rows": curves[label]}
+                                                   for label, r, o in zip(labels, runs, offsets_hours)}})
+    return out

@@ -1,0 +1,78 @@
+"""The verdict measured during training: a fixed, seeded validation set and its scores.
+
+The set is drawn once from the validation split (objects and rooms the prior never trains on):
+`objects_per_class` cluttered object clouds per class, each rotated by known random angles, and
+`non_objects_per_kind` sets of every non-object kind (`priors/non_objects.py`), each turned by a
+random yaw. `measure` runs f_R and the objectness verdict on all of them and returns the numbers the
+Stage-1 targets are stated in (verdict AUC, accept rates, median yaw error), so training can log
+learning curves on the target itself rather than on the SDF loss.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from priors.evaluation import verdict_auc
+from priors.non_objects import NON_OBJECT_KINDS, non_object
+from priors.objectness import ObjectnessJudge
+from priors.rotation import random_angles, rotate, wrap_angle
+from priors.training_data import PriorBatchSampler
+from src.data.object_store import ObjectKey
+from src.seeding import derive_seed
+
+
+class VerdictValidation:
+    """Fixed clouds of `split`: objects (C*n, N, 3) observed, their true angles, and non-objects."""
+
+    def __init__(self, data_cfg, prior_cfg, seed: int, objects_per_class: int, non_objects_per_kind: int,
+                 cache_dir=None, split: str = "val"):
+        self.prior_cfg, self.chamfer_threshold = prior_cfg, float(data_cfg.chamfer_threshold)
+        # the cut is a training augmentation (a cut object is the "half object" non-object here): off
+        data_cfg = OmegaConf.merge(data_cfg, {"objects": {"clutter": {"p_cut": 0.0}}})
+        sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, split, cache_dir, n_objects_per_class=objects_per_class)
+        rng = np.random.default_rng(derive_seed(seed, "prior-validation", split))
+        gen = torch.Generator().manual_seed(derive_seed(seed, "prior-validation-torch", split))
+        n_points = int(prior_cfg.encoder.n_points)
+        self.classes, observed, angles = [], [], []
+        for category in data_cfg.categories:
+            for i in range(objects_per_class):
+                cloud, _ = sampler.input_cloud(ObjectKey(str(category), split, i), rng)
+                a = random_angles(1, gen, float(prior_cfg.orientation.max_tilt_deg))
+                observed.append(rotate(torch.from_numpy(cloud - cloud.mean(0)).float()[None], a)[0])
+                angles.append(a[0])
+                self.classes.append(str(category))
+        self.observed, self.angles = torch.stack(observed), torch.stack(angles)  # (M, N, 3), (M, 3)
+        self.kinds, non = [], []
+        for kind in NON_OBJECT_KINDS:
+            for i in range(non_objects_per_kind):
+                pts = non_object(kind, sampler.store, data_cfg, sampler.keys, rng, n_points, i, split)
+                c, s = math.cos(yaw := rng.uniform(-math.pi, math.pi)), math.sin(yaw)
+                non.append((pts @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T).astype(np.float32))
+                self.kinds.append(kind)
+        self.non_objects = np.stack(non)                                          # (K, N, 3)
+
+    @torch.no_grad()
+    def measure(self, orientation, shape_prior, diffusion=None, latent_reference=None) -> dict:
+        """Verdict AUC, accept rates (overall and per non-object kind) and the median over classes of
+        the median yaw error, for the given networks (put in eval mode and left there)."""
+        orientation.eval()
+        shape_prior.eval()
+        pred = orientation(self.observed)
+        yaw = wrap_angle(pred[:, 0] - self.angles[:, 0]).abs().rad2deg().numpy()
+        judge = ObjectnessJudge.from_config(orientation, shape_prior, self.prior_cfg, self.chamfer_threshold,
+                                            diffusion, latent_reference)
+        judge.service.seed = 0
+        valid_obj = np.ones(self.observed.shape[:2], dtype=bool)
+        obj = judge.service.score(self.observed.numpy(), valid_obj)
+        non = judge.service.score(self.non_objects, np.ones(self.non_objects.shape[:2], dtype=bool))
+        classes, kinds = np.array(self.classes), np.array(self.kinds)
+        out = {"verdict_auc": verdict_auc(obj.chamfer.tolist(), non.chamfer.tolist()),
+               "objects_accept_rate": float(np.mean([obj.positive[classes == c].mean() for c in dict.fromkeys(self.classes)])),
+               "non_objects_accept_rate": float(np.mean([non.positive[kinds == k].mean() for k in NON_OBJECT_KINDS])),
+               "median_of_class_median_yaw_deg": float(np.median([np.median(yaw[classes == c])
+                                                                   for c in dict.fromkeys(self.classes)]))}
+        out.update({f"accept_{k}": float(non.positive[kinds == k].mean()) for k in NON_OBJECT_KINDS})
+        return out
