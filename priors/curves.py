@@ -47,7 +47,7 @@ def plot_curves(runs: list[Path], out: Path, labels: list[str] | None = None, of
         for (label, rows), offset in zip(curves.items(), offsets_hours):
             ax.plot([offset + r["train_seconds"] / 3600 for r in rows], [r[key] for r in rows], marker=".", label=label)
         ax.set_title(title)
-        ax.set_xlabel("training hours (2 CPU cores)")
+        ax.set_xlabel("training hours (wall)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.tight_layout()

@@ -112,6 +112,24 @@ def _merge_checked(cfg: DictConfig, extra: DictConfig, origin: str) -> DictConfi
         raise GrabsError(f"{origin}: {exc}".splitlines()[0]) from exc
 
 
+def _experiment_chain(config_dir: Path, name: str) -> list[tuple[str, DictConfig]]:
+    """The experiment file `name` and the ones it `extends:` (a parent experiment's name), parents
+    first, each without the `extends` key."""
+    chain, seen = [], []
+    while name is not None:
+        if name in seen:
+            raise GrabsError(f"experiment '{seen[0]}': 'extends' loops through {' -> '.join(seen + [name])}")
+        valid = group_choices(EXPERIMENT_GROUP, config_dir)
+        if name not in valid:
+            raise GrabsError(f"experiment '{seen[-1] if seen else name}' extends unknown experiment '{name}'; valid: {', '.join(valid)}")
+        seen.append(name)
+        cfg = _read_yaml(config_dir / EXPERIMENT_GROUP / f"{name}.yaml")
+        parent = cfg.pop("extends", None)
+        chain.insert(0, (name, cfg))
+        name = None if parent is None else str(parent)
+    return chain
+
+
 def load_config(overrides: Iterable[str] = (), config_dir: Path | str = CONFIG_DIR) -> DictConfig:
     """Compose the configuration from the defaults, group choices and dotted overrides.
 
@@ -139,8 +157,8 @@ def load_config(overrides: Iterable[str] = (), config_dir: Path | str = CONFIG_D
             cfg[group] = _read_group(config_dir / group, choice)
     cfg["choices"] = choices
     OmegaConf.set_struct(cfg, True)
-    experiment = _read_yaml(config_dir / EXPERIMENT_GROUP / f"{choices[EXPERIMENT_GROUP]}.yaml")
-    cfg = _merge_checked(cfg, experiment, f"experiment '{choices[EXPERIMENT_GROUP]}'")
+    for name, experiment in _experiment_chain(config_dir, choices[EXPERIMENT_GROUP]):
+        cfg = _merge_checked(cfg, experiment, f"experiment '{name}'")
     if dotted:
         cli = OmegaConf.from_dotlist([f"{k}={v}" for k, v in dotted])
         cfg = _merge_checked(cfg, cli, "command line")
@@ -151,6 +169,14 @@ def load_config(overrides: Iterable[str] = (), config_dir: Path | str = CONFIG_D
     OmegaConf.set_struct(cfg, True)
     OmegaConf.set_readonly(cfg, True)
     return cfg
+
+
+def repo_path(path: str) -> Path:
+    """A relative path from the working directory where it exists there, else from the repository
+    root (so config values such as `weights/prior_synthetic.pt` work from any working directory)."""
+    p = Path(path)
+    root = CONFIG_DIR.parent
+    return p if p.is_absolute() or p.exists() or not (root / p).exists() else root / p
 
 
 def config_to_yaml(cfg: DictConfig) -> str:

@@ -30,7 +30,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from src.atomic import write_json, write_text
-from src.config import config_to_yaml
+from src.config import config_to_yaml, repo_path
 from src.metrics import METRIC_COLUMNS, format_table
 
 PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25); DESIGN §4
@@ -117,7 +117,7 @@ class Pipeline:
         cfg = self.cfg
         self.stage("data", lambda d: run_data_stage(cfg, d))
         self.oracle = cfg.prior.kind == "oracle"          # diagnostics only: ground-truth verdicts
-        pretrained = None if self.oracle or not cfg.prior.pretrained else Path(str(cfg.prior.pretrained))
+        pretrained = None if self.oracle or not cfg.prior.pretrained else repo_path(str(cfg.prior.pretrained))
         if pretrained is not None:
             self.stage("prior", lambda d: self._evaluate_pretrained(pretrained, d))
         elif not self.oracle:

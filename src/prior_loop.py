@@ -20,6 +20,7 @@ from priors.rotation import canonicalise, euler_to_matrix, wrap_angle
 from priors.shape_prior import kl_divergence, sdf_loss
 from priors.training_data import PriorBatchSampler
 from src.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.config import repo_path
 from src.errors import GrabsError
 from src.run_logger import RunLogger
 from src.seeding import derive_seed
@@ -64,7 +65,7 @@ class PriorTrainer:
         self.shape_prior = build_shape_prior(cfg.prior)
         self.diffusion = build_diffusion(cfg.prior) if cfg.prior.kind == "diffusion" else None
         if cfg.prior.init_from:
-            self._init_from(Path(str(cfg.prior.init_from)))
+            self._init_from(repo_path(str(cfg.prior.init_from)))
         self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
         self._validation = None  # built on first use: VerdictValidation of prior.validation
 

@@ -4,7 +4,7 @@ import sys
 import pytest
 from omegaconf import OmegaConf
 
-from src.config import group_choices, load_config
+from src.config import CONFIG_DIR, group_choices, load_config
 from src.errors import GrabsError
 from src.run_dir import create_run_dir
 from src.run_logger import RunLogger
@@ -89,3 +89,24 @@ def test_cli_print_config_and_errors():
     assert len(bad.stderr.strip().splitlines()) == 1
     stage = subprocess.run([sys.executable, "-m", "src.train", "nope"], capture_output=True, text=True)
     assert stage.returncode == 2 and "available: data" in stage.stderr
+
+
+def test_an_experiment_extends_another(tmp_path):
+    """`extends: NAME` applies the parent experiment first; the child's keys win; loops and unknown
+    parents are one-line errors."""
+    import shutil
+
+    cfg = load_config(["experiment=prior_synthetic"])
+    quick = load_config(["experiment=quick"])
+    assert cfg.prior.decoder.width == quick.prior.decoder.width == 128            # from quick
+    assert cfg.prior.negatives.p == 0.2 and quick.prior.negatives.p == 0.0        # its own
+    assert cfg.data.objects.clutter.p_cut == 0.5 and cfg.data.scenes.train == quick.data.scenes.train
+    root = tmp_path / "configs"
+    shutil.copytree(CONFIG_DIR, root)
+    (root / "experiment" / "a.yaml").write_text("extends: b\n")
+    (root / "experiment" / "b.yaml").write_text("extends: a\n")
+    (root / "experiment" / "c.yaml").write_text("extends: nowhere\n")
+    with pytest.raises(GrabsError, match="loops through a -> b -> a"):
+        load_config(["experiment=a"], config_dir=root)
+    with pytest.raises(GrabsError, match="extends unknown experiment 'nowhere'"):
+        load_config(["experiment=c"], config_dir=root)

@@ -7,9 +7,12 @@ data:
     n_uniform: 5000
     mesh_resolution: 48
   scenes: {train: 20, val: 4, test: 8}
-# every stage, sized to minutes: the networks are the quick ones, trained briefly (a demonstration
-# of the pipeline, not a result; `experiment=quick` is the meaningful CPU run)
+# every stage, sized to minutes: the shipped prior, and the quick networks trained briefly (a
+# demonstration of the pipeline, not a result; `experiment=quick` is the meaningful CPU run). With
+# prior.pretrained=null the prior below is trained too, for 200 iterations per network.
 prior:
+  pretrained: weights/prior_synthetic.pt   # the pipeline evaluates the shipped prior (weights/README.md); null trains one
+  evaluation: {objects_per_class: 10, non_objects_per_kind: 10}   # a quick look; weights/README.md has the full table
   encoder: {n_points: 512, sa_npoints: [128, 32], sa_radii: [0.1, 0.2], sa_nsample: [16, 16], sa_widths: [64, 128], out_dim: 128}
   orientation: {iterations: 200}
   decoder: {width: 128, n_blocks: 3, fourier_frequencies: 4}

@@ -8,6 +8,7 @@ data:
     mesh_resolution: 64
   scenes: {train: 200, val: 20, test: 50}
 prior:
+  pretrained: weights/prior_synthetic.pt   # the pipeline evaluates the shipped prior (weights/README.md); null trains one
   # two levels: measured here, a third level of 8 centroids stops f_R from learning in this budget
   encoder: {n_points: 512, sa_npoints: [128, 32], sa_radii: [0.1, 0.2], sa_nsample: [16, 16], sa_widths: [64, 128], out_dim: 128}
   orientation: {iterations: 2500}
