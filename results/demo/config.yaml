@@ -65,6 +65,10 @@ data:
       hole_radius:
       - 0.05
       - 0.15
+      p_cut: 0.0
+      cut_keep:
+      - 0.4
+      - 0.8
   rooms:
     n_points: 20000
     min_objects: 4
@@ -95,6 +99,7 @@ data:
     test: 8
 prior:
   kind: vae
+  pretrained: weights/prior_synthetic.pt
   encoder:
     n_points: 512
     sa_npoints:
@@ -130,9 +135,20 @@ prior:
     near_fraction: 0.9
     far_error: 0.1
     far_weight: 0.5
+    balance_sign: false
   kl_weight: 1.0e-05
   clutter_warmup: 200
   kl_warmup: 200
+  latent_norm: none
+  latent_norm_batches: 50
+  negatives:
+    p: 0.0
+    empty_sdf: 0.1
+    size:
+    - 0.6
+    - 1.6
+    wall_height: 1.2
+  init_from: null
   logvar_init: -9.0
   lr: 0.001
   grad_clip: 4.0
@@ -162,9 +178,19 @@ prior:
     sdf_threshold: 0.02
     reweight_rounds: true
     min_candidate_points: 50
+    latent_check:
+      enabled: false
+      k: 5
+      quantile: 0.95
+      objects_per_class: 50
   evaluation:
-    objects_per_class: 20
-    non_objects_per_kind: 20
+    objects_per_class: 10
+    non_objects_per_kind: 10
+  validation:
+    every: 0
+    split: val
+    objects_per_class: 8
+    non_objects_per_kind: 10
   service:
     coarse_to_fine: true
     lipschitz: 2.0
@@ -190,6 +216,12 @@ rl:
     max_radius: 1.5
     max_height: null
     min_points: 50
+    floor_margin: null
+    structure:
+      distance: null
+      min_fraction: 0.05
+      min_extent: 1.5
+      max_planes: 8
   move_step: 0.3
   resize_ratio: 0.75
   max_steps: 8
@@ -198,6 +230,8 @@ rl:
     negative: -1.0
     size_checks: true
     superpoint_vote: true
+    cap_margin: null
+    min_height: null
   ppo:
     clip: 0.2
     gae_lambda: 0.5
