@@ -63,6 +63,12 @@ def load_prior_bundle(path: str | Path) -> dict:
             "diffusion": diffusion}
 
 
+def without_cut(data_cfg):
+    """`data_cfg` with the cut augmentation off: a cut object is the "half object" non-object of the
+    evaluation sets, so test and validation objects are always whole."""
+    return OmegaConf.merge(data_cfg, {"objects": {"clutter": {"p_cut": 0.0}}})
+
+
 def _yaw_matrix(angle: float) -> np.ndarray:
     """(3, 3) rotation by `angle` (radians) about the vertical axis."""
     c, s = math.cos(angle), math.sin(angle)
@@ -126,8 +132,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     prior_cfg, data_cfg, seed = bundle["prior_cfg"], bundle["data_cfg"], bundle["seed"]
     n_obj = int(objects_per_class or prior_cfg.evaluation.objects_per_class)
     n_non = int(non_objects_per_kind or prior_cfg.evaluation.non_objects_per_kind)
-    # the cut is a training augmentation (a cut object is the "half object" non-object here): off
-    data_cfg = OmegaConf.merge(data_cfg, {"objects": {"clutter": {"p_cut": 0.0}}})
+    data_cfg = without_cut(data_cfg)
     sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, "test", cache_dir or data_cfg.cache_dir, n_objects_per_class=n_obj)
     reference = bundle.get("latent_reference")
     judge = ObjectnessJudge.from_config(bundle["orientation"], bundle["shape_prior"], prior_cfg,

@@ -13,9 +13,8 @@ import math
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 
-from priors.evaluation import verdict_auc
+from priors.evaluation import _yaw_matrix, verdict_auc, without_cut
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
 from priors.rotation import random_angles, rotate, wrap_angle
@@ -30,8 +29,7 @@ class VerdictValidation:
     def __init__(self, data_cfg, prior_cfg, seed: int, objects_per_class: int, non_objects_per_kind: int,
                  cache_dir=None, split: str = "val"):
         self.prior_cfg, self.chamfer_threshold = prior_cfg, float(data_cfg.chamfer_threshold)
-        # the cut is a training augmentation (a cut object is the "half object" non-object here): off
-        data_cfg = OmegaConf.merge(data_cfg, {"objects": {"clutter": {"p_cut": 0.0}}})
+        data_cfg = without_cut(data_cfg)
         sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, split, cache_dir, n_objects_per_class=objects_per_class)
         rng = np.random.default_rng(derive_seed(seed, "prior-validation", split))
         gen = torch.Generator().manual_seed(derive_seed(seed, "prior-validation-torch", split))
@@ -49,8 +47,7 @@ class VerdictValidation:
         for kind in NON_OBJECT_KINDS:
             for i in range(non_objects_per_kind):
                 pts = non_object(kind, sampler.store, data_cfg, sampler.keys, rng, n_points, i, split)
-                c, s = math.cos(yaw := rng.uniform(-math.pi, math.pi)), math.sin(yaw)
-                non.append((pts @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T).astype(np.float32))
+                non.append((pts @ _yaw_matrix(rng.uniform(-math.pi, math.pi)).T).astype(np.float32))
                 self.kinds.append(kind)
         self.non_objects = np.stack(non)                                          # (K, N, 3)
 
