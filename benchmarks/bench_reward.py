@@ -31,6 +31,7 @@ from priors.coarse_to_fine import sdf_volume_coarse_to_fine  # noqa: E402
 from priors.evaluation import load_prior_bundle  # noqa: E402
 from priors.service import STAGES, PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
+from priors.verdict_settings import VerdictSettings  # noqa: E402
 from src.config import load_config  # noqa: E402
 from src.data.mesh_extraction import grid_points  # noqa: E402
 from src.data.object_store import ObjectStore  # noqa: E402
@@ -92,18 +93,18 @@ def main(argv: list[str] | None = None) -> dict:
     for r in range(args.rooms):
         scene = generate_room(store, data_cfg, "test", 60_000 + r)
         rooms.append((scene.scene_id, *containers_of(scene, rng, args.per_room, args.points)))
-    threshold = float(bundle["data_cfg"]["chamfer_threshold"])
+    settings = VerdictSettings.of_bundle(bundle)
     n = args.rooms * args.per_room
 
     # the scorers take turns, `--repeats` times (machine drift hits both alike); each reports its
     # median run, and the breakdown is that run's
     runs = {"naive": [], "batched": [], "warm": []}
     for _ in range(args.repeats):
-        naive = PriorService.from_bundle(bundle, threshold, coarse_to_fine=False)
+        naive = PriorService.from_bundle(bundle, settings, coarse_to_fine=False)
         t0 = time.perf_counter()
         out = [[naive.score(pts[i:i + 1], valid[i:i + 1]) for i in range(len(pts))] for _, pts, valid, _ in rooms]
         runs["naive"].append((time.perf_counter() - t0, naive, out))
-        batched = PriorService.from_bundle(bundle, threshold, cache=VerdictCache(max_entries=100_000),
+        batched = PriorService.from_bundle(bundle, settings, cache=VerdictCache(max_entries=100_000),
                                            lipschitz=args.lipschitz)
         t0 = time.perf_counter()
         out = [batched.score(pts, valid, scene_id=sid, states=st) for sid, pts, valid, st in rooms]

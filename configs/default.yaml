@@ -7,7 +7,8 @@ defaults:
   policy: transformer    # configs/policy/*.yaml
   rl: ppo                # configs/rl/*.yaml
   seg: mask3d            # configs/seg/*.yaml
-  experiment: paper      # configs/experiment/*.yaml — applied last, shrinks sizes only
+  experiment: paper      # configs/experiment/*.yaml, applied last: sizes and budgets, and the options beside
+                         # the paper that an experiment turns on (listed in its header; paper turns on none)
 
 seed: 0                  # every entry point derives all randomness from this
 device: cpu              # cpu | cuda

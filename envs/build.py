@@ -1,4 +1,6 @@
-"""Build the discovery environment from config: `ContainerEnv` + `PriorReward` + `StepCounter`."""
+"""Build the discovery environment from config: `ContainerEnv` + `PriorReward` + `StepCounter`, and
+the scorer behind the reward (the in-process priors service over a trained prior bundle, or, with
+`prior=oracle`, diagnostics only, the ground-truth oracle)."""
 from __future__ import annotations
 
 from typing import Callable, Sequence
@@ -8,7 +10,13 @@ from torchrl.envs import Compose, StepCounter, TransformedEnv
 from envs.container_env import ContainerEnv
 from envs.prior_reward import PriorReward
 from envs.structure import StructurePlanes
+from priors.evaluation import load_prior_bundle
+from priors.oracle import OraclePrior
+from priors.service import PriorService
+from priors.verdict_cache import VerdictCache
+from priors.verdict_settings import VerdictSettings
 from src.data.scene import Scene
+from src.errors import GrabsError
 
 
 def container_max_height(cfg) -> float | None:
@@ -32,3 +40,35 @@ def make_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], service, seed: 
     reward = PriorReward(service, positive=float(rl.reward.positive), negative=float(rl.reward.negative),
                          superpoint_vote=bool(rl.reward.superpoint_vote))
     return TransformedEnv(base, Compose(reward, StepCounter(max_steps=int(rl.max_steps))))
+
+
+def build_reward_service(cfg, prior_checkpoint=None, log=print):
+    """cfg: the full config; prior_checkpoint: a prior bundle or its run directory (not for the oracle).
+
+    The verdict follows the config (`prior.objectness`, `prior.mesh`, `data.chamfer_threshold`);
+    where it differs from the settings the bundle was evaluated with, one line says so. The latent
+    reference (`prior.objectness.latent_check`) is fitted with the prior: the bundle's is used."""
+    if cfg.prior.kind == "oracle":
+        return OraclePrior(coverage=float(cfg.prior.oracle.coverage), purity=float(cfg.prior.oracle.purity),
+                           min_points=int(cfg.prior.objectness.min_candidate_points))
+    if prior_checkpoint is None:
+        raise GrabsError("the reward needs a trained prior: pass its bundle (runs/<prior run>/checkpoints/prior.pt)")
+    bundle = load_prior_bundle(prior_checkpoint)
+    settings = VerdictSettings.from_config(cfg.prior, float(cfg.data.chamfer_threshold))
+    changed = settings.differences(VerdictSettings.of_bundle(bundle))
+    if changed:
+        log(f"[reward] verdict settings from the config, not the prior bundle's: {'; '.join(changed)}")
+    if bool(cfg.prior.objectness.latent_check.enabled) != (bundle.get("latent_reference") is not None):
+        log(f"[reward] prior.objectness.latent_check is fitted with the prior: the bundle's "
+            f"({'on' if bundle.get('latent_reference') is not None else 'off'}) is used")
+    s = cfg.prior.service
+    cache = VerdictCache(max_entries=int(s.cache_entries)) if int(s.cache_entries) > 0 else None
+    bounds = cfg.data.object_size_bounds if bool(cfg.rl.reward.size_checks) else None   # null or off: no checks
+    margin, cap = cfg.rl.reward.cap_margin, container_max_height(cfg)
+    if margin is not None and cap is None:
+        raise GrabsError("rl.reward.cap_margin needs a container height cap (rl.container.max_height or "
+                         "data.container_max_height), and both are null")
+    return PriorService.from_bundle(bundle, settings, s, cache=cache,
+                                    size_bounds=None if bounds is None else dict(bounds),
+                                    cut_height=None if margin is None else float(cap) - float(margin),
+                                    min_height=None if cfg.rl.reward.min_height is None else float(cfg.rl.reward.min_height))

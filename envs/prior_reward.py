@@ -1,5 +1,5 @@
 """`PriorReward`: the reward transform. It asks the priors service (never a model directly) for
-the verdict on every agent's new container (DESIGN §2 "Reward via the frozen prior").
+the verdict on every agent's new container (docs/design.md §2).
 
 Writes into the step's "next" data:
     reward           (A, 1) float32  `positive` (+10) on a positive verdict, else `negative` (-1)

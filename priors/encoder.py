@@ -63,7 +63,7 @@ class PointEncoder(nn.Module):
     """Point cloud (B, N, 3) -> global feature (B, out_dim)."""
 
     def __init__(self, sa_npoints: Sequence[int], sa_radii: Sequence[float], sa_nsample: Sequence[int],
-                 sa_widths: Sequence[int], attention_heads: int, out_dim: int, **_unused):
+                 sa_widths: Sequence[int], attention_heads: int, out_dim: int):
         super().__init__()
         if not len(sa_npoints) == len(sa_radii) == len(sa_nsample) == len(sa_widths):
             raise ValueError("sa_npoints, sa_radii, sa_nsample and sa_widths must have the same length")
@@ -82,7 +82,9 @@ class PointEncoder(nn.Module):
 
     @classmethod
     def from_config(cls, cfg) -> "PointEncoder":
-        return cls(**{k: (list(v) if hasattr(v, "__len__") and not isinstance(v, str) else v) for k, v in cfg.items()})
+        """From `prior.encoder` (its `n_points` is the input size the data sampler draws, not a layer's)."""
+        return cls([int(n) for n in cfg.sa_npoints], [float(r) for r in cfg.sa_radii], [int(k) for k in cfg.sa_nsample],
+                   [int(w) for w in cfg.sa_widths], int(cfg.attention_heads), int(cfg.out_dim))
 
     def forward(self, xyz: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
         feats = xyz

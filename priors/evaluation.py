@@ -19,6 +19,7 @@ from priors.build import build_diffusion, build_orientation, build_shape_prior
 from priors.latent_reference import LatentReference
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
+from priors.verdict_settings import VerdictSettings
 from priors.reconstruction import chamfer_distance, reconstruct_surface
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.training_data import PriorBatchSampler
@@ -135,9 +136,9 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     data_cfg = without_cut(data_cfg)
     sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, "test", cache_dir or data_cfg.cache_dir, n_objects_per_class=n_obj)
     reference = bundle.get("latent_reference")
-    judge = ObjectnessJudge.from_config(bundle["orientation"], bundle["shape_prior"], prior_cfg,
-                                        float(data_cfg.chamfer_threshold), bundle["diffusion"],
-                                        reference, latent_gate=False)
+    judge = ObjectnessJudge(bundle["orientation"], bundle["shape_prior"],
+                            VerdictSettings.from_config(prior_cfg, float(data_cfg.chamfer_threshold)), bundle["diffusion"],
+                            reference, latent_gate=False)
     rng = np.random.default_rng(derive_seed(seed, "prior-eval"))
     gen = torch.Generator().manual_seed(derive_seed(seed, "prior-eval-torch"))
     n_points, mesh = int(prior_cfg.encoder.n_points), prior_cfg.mesh
@@ -247,7 +248,7 @@ def format_prior_table(summary: dict) -> str:
     lines.append(f"\nMedian over classes of the median yaw error: {summary['median_of_class_median_yaw_deg']:.1f}°, "
                  f"{summary.get('median_of_class_median_yaw_symmetric_deg', float('nan')):.1f}° up to each object's own "
                  "symmetric turns (multiples of 90° that map its surface onto itself within 0.01 Chamfer).")
-    lines.append("\nverdict CD: median Chamfer of the reward test's reconstruction (DESIGN §2 step 4), positive below δ_c.")
+    lines.append("\nverdict CD: median Chamfer of the reward test's reconstruction (docs/design.md §2, step 4), positive below δ_c.")
     lines.append(f"\nverdict AUC (objects vs non-objects by verdict CD, 0.5 = chance): {summary.get('verdict_auc', float('nan')):.3f}")
     if summary.get("latent_check"):
         lines.append(f"\nLatent check on (`accepted`: Chamfer test and a typical latent, k-NN distance <= "

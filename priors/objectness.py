@@ -1,4 +1,4 @@
-"""The objectness verdict of the frozen prior on one point set (DESIGN §2 reward steps 1-4).
+"""The objectness verdict of the frozen prior on one point set (docs/design.md §2, steps 1-4).
 
 1. f_R on the centred points -> angles; canonicalise.  2. f_G: encode, SDF at the points (with
 optional re-weighting rounds that re-encode the points the shape explains).  3. candidate mask
@@ -19,6 +19,7 @@ from priors.diffusion import LatentDiffusion
 from priors.orientation import OrientationNet
 from priors.service import PriorService
 from priors.shape_prior import ShapePrior
+from priors.verdict_settings import VerdictSettings
 
 
 @dataclass
@@ -31,23 +32,12 @@ class Verdict:
 
 
 class ObjectnessJudge:
-    def __init__(self, orientation: OrientationNet, prior: ShapePrior, sdf_threshold: float, chamfer_threshold: float,
-                 grid_resolution: int, grid_extent: float, n_surface_samples: int, reweight_rounds: bool = True,
-                 min_candidate_points: int = 50, diffusion: LatentDiffusion | None = None, ddim_steps: int = 20,
-                 latent_reference=None, latent_gate: bool = True):
-        self.service = PriorService(orientation, prior, sdf_threshold=sdf_threshold, chamfer_threshold=chamfer_threshold,
-                                    reweight_rounds=reweight_rounds, min_candidate_points=min_candidate_points,
-                                    grid_resolution=grid_resolution, grid_extent=grid_extent,
-                                    n_surface_samples=n_surface_samples, diffusion=diffusion, ddim_steps=ddim_steps,
-                                    latent_reference=latent_reference, latent_gate=latent_gate)
+    """The verdict on one point set: the priors service with a batch of one."""
 
-    @classmethod
-    def from_config(cls, orientation, prior, prior_cfg, chamfer_threshold: float, diffusion=None,
-                    latent_reference=None, latent_gate: bool = True) -> "ObjectnessJudge":
-        o, m = prior_cfg.objectness, prior_cfg.mesh
-        return cls(orientation, prior, float(o.sdf_threshold), float(chamfer_threshold), int(m.grid_resolution),
-                   float(m.grid_extent), int(m.n_surface_samples), bool(o.reweight_rounds), int(o.min_candidate_points),
-                   diffusion, int(prior_cfg.diffusion.ddim_steps), latent_reference, latent_gate)
+    def __init__(self, orientation: OrientationNet, prior: ShapePrior, settings: VerdictSettings,
+                 diffusion: LatentDiffusion | None = None, latent_reference=None, latent_gate: bool = True):
+        self.service = PriorService(orientation, prior, diffusion=diffusion, latent_reference=latent_reference,
+                                    latent_gate=latent_gate, **settings.service_kwargs())
 
     def latent(self, points: torch.Tensor, seed: int = 0) -> torch.Tensor:
         """Canonical centred points (1, M, 3) -> z (1, L), as the verdict encodes them."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from priors.service import POSITIVE_REWARD, ContainerScores
+from priors.service import MASK_SCORE_OFFSET, ContainerScores
 
 
 class OraclePrior:
@@ -64,5 +64,5 @@ class OraclePrior:
                 cover = counts[best] / sizes[best]
             out.chamfer[i] = 1.0 - cover
             if cover >= self.coverage and counts[best] >= self.purity * len(labels):
-                out.positive[i], out.reward[i], out.score[i] = True, POSITIVE_REWARD, 10.0 - (1.0 - cover)
+                out.positive[i], out.score[i] = True, MASK_SCORE_OFFSET - (1.0 - cover)
         return out

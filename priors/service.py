@@ -3,22 +3,23 @@
 Service boundary. The reward transform only calls
 
     service.score(points (B, K, 3), valid (B, K), scene_id=None, states=None, superpoints=None,
-                  point_index=None) -> ContainerScores(reward (B,), positive (B,), chamfer (B,), mask (B, K), score (B,),
+                  point_index=None) -> ContainerScores(positive (B,), chamfer (B,), mask (B, K), score (B,),
                                                          typicality (B,))
 
 so any object with that method (this in-process `PriorService`, the ground-truth `OraclePrior`
 for diagnostics, or a client of a remote service) can stand behind it. `states` (B, 3) are the
 containers' (C_x, C_y, C_d); with a `scene_id` they key the verdict cache.
 
-Steps per container (DESIGN §2 "Reward via the frozen prior"), all batched: centre the valid
+Steps per container (docs/design.md §2), all batched: centre the valid
 points -> f_R -> canonicalise -> f_G encodes and queries the SDF at the points, with the authors'
 two re-weighting rounds (re-encode the points the shape explains) -> candidate |sdf| < δ_d ->
 optional superpoint vote, size checks and [our options] cap and flatness checks -> encode the
 candidate -> [our option: its latent must be typical of single objects, `priors/latent_reference.py`]
 -> SDF volume on the exact grid
 (coarse-to-fine, only for candidates that passed the cheap checks) -> marching cubes -> dense
-surface samples -> two-sided Chamfer < δ_c: reward +10, else -1. Empty, tiny (< min points) and
-non-finite containers are negative without touching the networks.
+surface samples -> two-sided Chamfer < δ_c: positive. Empty, tiny (< min points) and non-finite
+containers are negative without touching the networks. The service gives verdicts, not rewards:
+the env's reward transform turns them into `rl.reward.positive` / `negative`.
 """
 from __future__ import annotations
 
@@ -35,9 +36,10 @@ from priors.latent_reference import LatentReference
 from priors.reconstruction import chamfer_distance
 from priors.rotation import canonicalise
 from priors.verdict_cache import VerdictCache
+from priors.verdict_settings import VerdictSettings
 from src.data.mesh_extraction import mesh_from_volume
 
-POSITIVE_REWARD, NEGATIVE_REWARD = 10.0, -1.0
+MASK_SCORE_OFFSET = 10.0  # a positive's mask score is 10 - Chamfer (the paper's)
 REWEIGHT_ROUNDS = ((5.0, 0.2), (20.0, 0.15))  # (sharpness, weight cut) of the authors' two rounds
 STAGES = ("orientation", "encoder", "sdf_points", "grid", "surface")
 
@@ -46,7 +48,6 @@ STAGES = ("orientation", "encoder", "sdf_points", "grid", "surface")
 class ContainerScores:
     """Verdicts of B containers over K (padded) points each."""
 
-    reward: np.ndarray    # (B,) float32, +10 or -1
     positive: np.ndarray  # (B,) bool
     chamfer: np.ndarray   # (B,) float32, inf where nothing was reconstructed
     mask: np.ndarray      # (B, K) bool candidate points (never padding)
@@ -56,11 +57,11 @@ class ContainerScores:
 
     @classmethod
     def negative(cls, b: int, k: int) -> "ContainerScores":
-        return cls(np.full(b, NEGATIVE_REWARD, np.float32), np.zeros(b, bool), np.full(b, np.inf, np.float32),
+        return cls(np.zeros(b, bool), np.full(b, np.inf, np.float32),
                    np.zeros((b, k), bool), np.zeros(b, np.float32), np.full(b, np.nan, np.float32))
 
     def row(self, i: int) -> tuple:
-        return self.reward[i], self.positive[i], self.chamfer[i], self.mask[i], self.score[i], self.typicality[i]
+        return self.positive[i], self.chamfer[i], self.mask[i], self.score[i], self.typicality[i]
 
 
 def _masked_mean(x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
@@ -116,20 +117,16 @@ class PriorService:
         self.stage_seconds = {k: 0.0 for k in STAGES}
 
     @classmethod
-    def from_bundle(cls, bundle: dict, chamfer_threshold: float, service_cfg=None, cache: VerdictCache | None = None,
-                    **overrides) -> "PriorService":
-        """From `load_prior_bundle(...)`: thresholds and grid from the bundle's prior config."""
-        p = bundle["prior_cfg"]
-        o, m = p.objectness, p.mesh
-        kwargs = dict(sdf_threshold=float(o.sdf_threshold), chamfer_threshold=float(chamfer_threshold),
-                      reweight_rounds=bool(o.reweight_rounds), min_candidate_points=int(o.min_candidate_points),
-                      grid_resolution=int(m.grid_resolution), grid_extent=float(m.grid_extent),
-                      n_surface_samples=int(m.n_surface_samples), diffusion=bundle.get("diffusion"),
-                      ddim_steps=int(p.diffusion.ddim_steps), seed=int(bundle.get("seed", 0)),
+    def from_bundle(cls, bundle: dict, settings: VerdictSettings | None = None, service_cfg=None,
+                    cache: VerdictCache | None = None, **options) -> "PriorService":
+        """From `load_prior_bundle(...)`: the verdict `settings` (default: the bundle's own), the
+        engine options of `prior.service` and any further keyword `options` of the constructor."""
+        settings = settings or VerdictSettings.of_bundle(bundle)
+        kwargs = dict(settings.service_kwargs(), diffusion=bundle.get("diffusion"), seed=int(bundle.get("seed", 0)),
                       latent_reference=bundle.get("latent_reference"))
         if service_cfg is not None:
             kwargs.update(coarse_to_fine=bool(service_cfg.coarse_to_fine), lipschitz=float(service_cfg.lipschitz))
-        kwargs.update(overrides)
+        kwargs.update(options)
         return cls(bundle["orientation"], bundle["shape_prior"], cache=cache, **kwargs)
 
     @contextmanager
@@ -173,7 +170,7 @@ class PriorService:
 
     @staticmethod
     def _set(out: ContainerScores, i: int, row: tuple) -> None:
-        out.reward[i], out.positive[i], out.chamfer[i], out.mask[i], out.score[i], out.typicality[i] = row
+        out.positive[i], out.chamfer[i], out.mask[i], out.score[i], out.typicality[i] = row
 
     # --- the steps ---------------------------------------------------------------------------
     def latent(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
@@ -285,7 +282,7 @@ class PriorService:
             i = int(rows[r])
             out.chamfer[i] = cd
             if cd < self.chamfer_threshold:
-                out.positive[i], out.reward[i], out.score[i] = True, POSITIVE_REWARD, 10.0 - cd
+                out.positive[i], out.score[i] = True, MASK_SCORE_OFFSET - cd
         return out
 
     def _size_ok(self, pts: np.ndarray, mask: np.ndarray) -> np.ndarray:

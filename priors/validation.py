@@ -17,6 +17,7 @@ import torch
 from priors.evaluation import _yaw_matrix, verdict_auc, without_cut
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
+from priors.verdict_settings import VerdictSettings
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.training_data import PriorBatchSampler
 from src.data.object_store import ObjectKey
@@ -59,8 +60,8 @@ class VerdictValidation:
         shape_prior.eval()
         pred = orientation(self.observed)
         yaw = wrap_angle(pred[:, 0] - self.angles[:, 0]).abs().rad2deg().numpy()
-        judge = ObjectnessJudge.from_config(orientation, shape_prior, self.prior_cfg, self.chamfer_threshold,
-                                            diffusion, latent_reference)
+        judge = ObjectnessJudge(orientation, shape_prior, VerdictSettings.from_config(self.prior_cfg, self.chamfer_threshold),
+                                diffusion, latent_reference)
         judge.service.seed = 0
         valid_obj = np.ones(self.observed.shape[:2], dtype=bool)
         obj = judge.service.score(self.observed.numpy(), valid_obj)

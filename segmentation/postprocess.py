@@ -16,7 +16,7 @@ def postprocess(class_logits: torch.Tensor, mask_logits: torch.Tensor, mask_thre
     class_logits (Q, 2), mask_logits (Q, N) -> masks (K, N) bool, scores (K,) float, sorted by
     descending score (ties keep query order). A query is kept when its argmax class is "object"
     (a tie counts as object) and its mask {sigmoid > mask_threshold} has at least `min_points`
-    points and at least one. ">=" (not DESIGN's "> 100") so that exactly the masks the evaluator
+    points and at least one. ">=" (not "> 100") so that exactly the masks the evaluator
     keeps (it drops masks with < 100 points) survive. score = mean sigmoid inside the mask x
     object probability (Mask3D's score).
     """

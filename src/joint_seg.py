@@ -3,8 +3,8 @@ pseudo masks while PPO runs, through the same backbone object the policy reads.
 
 After every PPO update the RL loop calls `step()`: one AdamW step of the Mask3D loss on up to
 `seg.batch_size` scenes that already hold masks (the scenes the agents have visited). The two
-losses take separate optimiser steps on the shared backbone (AdamW for segmentation as in
-DESIGN §2, Adam for PPO); summing them into one step would tie both to one learning rate.
+losses take separate optimiser steps on the shared backbone (AdamW for segmentation as the
+paper's Mask3D head, Adam for PPO; docs/design.md §3); summing them into one step would tie both to one learning rate.
 """
 from __future__ import annotations
 

@@ -60,10 +60,13 @@ logging.getLogger("torchrl").addFilter(_QuietInit())
 
 
 class PseudoMaskBuffer:
-    """Open (resume) or create the buffer folder `root`; capacity / max_scene_points default to the stored ones."""
+    """Open (resume) or create the buffer folder `root`; capacity / max_scene_points default to the stored ones;
+    `merge_iou` / `containment` are the merge thresholds (`rl.masks`)."""
 
-    def __init__(self, root: str | Path, capacity: int | None = None, max_scene_points: int | None = None):
+    def __init__(self, root: str | Path, capacity: int | None = None, max_scene_points: int | None = None,
+                 merge_iou: float = 0.5, containment: float = 0.8):
         self.root = self.store_root = Path(root)
+        self._merge = (float(merge_iou), float(containment))
         self.root.mkdir(parents=True, exist_ok=True)
         self._lock = open(self.root / ".lock", "w")
         try:
@@ -78,7 +81,7 @@ class PseudoMaskBuffer:
             raise
 
     def _load(self, capacity: int | None, max_scene_points: int | None) -> None:
-        self.store = PseudoMaskStore(self.root, create=True)
+        self.store = PseudoMaskStore(self.root, create=True, merge_iou=self._merge[0], containment=self._merge[1])
         self._meta, self._stream = self.root / "buffer.json", self.root / "stream"
         for stale in [*self.root.glob(".*.*"), *self._stream.glob(".*.*"), *(self.root / "scenes").glob(".*")]:
             if stale.name != ".lock":
@@ -209,7 +212,7 @@ class PseudoMaskBuffer:
         score = float(np.float32(score))                        # as the stream stores it: replays merge alike
         full = np.zeros(self.max_scene_points, dtype=bool)
         full[idx] = True
-        masks, scores, kept = merge_mask(work[0], work[1], full[:n_points], score)
+        masks, scores, kept = merge_mask(work[0], work[1], full[:n_points], score, *self._merge)
         if kept:                                                # PseudoMaskStore.add keeps the scene as is otherwise
             work[0], work[1], work[3] = masks, scores, True
             self._counts[scene_id] = len(scores)

@@ -33,7 +33,7 @@ from src.atomic import write_json, write_text
 from src.config import config_to_yaml, repo_path
 from src.metrics import METRIC_COLUMNS, format_table
 
-PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25); DESIGN §4
+PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25); docs/design.md §4
     "GrabS (ours)": (58.7, 85.0, 90.6), "EFEM-style search": (20.7, 34.1, 46.6),
     "HDBSCAN": (7.6, 12.5, 23.4), "Supervised upper bound (GT masks)": (84.1, 96.0, 96.7)}
 
@@ -168,7 +168,7 @@ class Pipeline:
         return train_seg(_with(self.cfg, **over), run_dir)
 
     def _service(self):
-        from priors.reward_service import build_reward_service
+        from envs.build import build_reward_service
 
         return build_reward_service(self.rl_cfg, self.rl_cfg.rl.prior_checkpoint)
 

@@ -70,12 +70,19 @@ class PriorTrainer:
         self._validation = None  # built on first use: VerdictValidation of prior.validation
 
     def _init_from(self, path: Path) -> None:
-        """`prior.init_from`: f_R and f_G weights of an existing bundle (same networks) as the start."""
+        """`prior.init_from`: the weights of `prior.init_networks` (orientation: f_R, generative:
+        f_G) from an existing bundle with the same networks start this run."""
         if path.is_dir():
             path = path / "checkpoints" / "prior.pt"
+        networks = [str(n) for n in self.cfg.prior.init_networks]
+        unknown = sorted(set(networks) - {"orientation", "generative"})
+        if unknown or not networks:
+            raise GrabsError(f"prior.init_networks must list orientation and/or generative, got {networks}")
         payload = load_checkpoint(path, PRIOR_FORMAT)
-        load_weights(self.orientation, payload["orientation"], path, "orientation")
-        load_weights(self.shape_prior, payload["shape_prior"], path, "shape prior")
+        if "orientation" in networks:
+            load_weights(self.orientation, payload["orientation"], path, "orientation")
+        if "generative" in networks:
+            load_weights(self.shape_prior, payload["shape_prior"], path, "shape prior")
 
     def validation(self):
         """The fixed validation set of `prior.validation` (None when `every` is 0)."""
@@ -230,9 +237,11 @@ class PriorTrainer:
             return None
         from priors.latent_reference import fit_reference
         from priors.objectness import ObjectnessJudge
+        from priors.verdict_settings import VerdictSettings
 
-        judge = ObjectnessJudge.from_config(self.orientation, self.shape_prior, self.cfg.prior,
-                                            float(self.cfg.data.chamfer_threshold), self.diffusion)
+        judge = ObjectnessJudge(self.orientation, self.shape_prior,
+                                VerdictSettings.from_config(self.cfg.prior, float(self.cfg.data.chamfer_threshold)),
+                                self.diffusion)
         judge.service.seed = int(self.cfg.seed)
         return fit_reference(judge.service, self.sampler, int(lc.objects_per_class), int(self.cfg.seed),
                              float(self.cfg.prior.orientation.max_tilt_deg), int(lc.k), float(lc.quantile))

@@ -12,8 +12,8 @@ On-disk format (version 1), a folder:
         version   ()  int64                incremented on every rewrite of this scene
 
 Every scene file is replaced atomically (written beside, then renamed), so a reader never sees
-a half-written file and a crash loses at most the mask being added. Merging (DESIGN §2
-"Pseudo masks"): a new mask with IoU >= 0.5 against a stored one keeps only the higher-scoring
+a half-written file and a crash loses at most the mask being added. Merging (docs/design.md §3,
+thresholds `rl.masks`): a new mask with IoU >= 0.5 against a stored one keeps only the higher-scoring
 of the two; a mask more than 80% contained in another is dropped.
 """
 from __future__ import annotations
@@ -54,10 +54,15 @@ def merge_mask(masks: np.ndarray, scores: np.ndarray, mask: np.ndarray, score: f
 
 
 class PseudoMaskStore:
-    """A pseudo-mask folder (see the module docstring); `create=True` makes it if absent."""
+    """A pseudo-mask folder (see the module docstring); `create=True` makes it if absent.
+    `merge_iou` / `containment`: the merge thresholds of `add` (`rl.masks`; the paper's 0.5 / 0.8)."""
 
-    def __init__(self, root: str | Path, create: bool = False):
+    def __init__(self, root: str | Path, create: bool = False, merge_iou: float = 0.5, containment: float = 0.8):
         self.root = Path(root)
+        if not (0.0 < float(merge_iou) <= 1.0 and 0.0 < float(containment) <= 1.0):
+            raise GrabsError(f"pseudo-mask merge thresholds must lie in (0, 1], got merge_iou={merge_iou}, "
+                             f"containment={containment}")
+        self.merge_iou, self.containment = float(merge_iou), float(containment)
         marker = self.root / "format.json"
         if create and not marker.exists():
             (self.root / "scenes").mkdir(parents=True, exist_ok=True)
@@ -114,7 +119,7 @@ class PseudoMaskStore:
             raise GrabsError(f"scene {scene_id}: stored masks cover {masks.shape[1]} points, the new one {n_points}")
         if not len(scores):
             masks = np.zeros((0, n_points), dtype=bool)
-        masks, scores, kept = merge_mask(masks, scores, mask, float(score))
+        masks, scores, kept = merge_mask(masks, scores, mask, float(score), self.merge_iou, self.containment)
         if kept:
             path = self._path(scene_id)
             version = 0

@@ -25,10 +25,9 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from envs.build import make_env
+from envs.build import build_reward_service, make_env
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
-from priors.reward_service import build_reward_service
 from segmentation.backbone import SparseUNet
 from src.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.data.datasets import load_source, scene_sources
@@ -74,7 +73,8 @@ class RLTrainer:
                                     entropy_coeff=float(p.entropy_coef), critic_coeff=float(p.critic_coef))
             self.optimiser = torch.optim.Adam(self.loss.parameters(), lr=float(p.lr))
         self.buffer = PseudoMaskBuffer(self.run_dir / "pseudo_masks", capacity=int(rl.buffer.capacity),
-                                       max_scene_points=int(rl.buffer.max_scene_points))
+                                       max_scene_points=int(rl.buffer.max_scene_points),
+                                       merge_iou=float(rl.masks.merge_iou), containment=float(rl.masks.containment))
         self.rng = make_rng(int(cfg.seed), "rl-drop")
         self.joint = None
         if bool(rl.joint):
@@ -150,7 +150,7 @@ class RLTrainer:
         p = self.cfg.rl.ppo
         with torch.no_grad():
             self.gae(rollout)
-        keep = keep_transitions(rollout, float(p.drop_failed_fraction), self.rng)
+        keep = keep_transitions(rollout, float(p.drop_failed_fraction), self.rng, int(p.drop_failed_min))
         flat = rollout[keep]
         n, mb = flat.shape[0], int(p.minibatch_size)
         sums: dict[str, float] = {}

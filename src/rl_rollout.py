@@ -75,7 +75,7 @@ def episode_ids(done: torch.Tensor) -> torch.Tensor:
 
 
 def keep_transitions(rollout: TensorDictBase, drop_fraction: float, rng: np.random.Generator,
-                     min_failed: int = 10) -> torch.Tensor:
+                     min_failed: int) -> torch.Tensor:
     """(A, T) bool: all transitions, minus `drop_fraction` of the failed trajectories (no positive
     verdict) when more than `min_failed` of them exist (the authors' option; 0 keeps everything)."""
     a, t = rollout.batch_size

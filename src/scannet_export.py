@@ -134,7 +134,7 @@ def evaluate_prediction_folder(pred_dir: str | Path, gt_dir: str | Path, chair_i
     """Evaluate every scene of a ScanNet-format folder against the GT scene with the same id.
 
     chair_id None: class agnostic (all instances, semantic 0 = walls/floor void); else chair mode
-    (non-chair GT void). Every prediction counts for the evaluated class (DESIGN §4), unless
+    (non-chair GT void). Every prediction counts for the evaluated class (docs/design.md §4), unless
     `match_labels` keeps only those whose label_id is `chair_id` (the ScanNet script's behaviour).
     Returns InstanceEvaluator.compute() plus split, scenes, mode and gt_without_predictions."""
     if match_labels and chair_id is None:

@@ -110,3 +110,31 @@ def test_an_experiment_extends_another(tmp_path):
         load_config(["experiment=a"], config_dir=root)
     with pytest.raises(GrabsError, match="extends unknown experiment 'nowhere'"):
         load_config(["experiment=c"], config_dir=root)
+
+
+def _leaf_keys(node, prefix=""):
+    from omegaconf import DictConfig
+
+    for key, value in node.items():
+        if isinstance(value, DictConfig):
+            yield from _leaf_keys(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}"
+
+
+def test_every_config_key_is_read_by_code():
+    """Each key of every group choice and experiment is read by name somewhere in the package code
+    (as `.key` or `"key"`): a key that nothing reads is a setting that does nothing."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = "\n".join(p.read_text() for d in ("src", "envs", "policies", "priors", "segmentation")
+                     for p in (root / d).rglob("*.py"))
+    configs = [load_config([f"{group}={choice}"]) for group in ("data", "policy", "prior", "rl", "seg")
+               for choice in group_choices(group) if not choice.startswith("_")]
+    configs += [load_config([f"experiment={name}"]) for name in group_choices("experiment")]
+    keys = sorted({k for cfg in configs for k in _leaf_keys(cfg)})
+    assert len(keys) > 200
+    unread = [k for k in keys if not re.search(r"\.{0}\b(?!\s*\()|[\"']{0}[\"']".format(re.escape(k.split(".")[-1])), code)]
+    assert unread == [], f"config keys no code reads: {unread}"

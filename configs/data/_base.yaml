@@ -15,7 +15,7 @@ objects:
   near_band: 0.1
   uniform_extent: 0.55
   mesh_resolution: 96      # marching-cubes grid for the exported mesh (pictures, ray casting)
-  partial:                 # partial views for the prior's input (DESIGN §2 stage 1)
+  partial:                 # partial views for the prior's input (docs/design.md §1)
     n_points: 1024
     min_views: 1
     max_views: 12

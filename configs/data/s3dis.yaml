@@ -7,4 +7,4 @@ categories: [chair]
 chamfer_threshold: 0.16
 objects: {source: shapenet}
 scenes: {train: 0, val: 0, test: 272}
-segmentation: {eval_class_ids: [9]}   # chair mode (DESIGN §4)
+segmentation: {eval_class_ids: [9]}   # chair mode (docs/design.md §4)

@@ -7,4 +7,4 @@ categories: [chair]
 chamfer_threshold: 0.14
 objects: {source: shapenet}
 scenes: {train: 1201, val: 312, test: 312}
-segmentation: {eval_class_ids: [5]}   # chair mode (DESIGN §4)
+segmentation: {eval_class_ids: [5]}   # chair mode (docs/design.md §4)

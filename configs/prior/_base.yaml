@@ -41,8 +41,9 @@ negatives:                 # our option: training samples of room structure only
   empty_sdf: 0.1           # surface), so structure alone reconstructs to nothing (0 = paper)
   size: [0.6, 1.6]         # floor patch side lengths
   wall_height: 1.2
-init_from: null            # our option: a prior bundle whose f_R and f_G weights start this run (fine-tuning);
+init_from: null            # our option: a prior bundle whose networks (init_networks) start this run (fine-tuning);
                            # a stage that resumes from its own checkpoint takes that instead
+init_networks: [orientation, generative]   # which of the bundle's networks init_from loads (f_R, f_G)
 logvar_init: null          # our option: initial log sigma^2 of the VAE posterior (null = PyTorch init, paper)
 lr: 1.0e-4
 grad_clip: 4.0
@@ -55,7 +56,6 @@ diffusion:                 # used by prior=diffusion only
   timesteps: 1000
   beta_start: 1.0e-4
   beta_end: 0.02
-  predict: x0
   denoiser_width: 512
   denoiser_layers: 3
   time_embedding_dim: 128
@@ -66,7 +66,7 @@ mesh:
   grid_resolution: 32      # marching cubes on [-1, 1]^3 (exact grid coordinates)
   grid_extent: 1.0
   n_surface_samples: 4096
-objectness:                # the reward test (DESIGN §2, steps 1-4) used to judge the prior
+objectness:                # the reward test (docs/design.md §2, steps 1-4) used to judge the prior
   sdf_threshold: 0.02      # δ_d (δ_c depends on the data: data.chamfer_threshold)
   reweight_rounds: true    # two rounds: exp(-5|sdf|) cut 0.2, then exp(-20|sdf|) cut 0.15
   min_candidate_points: 50

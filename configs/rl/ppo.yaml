@@ -38,7 +38,8 @@ ppo:
   lr: 1.0e-4
   epochs: 4
   minibatch_size: 64
-  drop_failed_fraction: 0.9  # drop 90% of failed trajectories when more than 10 remain
+  drop_failed_fraction: 0.9  # drop 90% of failed trajectories (authors; 0 keeps all) ...
+  drop_failed_min: 10        # ... when more than this many failed trajectories are in the rollout
   grad_clip: 1.0           # our choice (gradient-norm clip of each PPO step)
 iterations: 450            # training scenes visited, one PPO update each
 masks:

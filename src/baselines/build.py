@@ -24,7 +24,7 @@ def build_baseline(name: str, cfg, service=None, rl_run: str | Path | None = Non
     if name not in BASELINES:
         raise GrabsError(f"unknown baseline '{name}'; available: {', '.join(BASELINES)}")
     if service is None:
-        from priors.reward_service import build_reward_service
+        from envs.build import build_reward_service
 
         service = build_reward_service(cfg, cfg.rl.prior_checkpoint)
     if name == "efem":

@@ -46,10 +46,11 @@ def run_random_containers(cfg, run_dir, service=None) -> dict:
     from src.data.datasets import iter_scenes
 
     if service is None:
-        from priors.reward_service import build_reward_service
+        from envs.build import build_reward_service
 
         service = build_reward_service(cfg, cfg.rl.prior_checkpoint)
-    store = PseudoMaskStore(Path(run_dir) / "pseudo_masks", create=True)
+    store = PseudoMaskStore(Path(run_dir) / "pseudo_masks", create=True, merge_iou=float(cfg.rl.masks.merge_iou),
+                            containment=float(cfg.rl.masks.containment))
     c = cfg.rl.container
     counts = write_random_container_masks(
         service, iter_scenes(cfg.data, "train", int(cfg.seed)), store, int(cfg.baselines.random_containers.per_scene),

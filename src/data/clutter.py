@@ -1,5 +1,5 @@
 """EFEM-style clutter for the prior's input: fragments of other objects, a floor or wall plane,
-ball-shaped holes and Gaussian noise (DESIGN §2 stage 1). Works on canonical-frame clouds."""
+ball-shaped holes and Gaussian noise (docs/design.md §1). Works on canonical-frame clouds."""
 from __future__ import annotations
 
 import numpy as np

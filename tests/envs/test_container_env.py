@@ -130,7 +130,7 @@ class _StubService:
         self.calls += 1
         b, k = valid.shape
         out = ContainerScores.negative(b, k)
-        out.positive[0], out.reward[0], out.chamfer[0], out.score[0] = True, 10.0, 0.05, 9.95
+        out.positive[0], out.chamfer[0], out.score[0] = True, 0.05, 9.95
         out.mask[0] = np.asarray(valid[0]) & (np.cumsum(np.asarray(valid[0])) <= 60)
         return out
 
@@ -145,6 +145,16 @@ def test_reward_transform_writes_verdicts_and_terminates():
     assert nxt["terminated"].squeeze(1).tolist() == [True, False, False, False] and nxt["done"][0]
     assert nxt["candidate"][0].sum() == 60 and not nxt["candidate"][1:].any()
     assert torch.isclose(nxt["candidate_score"][0, 0], torch.tensor(9.95))
+
+
+def test_reward_values_come_from_config():
+    from envs.build import make_env
+    from src.config import load_config
+
+    cfg = load_config(["experiment=smoke", "rl.n_agents=4", "rl.reward.positive=3.5", "rl.reward.negative=-0.25"])
+    env = make_env(cfg, [_room(0)], _StubService())
+    nxt = env.step(env.reset().update(_actions(env, 0, 0)))["next"]
+    assert nxt["reward"].squeeze(1).tolist() == [3.5, -0.25, -0.25, -0.25]
 
 
 def test_expand_mask_identity_and_nearest_slot():

@@ -137,3 +137,12 @@ def test_init_from_starts_from_a_bundle_and_rejects_other_networks(tmp_path):
     assert all(torch.equal(v, start.shape_prior.state_dict()[k]) for k, v in saved.items())
     with pytest.raises(GrabsError, match="shape"):
         PriorTrainer(load_config(base + ["run.name=c", f"prior.init_from={bundle}", "prior.decoder.width=48"]), tmp_path / "c")
+    # only f_R from the bundle: f_G keeps its seeded initialisation, whatever its shape
+    fr_only = PriorTrainer(load_config(base + ["run.name=d", f"prior.init_from={bundle}", "prior.init_networks=[orientation]",
+                                               "prior.decoder.width=48"]), tmp_path / "d")
+    saved_fr = torch.load(bundle, weights_only=False)["orientation"]
+    assert all(torch.equal(v, fr_only.orientation.state_dict()[k]) for k, v in saved_fr.items())
+    fresh = PriorTrainer(load_config(base + ["run.name=e", "prior.decoder.width=48"]), tmp_path / "e")
+    assert all(torch.equal(v, fresh.shape_prior.state_dict()[k]) for k, v in fr_only.shape_prior.state_dict().items())
+    with pytest.raises(GrabsError, match="init_networks"):
+        PriorTrainer(load_config(base + ["run.name=f", f"prior.init_from={bundle}", "prior.init_networks=[decoder]"]), tmp_path / "f")

@@ -65,7 +65,7 @@ def test_bundle_carries_the_reference_to_evaluation_and_reward(tmp_path):
     for entry in [*summary["per_class"].values(), *summary["non_objects"].values()]:
         assert len(entry["typicalities"]) == 2 and entry["accept_rate"] <= entry["accept_rate_chamfer_only"]
     assert "typical latent" in (tmp_path / "eval" / "prior_eval.md").read_text()
-    from priors.reward_service import build_reward_service
+    from envs.build import build_reward_service
     reward = build_reward_service(load_config(["experiment=smoke", "rl.reward.cap_margin=0.03", "rl.reward.min_height=0.05"]),
                                   tmp_path / "r")
     assert reward.latent_reference is not None and reward.cut_height == pytest.approx(1.05 - 0.03)

@@ -7,6 +7,7 @@ import torch
 from priors.build import build_diffusion, build_orientation, build_shape_prior
 from priors.diffusion import time_embedding
 from priors.objectness import ObjectnessJudge
+from priors.verdict_settings import VerdictSettings
 from priors.orientation import orientation_loss
 from priors.reconstruction import chamfer_distance, reconstruct_surface, sdf_volume
 from priors.shape_prior import kl_divergence, sdf_loss
@@ -107,8 +108,9 @@ def test_reconstruction_grid_is_exact():
 
 
 def test_objectness_accepts_the_shape_and_rejects_others():
-    judge = ObjectnessJudge(IdentityOrientation(), SpherePrior(), sdf_threshold=0.02, chamfer_threshold=0.05,
-                            grid_resolution=33, grid_extent=1.0, n_surface_samples=2000)
+    settings = VerdictSettings(sdf_threshold=0.02, chamfer_threshold=0.05, reweight_rounds=True, min_candidate_points=50,
+                               grid_resolution=33, grid_extent=1.0, n_surface_samples=2000, ddim_steps=20)
+    judge = ObjectnessJudge(IdentityOrientation(), SpherePrior(), settings)
     rng = np.random.default_rng(0)
     d = rng.normal(size=(800, 3))
     sphere = 0.3 * d / np.linalg.norm(d, axis=1, keepdims=True) + [2.0, 1.0, 0.0]  # anywhere in the scene

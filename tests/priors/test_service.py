@@ -56,7 +56,6 @@ def containers():
 def test_object_positive_plane_negative(containers):
     s = _service().score(*containers)
     assert s.positive.tolist() == [True, False, True, False]
-    assert s.reward.tolist() == [10.0, -1.0, 10.0, -1.0]
     assert np.all(s.chamfer[[0, 2]] < 0.05) and np.allclose(s.score[[0, 2]], 10 - s.chamfer[[0, 2]])
     assert s.mask[0].sum() > 200 and not s.mask[2, 300:].any()  # candidate is on the sphere, never padding
 
@@ -143,7 +142,7 @@ def test_oracle_measures_coverage_on_the_scene_for_sampled_containers():
 
 
 def test_reward_service_from_config(tmp_path):
-    from priors.reward_service import build_reward_service
+    from envs.build import build_reward_service
     from src.config import load_config
     from src.errors import GrabsError
 
@@ -152,6 +151,26 @@ def test_reward_service_from_config(tmp_path):
         build_reward_service(load_config(["experiment=smoke"]))
     with pytest.raises(GrabsError, match="checkpoint not found"):
         build_reward_service(load_config(["experiment=smoke"]), tmp_path / "none.pt")
+
+
+def test_reward_verdict_follows_the_config_and_says_where_it_differs_from_the_bundle():
+    from pathlib import Path
+
+    from envs.build import build_reward_service
+    from src.config import load_config
+
+    fixture = Path(__file__).resolve().parents[1] / "fixtures" / "quick_prior.pt"
+    lines: list[str] = []
+    base = ["experiment=quick", "prior.objectness.latent_check.enabled=true"]   # as the fixture was trained
+    same = build_reward_service(load_config(base), fixture, log=lines.append)
+    assert lines == [] and same.grid_resolution == 32 and same.sdf_threshold == pytest.approx(0.02)
+    changed = build_reward_service(load_config(base + ["prior.mesh.grid_resolution=40", "prior.objectness.sdf_threshold=0.03"]),
+                                   fixture, log=lines.append)
+    assert changed.grid_resolution == 40 and changed.sdf_threshold == pytest.approx(0.03)
+    assert len(lines) == 1 and "prior.mesh.grid_resolution: 32 -> 40" in lines[0]
+    assert "prior.objectness.sdf_threshold: 0.02 -> 0.03" in lines[0]
+    off = build_reward_service(load_config(["experiment=quick"]), fixture, log=lines.append)
+    assert off.latent_reference is not None and "the bundle's (on) is used" in lines[-1]
 
 
 def test_cap_check_rejects_candidates_cut_by_the_container_top():

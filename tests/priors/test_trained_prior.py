@@ -29,7 +29,7 @@ def trained(tmp_path_factory):
 
 
 def _service(bundle, **kw):
-    return PriorService.from_bundle(bundle, float(bundle["data_cfg"]["chamfer_threshold"]), **kw)
+    return PriorService.from_bundle(bundle, **kw)
 
 
 def _objects(store, rng):
@@ -54,13 +54,13 @@ def test_trained_prior_accepts_objects_and_rejects_floor_and_walls(trained):
     paper = _service(bundle)  # the paper's verdict (+ the bundle's latent check)
     got = paper.score(objects, valid)
     assert got.positive.all(), got.chamfer
-    assert (got.reward == 10.0).all() and (got.mask.sum(1) >= 50).all()
+    assert (got.mask.sum(1) >= 50).all()
     assert np.allclose(got.score, 10.0 - got.chamfer)
     fw = paper.score(walls, np.ones((8, K), bool))
     # without the env's checks this prior passes some of them (its Stage-1 evaluation: 10 of 20
     # floor/wall crops), here at most half
     assert fw.positive.mean() <= 0.5, fw.chamfer
-    assert (fw.reward[~fw.positive] == -1.0).all()
+    assert (fw.score[~fw.positive] == 0.0).all()
 
     # with the cap check the env turns on (cap 1.05, margin 0.03): the walls reach the cap and are
     # all negative, while the objects (at most unit height) stay positive

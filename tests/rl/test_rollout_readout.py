@@ -29,12 +29,13 @@ def test_failed_trajectories_are_dropped_only_when_many():
     positive = torch.zeros(a, t, dtype=torch.bool)
     positive[:4, -1] = True                                # 4 successes, 16 failures
     ro = _rollout(done, positive, torch.arange(1, t + 1).expand(a, t))
-    keep = keep_transitions(ro, 0.9, np.random.default_rng(0))
+    keep = keep_transitions(ro, 0.9, np.random.default_rng(0), 10)
     assert keep[:4].all()                                  # successes are always kept
     assert int(keep[4:].all(1).sum()) == 16 - round(0.9 * 16) and not (keep[4:].any(1) & ~keep[4:].all(1)).any()
-    few = keep_transitions(ro[:12], 0.9, np.random.default_rng(0))   # 8 failures: not more than 10, keep all
+    few = keep_transitions(ro[:12], 0.9, np.random.default_rng(0), 10)   # 8 failures: not more than 10, keep all
     assert few.all()
-    assert keep_transitions(ro, 0.0, np.random.default_rng(0)).all()
+    assert not keep_transitions(ro[:12], 0.9, np.random.default_rng(0), 5).all()   # rl.ppo.drop_failed_min 5: dropped
+    assert keep_transitions(ro, 0.0, np.random.default_rng(0), 10).all()
 
 
 def test_mask_matches_gt():

@@ -47,6 +47,26 @@ def test_store_persists_and_reloads(tmp_path):
     assert not list((tmp_path / "pm" / "scenes").glob("*.tmp*"))  # atomic writes leave no temporaries
 
 
+def test_merge_thresholds_come_from_config(tmp_path):
+    from src.config import load_config
+    from src.mask_buffer import PseudoMaskBuffer
+
+    cfg = load_config(["experiment=smoke", "rl.masks.merge_iou=0.9", "rl.masks.containment=0.95"]).rl.masks
+    a, b = np.arange(0, 40), np.arange(10, 50)                            # IoU 0.6: one object at the paper's 0.5
+    paper = PseudoMaskStore(tmp_path / "paper", create=True)
+    assert paper.add("s", 100, a, 9.0) and not paper.add("s", 100, b, 8.0)
+    strict = PseudoMaskStore(tmp_path / "strict", create=True, merge_iou=cfg.merge_iou, containment=cfg.containment)
+    assert strict.add("s", 100, a, 9.0) and strict.add("s", 100, b, 8.0)  # below 0.9: two masks
+    with PseudoMaskBuffer(tmp_path / "buf", capacity=10, max_scene_points=128, merge_iou=cfg.merge_iou,
+                          containment=cfg.containment) as buf:
+        assert buf.add("s", 100, a, 9.0, 0) and buf.add("s", 100, b, 8.0, 0)
+        assert buf.add("s", 100, np.arange(60, 80), 7.0, 0)
+        inside = np.r_[np.arange(60, 69), 90]                             # 90% inside the last one: kept below 0.95
+        assert buf.add("s", 100, inside, 7.5, 0) and not paper.add("s", 100, np.arange(0, 40)[:9].tolist() + [90], 9.5)
+    with pytest.raises(GrabsError, match="merge thresholds"):
+        PseudoMaskStore(tmp_path / "bad", create=True, merge_iou=1.5)
+
+
 def test_store_errors(tmp_path):
     with pytest.raises(GrabsError, match="not a pseudo-mask store"):
         PseudoMaskStore(tmp_path / "missing")
