@@ -16,11 +16,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import machine, write_results  # noqa: E402
-from src.config import load_config  # noqa: E402
+from src.core.config import load_config  # noqa: E402
 from src.data.object_store import ObjectKey, ObjectStore, compute_samples, object_seed  # noqa: E402
 from src.data.procedural_classes import CATEGORIES  # noqa: E402
 from src.data.rooms import farthest_point_indices, generate_room  # noqa: E402
-from src.seeding import make_rng  # noqa: E402
+from src.core.seeding import make_rng  # noqa: E402
 
 
 def time_objects(experiment: str, n_per_class: int) -> dict:

@@ -32,7 +32,7 @@ from priors.evaluation import load_prior_bundle  # noqa: E402
 from priors.service import STAGES, PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
 from priors.verdict_settings import VerdictSettings  # noqa: E402
-from src.config import load_config  # noqa: E402
+from src.core.config import load_config  # noqa: E402
 from src.data.mesh_extraction import grid_points  # noqa: E402
 from src.data.object_store import ObjectStore  # noqa: E402
 from src.data.rooms import generate_room  # noqa: E402

@@ -29,11 +29,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import machine, write_results  # noqa: E402
-from src.config import load_config  # noqa: E402
+from src.core.config import load_config  # noqa: E402
 from src.data.datasets import iter_scenes  # noqa: E402
-from src.rl_eval import evaluate_policy, store_precision  # noqa: E402
-from src.rl_loop import RLTrainer, training_scenes  # noqa: E402
-from src.seeding import seed_everything  # noqa: E402
+from src.evaluation.rl import evaluate_policy, store_precision  # noqa: E402
+from src.stages.rl import RLTrainer, training_scenes  # noqa: E402
+from src.core.seeding import seed_everything  # noqa: E402
 
 
 def run_policy(overrides: list[str], policy: str, iterations: int, eval_scenes: list, root: Path) -> dict:

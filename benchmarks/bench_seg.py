@@ -26,11 +26,11 @@ from benchmarks.common import machine, write_results  # noqa: E402
 from segmentation.augment import augment_points  # noqa: E402
 from segmentation.criterion import SetCriterion  # noqa: E402
 from segmentation.model import SegmentationModel  # noqa: E402
-from src.config import load_config  # noqa: E402
+from src.core.config import load_config  # noqa: E402
 from src.data.object_store import ObjectStore  # noqa: E402
 from src.data.rooms import generate_room  # noqa: E402
-from src.seg_eval import load_seg_bundle  # noqa: E402
-from src.seg_loop import gt_instance_masks  # noqa: E402
+from src.evaluation.seg import load_seg_bundle  # noqa: E402
+from src.stages.seg import gt_instance_masks  # noqa: E402
 
 
 def peak_rss_mb() -> float:

@@ -14,7 +14,7 @@ def write_results(out_dir, stem: str, result: dict, lines: list[str]) -> None:
     """Write `<stem>.json` (all numbers) and `<stem>.md` (the table) into out_dir, and print the table."""
     from pathlib import Path
 
-    from src.atomic import write_json, write_text
+    from src.core.atomic import write_json, write_text
 
     out = Path(out_dir)
     write_json(out / f"{stem}.json", result)

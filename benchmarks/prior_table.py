@@ -23,11 +23,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import machine  # noqa: E402
 from priors.evaluation import evaluate_prior, load_prior_bundle  # noqa: E402
-from src.atomic import write_json, write_text  # noqa: E402
-from src.config import load_config  # noqa: E402
-from src.pipeline import StageClock  # noqa: E402
-from src.prior_loop import train_prior  # noqa: E402
-from src.run_dir import create_run_dir  # noqa: E402
+from src.core.atomic import write_json, write_text  # noqa: E402
+from src.core.config import load_config  # noqa: E402
+from src.stages.pipeline import StageClock  # noqa: E402
+from src.stages.prior import train_prior  # noqa: E402
+from src.core.run_dir import create_run_dir  # noqa: E402
 
 KINDS = ("vae", "ae", "diffusion")
 REUSE = {"vae": (), "ae": ("orientation",), "diffusion": ("orientation", "generative")}

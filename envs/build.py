@@ -16,7 +16,7 @@ from priors.service import PriorService
 from priors.verdict_cache import VerdictCache
 from priors.verdict_settings import VerdictSettings
 from src.data.scene import Scene
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 def container_max_height(cfg) -> float | None:

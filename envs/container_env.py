@@ -31,8 +31,8 @@ from torchrl.envs import EnvBase
 from envs.container_geometry import block_anchors, block_members, container_slots, in_container
 from envs.structure import StructurePlanes
 from src.data.scene import Scene
-from src.errors import GrabsError
-from src.seeding import derive_seed
+from src.core.errors import GrabsError
+from src.core.seeding import derive_seed
 
 MOVES = torch.tensor([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 

@@ -22,7 +22,7 @@ from policies.pointnet import PointNetActorCritic
 from policies.random_policy import RandomPolicy, ZeroCritic
 from policies.scene_encoder import SceneEncoder
 from policies.transformer import TransformerActorCritic
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 KINDS = ("transformer", "pointnet", "random")
 OBS_KEYS = ("points", "valid", "point_index", "container")

@@ -9,7 +9,7 @@ import torch
 
 from policies.heads import ActorCritic, mlp
 from policies.scene_encoder import SceneEncoder
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 class PointNetActorCritic(ActorCritic):

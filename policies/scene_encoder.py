@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 class SceneEncoder(nn.Module):

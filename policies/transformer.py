@@ -14,7 +14,7 @@ from torch import nn
 
 from policies.heads import ActorCritic, mlp
 from policies.scene_encoder import SceneEncoder
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 class Attention(nn.Module):

@@ -9,8 +9,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from src.atomic import write_json
-from src.errors import GrabsError
+from src.core.atomic import write_json
+from src.core.errors import GrabsError
 
 PANELS = (("verdict_auc", "verdict AUC"), ("objects_accept_rate", "objects accepted"),
           ("non_objects_accept_rate", "non-objects accepted"), ("median_of_class_median_yaw_deg", "median yaw error (°)"))

@@ -23,13 +23,13 @@ from priors.verdict_settings import VerdictSettings
 from priors.reconstruction import chamfer_distance, reconstruct_surface
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.training_data import PriorBatchSampler
-from src.atomic import write_json, write_text
-from src.checkpoint import load_checkpoint, load_weights
-from src.config import load_config
+from src.core.atomic import write_json, write_text
+from src.core.checkpoint import load_checkpoint, load_weights
+from src.core.config import load_config
 from src.data.object_store import ObjectKey
 from src.data.render import render_gallery
-from src.errors import GrabsError
-from src.seeding import derive_seed
+from src.core.errors import GrabsError
+from src.core.seeding import derive_seed
 
 
 def load_prior_bundle(path: str | Path) -> dict:

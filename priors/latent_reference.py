@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from sklearn.neighbors import NearestNeighbors
 
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 class LatentReference:
@@ -70,7 +70,7 @@ def fit_reference(service, sampler, objects_per_class: int, seed: int, max_tilt_
     without a reference), then `LatentReference.fit`."""
     from priors.rotation import random_angles, rotate
     from src.data.object_store import ObjectKey
-    from src.seeding import derive_seed
+    from src.core.seeding import derive_seed
 
     rng = np.random.default_rng(derive_seed(seed, "prior", "latent-reference"))
     gen = torch.Generator().manual_seed(derive_seed(seed, "prior-torch", "latent-reference"))

@@ -8,7 +8,7 @@ import numpy as np
 
 from src.data.object_store import ObjectKey, ObjectStore
 from src.data.rooms import generate_room
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 NON_OBJECT_KINDS = ("floor_or_wall", "two_objects", "half_object", "scene_crop")
 

@@ -21,7 +21,7 @@ from priors.verdict_settings import VerdictSettings
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.training_data import PriorBatchSampler
 from src.data.object_store import ObjectKey
-from src.seeding import derive_seed
+from src.core.seeding import derive_seed
 
 
 class VerdictValidation:

@@ -22,7 +22,7 @@ from torch import nn
 from segmentation.sparse_conv import SparseConv3d, SparseConvTranspose3d, SubmanifoldConv3d
 from segmentation.sparse_tensor import SparseTensor
 from segmentation.voxelize import batch_index_from_offset, check_points, collate, split_by_offset, voxel_mean, voxelize
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 NORMS = ("layer", "batch")
 

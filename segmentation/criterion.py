@@ -8,7 +8,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from segmentation.matcher import hungarian_match
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 OBJECT, NO_OBJECT = 0, 1
 

@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from priors.point_ops import farthest_point_sample
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 OBJECT, NO_OBJECT = 0, 1
 

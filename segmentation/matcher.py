@@ -5,7 +5,7 @@ import torch
 import torch.nn.functional as F
 from scipy.optimize import linear_sum_assignment
 
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 OBJECT = 0  # class index of "object" in class logits (Q, 2); index 1 is "no-object"
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import torch
 
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 OBJECT = 0  # class index of "object"; index 1 is "no-object"
 

@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from segmentation.sparse_tensor import KernelMap, SparseTensor
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 def apply_kernel_map(feats: torch.Tensor, weight: torch.Tensor, kmap: KernelMap) -> torch.Tensor:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import torch
 
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 # Spatial padding of the hash box: neighbour keys by addition for kernels up to 2 * 2 + 1.
 HASH_PAD = 2

@@ -8,7 +8,7 @@ from __future__ import annotations
 import torch
 
 from segmentation.sparse_tensor import check_key_range, delinearise, linearise
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 def check_points(points: torch.Tensor, name: str = "points") -> None:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from src.errors import GrabsError, run_cli
+from src.core.errors import GrabsError, run_cli
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -96,8 +96,8 @@ def _evaluate_baseline(args) -> int:
     import torch
 
     from src.baselines.build import build_baseline
-    from src.config import load_config
-    from src.seg_eval import evaluate_predictor, write_seg_eval
+    from src.core.config import load_config
+    from src.evaluation.seg import evaluate_predictor, write_seg_eval
 
     cfg = load_config(args.overrides)
     predict = build_baseline(args.name, cfg, rl_run=args.rl_run)
@@ -121,7 +121,7 @@ def _evaluate_seg(args) -> int:
         raise GrabsError("--chair-id, --match-labels, --label-map and --method go with --pred/--gt, not a checkpoint")
     from omegaconf import OmegaConf
 
-    from src.seg_eval import evaluate_model, load_seg_bundle, method_label, write_seg_eval
+    from src.evaluation.seg import evaluate_model, load_seg_bundle, method_label, write_seg_eval
 
     model, payload = load_seg_bundle(args.checkpoint)
     data_cfg = OmegaConf.create(payload["data_cfg"])
@@ -135,8 +135,8 @@ def _evaluate_seg(args) -> int:
 
 
 def _evaluate_pred_folder(args) -> int:
-    from src.scannet_export import evaluate_prediction_folder
-    from src.seg_eval import write_seg_eval
+    from src.evaluation.scannet_export import evaluate_prediction_folder
+    from src.evaluation.seg import write_seg_eval
 
     if args.pred is None or args.gt is None:
         raise GrabsError("--pred and --gt go together")

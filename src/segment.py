@@ -10,7 +10,7 @@ Per scene, in DIR:
                each point takes its best-scoring mask), label_id
   <scene>.ply  the points coloured by predicted instance (unassigned points grey)
   <scene>.png  the prediction; ground truth | prediction where the input is labelled
-  scannet/<scene>.txt + scannet/predicted_masks/  with --format scannet (src/scannet_export.py)
+  scannet/<scene>.txt + scannet/predicted_masks/  with --format scannet (src/evaluation/scannet_export.py)
 
 Scene ids: a `.npz` file's stem, a `.ply` file's stem without `_vh_clean_2`, a ScanNet folder's
 name, `<Area_N>_<room>` for S3DIS. The ScanNet label_id of every prediction is the chair id
@@ -28,12 +28,12 @@ import torch
 import trimesh
 from tqdm import tqdm
 
-from src.atomic import atomic_path, save_npz
+from src.core.atomic import atomic_path, save_npz
 from src.data.loaders import load_any_scene
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene, load_scene
-from src.errors import GrabsError, run_cli
-from src.scannet_export import LABEL_MAP, write_scannet_predictions
+from src.core.errors import GrabsError, run_cli
+from src.evaluation.scannet_export import LABEL_MAP, write_scannet_predictions
 
 PLY_SUFFIX = "_vh_clean_2"
 
@@ -115,7 +115,7 @@ def write_ply(path: Path, points: np.ndarray, instance: np.ndarray) -> None:
 def write_outputs(out: Path, scene_id: str, scene: Scene, masks: np.ndarray, scores: np.ndarray, label_id: int,
                   scannet: bool, picture: bool = True) -> None:
     """All per-scene files (see the module docstring); masks (K, N) bool, scores (K,)."""
-    from src.seg_eval import masks_to_instance
+    from src.evaluation.seg import masks_to_instance
 
     pred = masks_to_instance(masks, scores).astype(np.int32)
     save_npz(out / f"{scene_id}.npz", points=scene.points, masks=masks, scores=scores.astype(np.float32),
@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
 
-    from src.seg_eval import load_seg_bundle
+    from src.evaluation.seg import load_seg_bundle
 
     model, payload = load_seg_bundle(args.ckpt)
     label_id = bundle_label_id(payload)

@@ -17,20 +17,20 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from src.config import config_to_yaml, load_config
-from src.errors import GrabsError, run_cli
-from src.run_dir import create_run_dir
-from src.seeding import seed_everything
+from src.core.config import config_to_yaml, load_config
+from src.core.errors import GrabsError, run_cli
+from src.core.run_dir import create_run_dir
+from src.core.seeding import seed_everything
 
 
 # stage -> (module, function(cfg, run_dir) -> summary); imported only when the stage runs
 STAGES = {
-    "data": ("src.data_stage", "run_data_stage"),
-    "prior": ("src.prior_loop", "train_prior"),
-    "seg": ("src.seg_loop", "train_seg"),
-    "rl": ("src.rl_loop", "train_rl"),
-    "joint": ("src.rl_loop", "train_rl"),                  # with rl.joint=true
-    "pipeline": ("src.pipeline", "run_pipeline"),
+    "data": ("src.stages.data", "run_data_stage"),
+    "prior": ("src.stages.prior", "train_prior"),
+    "seg": ("src.stages.seg", "train_seg"),
+    "rl": ("src.stages.rl", "train_rl"),
+    "joint": ("src.stages.rl", "train_rl"),                  # with rl.joint=true
+    "pipeline": ("src.stages.pipeline", "run_pipeline"),
     "random_masks": ("src.baselines.random_containers", "run_random_containers"),
 }
 

@@ -13,6 +13,6 @@ def rng():
 
 @pytest.fixture
 def smoke_cfg():
-    from src.config import load_config
+    from src.core.config import load_config
 
     return load_config(["experiment=smoke"])

@@ -4,10 +4,10 @@ import sys
 import pytest
 from omegaconf import OmegaConf
 
-from src.config import CONFIG_DIR, group_choices, load_config
-from src.errors import GrabsError
-from src.run_dir import create_run_dir
-from src.run_logger import RunLogger
+from src.core.config import CONFIG_DIR, group_choices, load_config
+from src.core.errors import GrabsError
+from src.core.run_dir import create_run_dir
+from src.core.run_logger import RunLogger
 
 
 def test_defaults_are_paper_values():

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from src.metrics import InstanceEvaluator, SceneEval, evaluate_scenes, format_table
+from src.evaluation.metrics import InstanceEvaluator, SceneEval, evaluate_scenes, format_table
 
 ALL_KEYS = ("AP", "AP50", "AP25", "RC", "RC50", "RC25", "PR", "PR50", "PR25")
 

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from src.config import load_config
+from src.core.config import load_config
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
 
@@ -54,7 +54,7 @@ def test_pipeline_writes_every_row_and_resumes(cache, tmp_path):
 def test_stage_clock_adds_the_time_of_earlier_interrupted_runs(tmp_path):
     import time
 
-    from src.pipeline import StageClock
+    from src.stages.pipeline import StageClock
 
     path = tmp_path / "elapsed.json"
     with StageClock(path, every=0.02):
@@ -74,8 +74,8 @@ def test_pretrained_prior_is_evaluated_not_trained(tmp_path):
     a missing bundle or one of another kind is a one-line error."""
     from pathlib import Path
 
-    from src.errors import GrabsError
-    from src.pipeline import Pipeline
+    from src.core.errors import GrabsError
+    from src.stages.pipeline import Pipeline
 
     fixture = Path(__file__).resolve().parent / "fixtures" / "quick_prior.pt"
     base = ["experiment=smoke", f"data.cache_dir={tmp_path / 'cache'}", f"run.root={tmp_path}"]

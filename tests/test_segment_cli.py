@@ -10,16 +10,16 @@ import torch
 import trimesh
 
 from segmentation.model import SegmentationModel
-from src.config import load_config
+from src.core.config import load_config
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
 from src.data.scene import load_scene
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 from src.evaluate import main as evaluate_main
-from src.metrics import METRIC_COLUMNS, InstanceEvaluator
-from src.scannet_export import evaluate_prediction_folder, read_scannet_predictions, write_scannet_predictions
+from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator
+from src.evaluation.scannet_export import evaluate_prediction_folder, read_scannet_predictions, write_scannet_predictions
 from src.segment import main as segment_main
-from src.seg_loop import write_seg_bundle
+from src.stages.seg import write_seg_bundle
 
 
 def write_ply(path, xyz, rgb=None):

@@ -48,6 +48,6 @@ masks:
 prior_checkpoint: null     # the frozen prior: runs/<prior run>/checkpoints/prior.pt (not needed for prior=oracle)
 checkpoint_every: 1        # iterations between (buffer flush + atomic checkpoint); joint training reads flushed masks
 joint: false               # true: a segmentation step on the buffer's masks after every PPO update (shared backbone)
-buffer:                    # the pseudo-mask replay buffer (src/mask_buffer.py)
+buffer:                    # the pseudo-mask replay buffer (src/core/mask_buffer.py)
   capacity: 100000         # stream entries (then the oldest are overwritten; the merged store keeps all)
   max_scene_points: 262144 # masks are packed bits over at most this many scene points

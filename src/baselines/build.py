@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 BASELINES = ("hdbscan", "efem", "discovery")
 
@@ -35,8 +35,8 @@ def build_baseline(name: str, cfg, service=None, rl_run: str | Path | None = Non
         return EFEMSearch(service, cfg.baselines.efem, int(cfg.policy.n_points), container_max_height(cfg),
                           float(c.min_radius), float(c.max_radius), float(cfg.rl.masks.merge_iou),
                           float(cfg.rl.masks.containment), int(cfg.seed))
-    from src.rl_eval import DiscoveryOnly
-    from src.rl_loop import RLTrainer
+    from src.evaluation.rl import DiscoveryOnly
+    from src.stages.rl import RLTrainer
 
     if rl_run is None or not (Path(rl_run) / "checkpoints" / "rl_last.pt").is_file():
         raise GrabsError(f"the discovery baseline needs a `train rl` run directory with checkpoints/rl_last.pt, got {rl_run}")

@@ -40,7 +40,7 @@ def score_cylinders(service, scene: Scene, states: np.ndarray, k: int, generator
 def merged_masks(found: list[tuple[np.ndarray, float]], n_points: int, merge_iou: float = 0.5,
                  containment: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
     """Positive (indices, score) pairs of one scene merged as the pseudo-mask store does -> (masks (K, N), scores (K,))."""
-    from src.pseudo_masks import merge_mask
+    from src.core.pseudo_masks import merge_mask
 
     masks, scores = np.zeros((0, n_points), bool), np.zeros(0, np.float32)
     for indices, score in found:

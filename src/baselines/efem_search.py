@@ -14,7 +14,7 @@ import torch
 from envs.container_geometry import block_anchors
 from src.baselines.containers import merged_masks, score_cylinders
 from src.data.scene import Scene
-from src.seeding import derive_seed
+from src.core.seeding import derive_seed
 
 
 class EFEMSearch:

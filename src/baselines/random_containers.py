@@ -9,8 +9,8 @@ import torch
 
 from src.baselines.containers import score_cylinders
 from src.data.scene import Scene
-from src.pseudo_masks import PseudoMaskStore
-from src.seeding import derive_seed, make_rng
+from src.core.pseudo_masks import PseudoMaskStore
+from src.core.seeding import derive_seed, make_rng
 
 
 def random_cylinders(scene: Scene, n: int, rng: np.random.Generator, init_radius: float = 1.5,

@@ -12,8 +12,8 @@ import argparse
 from pathlib import Path
 
 
-from src.config import load_config
-from src.errors import GrabsError, run_cli
+from src.core.config import load_config
+from src.core.errors import GrabsError, run_cli
 
 
 def _parser() -> argparse.ArgumentParser:

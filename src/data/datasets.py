@@ -1,6 +1,6 @@
 """Scenes of a split, from whatever the `data` config points at.
 
-  kind=synthetic : generated rooms (cached under data.cache_dir, see src/data_stage.py)
+  kind=synthetic : generated rooms (cached under data.cache_dir, see src/stages/data.py)
   kind=npz       : <data.root>/<split>/*.npz room files
   kind=scannet   : <data.root>/scans/<scene>/ with data.label_map (default: <root>/scannetv2-labels.combined.tsv);
                    an optional <data.root>/scannetv2_<split>.txt lists the split's scenes
@@ -13,7 +13,7 @@ from typing import Iterator
 
 from src.data.loaders import list_s3dis_rooms, list_scannet_scenes, load_s3dis_room, load_scannet_scene
 from src.data.scene import Scene, load_scene
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 def scene_sources(data_cfg, split: str, seed: int = 0) -> list[Path]:

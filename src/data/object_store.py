@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from src.atomic import save_npz
+from src.core.atomic import save_npz
 from src.data.part_shape import PartShape
 from src.data.procedural_classes import GENERATORS
-from src.errors import GrabsError
-from src.seeding import derive_seed, make_rng
+from src.core.errors import GrabsError
+from src.core.seeding import derive_seed, make_rng
 
 SPLITS = ("train", "val", "test")
 GENERATOR_VERSION = 1  # bump when procedural_classes changes what a seed produces

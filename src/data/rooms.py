@@ -23,8 +23,8 @@ from src.data.object_store import GENERATOR_VERSION, ObjectKey, ObjectStore, obj
 from src.data.primitives import rotation_zyx
 from src.data.procedural_classes import CATEGORY_IDS
 from src.data.scene import Scene
-from src.errors import GrabsError
-from src.seeding import make_rng
+from src.core.errors import GrabsError
+from src.core.seeding import make_rng
 
 MAX_ROOM_RETRIES = 100
 

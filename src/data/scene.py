@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from src.atomic import save_npz
-from src.errors import GrabsError
+from src.core.atomic import save_npz
+from src.core.errors import GrabsError
 
 
 @dataclass

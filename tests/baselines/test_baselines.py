@@ -7,7 +7,7 @@ from src.baselines.efem_search import EFEMSearch
 from src.baselines.hdbscan_baseline import hdbscan_masks
 from src.baselines.random_containers import random_cylinders, write_random_container_masks
 from src.data.scene import Scene
-from src.pseudo_masks import PseudoMaskStore
+from src.core.pseudo_masks import PseudoMaskStore
 from omegaconf import OmegaConf
 
 
@@ -75,8 +75,8 @@ def test_build_baseline_errors():
     import pytest
 
     from src.baselines.build import build_baseline
-    from src.config import load_config
-    from src.errors import GrabsError
+    from src.core.config import load_config
+    from src.core.errors import GrabsError
 
     cfg = load_config(["experiment=smoke", "prior=oracle"])
     with pytest.raises(GrabsError, match="unknown baseline 'kmeans'"):

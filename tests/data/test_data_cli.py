@@ -52,7 +52,7 @@ def test_train_data_stage(tmp_path):
 
 
 def test_generated_rooms_are_found_through_the_config(tmp_path):
-    from src.config import load_config
+    from src.core.config import load_config
     from src.data.datasets import iter_scenes
 
     res = _run("src.train", "data", "experiment=smoke", f"run.root={tmp_path / 'runs'}", "run.name=r",

@@ -9,7 +9,7 @@ from src.data.loaders import load_any_scene
 from src.data.loaders.s3dis import list_s3dis_rooms, load_s3dis_room
 from src.data.loaders.scannet import list_scannet_scenes, load_scannet_scene, read_label_map
 from src.data.loaders.shapenet import SHAPENET_SYNSETS, ShapeNetObjects, load_shapenet_mesh
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 def write_scannet_ply(path, xyz, rgb, faces):
@@ -177,7 +177,7 @@ def test_load_any_scene_rejects_unknown(tmp_path):
 
 
 def test_scenes_from_config(scannet_root, tmp_path):
-    from src.config import load_config
+    from src.core.config import load_config
     from src.data.datasets import iter_scenes
 
     root, _, _ = scannet_root

@@ -6,7 +6,7 @@ from src.data.mesh_extraction import grid_points, mesh_from_sdf
 from src.data.object_store import ObjectKey, ObjectStore, make_shape
 from src.data.partial_views import ViewRenderer, partial_point_cloud
 from src.data.procedural_classes import CATEGORIES, GENERATORS
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 @pytest.mark.parametrize("category", CATEGORIES)
@@ -72,7 +72,7 @@ def test_store_samples_and_cache(tmp_path, smoke_cfg):
     again = store.samples(key)
     assert np.array_equal(again.surface, s.surface)
     # a changed parameter gives a different cache entry; a corrupt entry is regenerated
-    from src.config import load_config
+    from src.core.config import load_config
 
     other = ObjectStore(load_config(["experiment=smoke", "data.objects.n_surface=1500"]).data, 0, tmp_path)
     assert other.cache_path(key) != path

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from src.config import load_config
+from src.core.config import load_config
 from src.data.object_store import ObjectStore
 from src.data.procedural_classes import CATEGORIES
 from src.data.rooms import generate_room

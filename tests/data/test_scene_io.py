@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from src.data.scene import Scene, load_scene, save_scene
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 def _scene(n=50):

@@ -10,7 +10,7 @@ from envs.prior_reward import PriorReward
 from priors.oracle import OraclePrior
 from priors.service import ContainerScores
 from src.data.scene import Scene
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 from torchrl.envs import Compose, StepCounter, TransformedEnv
 
 
@@ -149,7 +149,7 @@ def test_reward_transform_writes_verdicts_and_terminates():
 
 def test_reward_values_come_from_config():
     from envs.build import make_env
-    from src.config import load_config
+    from src.core.config import load_config
 
     cfg = load_config(["experiment=smoke", "rl.n_agents=4", "rl.reward.positive=3.5", "rl.reward.negative=-0.25"])
     env = make_env(cfg, [_room(0)], _StubService())

@@ -5,7 +5,7 @@ import torch
 from envs.container_env import ContainerEnv
 from envs.container_geometry import expand_mask
 from envs.structure import StructurePlanes
-from src.config import load_config
+from src.core.config import load_config
 from src.data.scene import Scene
 
 

@@ -13,7 +13,7 @@ from torchrl.objectives.value import GAE
 
 from policies import ACTION_KEYS, LOG_PROB_KEYS, SceneEncoder, build_actor_critic, deterministic_actions
 from segmentation.backbone import SparseUNet
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 torch.set_num_threads(1)
 A, T, K, N = 4, 3, 64, 500

@@ -4,8 +4,8 @@ import torch
 
 from priors.build import build_shape_prior
 from priors.training_data import PriorBatchSampler
-from src.config import load_config
-from src.prior_loop import warmup_factor
+from src.core.config import load_config
+from src.stages.prior import warmup_factor
 
 
 def test_options_default_to_the_paper():
@@ -91,7 +91,7 @@ def test_calibration_replaces_stale_latent_statistics_with_those_of_the_final_we
 
 
 def test_training_calibrates_the_latent_norm(tmp_path):
-    from src.prior_loop import PriorTrainer
+    from src.stages.prior import PriorTrainer
 
     cfg = load_config(["experiment=smoke", "prior=ae", "prior.latent_norm=batch", "prior.latent_norm_batches=3",
                        f"data.cache_dir={tmp_path / 'cache'}", f"run.root={tmp_path}", "run.name=r"])
@@ -126,8 +126,8 @@ def test_negatives_are_structure_only_with_an_empty_target(tmp_path):
 def test_init_from_starts_from_a_bundle_and_rejects_other_networks(tmp_path):
     import pytest
 
-    from src.errors import GrabsError
-    from src.prior_loop import PriorTrainer, train_prior
+    from src.core.errors import GrabsError
+    from src.stages.prior import PriorTrainer, train_prior
 
     base = ["experiment=smoke", f"data.cache_dir={tmp_path / 'cache'}", f"run.root={tmp_path}"]
     train_prior(load_config(base + ["run.name=a"]), tmp_path / "a")

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from priors.latent_reference import LatentReference
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 from tests.priors.test_service import SpherePrior, UprightOrientation, _batch, _plane, _service, _sphere  # noqa: F401
 
 
@@ -49,9 +49,9 @@ def test_service_rejects_atypical_latents_without_reconstructing():
 
 def test_bundle_carries_the_reference_to_evaluation_and_reward(tmp_path):
     from priors.evaluation import evaluate_prior, load_prior_bundle
-    from src.checkpoint import load_checkpoint, save_checkpoint
-    from src.config import load_config
-    from src.prior_loop import train_prior
+    from src.core.checkpoint import load_checkpoint, save_checkpoint
+    from src.core.config import load_config
+    from src.stages.prior import train_prior
 
     cfg = load_config(["experiment=smoke", f"data.cache_dir={tmp_path / 'cache'}", f"run.root={tmp_path}", "run.name=r",
                        "prior.objectness.latent_check.enabled=true", "prior.objectness.latent_check.objects_per_class=4",

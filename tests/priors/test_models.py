@@ -44,7 +44,7 @@ def test_decoder_split_first_layer_is_the_concatenated_layer():
 
 
 def test_ae_is_deterministic(smoke_cfg):
-    from src.config import load_config
+    from src.core.config import load_config
 
     cfg = load_config(["experiment=smoke", "prior=ae"])
     f_g = build_shape_prior(cfg.prior)

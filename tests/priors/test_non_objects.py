@@ -4,7 +4,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from priors.non_objects import floor_or_wall, scene_crop
-from src.config import load_config
+from src.core.config import load_config
 from src.data.object_store import ObjectStore
 from src.data.rooms import generate_room
 

@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from priors.evaluation import load_prior_bundle
-from src.config import load_config
-from src.errors import GrabsError
-from src.prior_loop import PriorTrainer, train_prior
+from src.core.config import load_config
+from src.core.errors import GrabsError
+from src.stages.prior import PriorTrainer, train_prior
 
 
 @pytest.fixture(scope="module")

@@ -143,8 +143,8 @@ def test_oracle_measures_coverage_on_the_scene_for_sampled_containers():
 
 def test_reward_service_from_config(tmp_path):
     from envs.build import build_reward_service
-    from src.config import load_config
-    from src.errors import GrabsError
+    from src.core.config import load_config
+    from src.core.errors import GrabsError
 
     assert isinstance(build_reward_service(load_config(["prior=oracle", "experiment=smoke"])), OraclePrior)
     with pytest.raises(GrabsError, match="needs a trained prior"):
@@ -157,7 +157,7 @@ def test_reward_verdict_follows_the_config_and_says_where_it_differs_from_the_bu
     from pathlib import Path
 
     from envs.build import build_reward_service
-    from src.config import load_config
+    from src.core.config import load_config
 
     fixture = Path(__file__).resolve().parents[1] / "fixtures" / "quick_prior.pt"
     lines: list[str] = []

@@ -13,7 +13,7 @@ import pytest
 from priors.evaluation import _yaw_matrix, load_prior_bundle
 from priors.non_objects import floor_or_wall
 from priors.service import PriorService
-from src.config import load_config
+from src.core.config import load_config
 from src.data.object_store import ObjectKey, ObjectStore
 
 FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "quick_prior.pt"

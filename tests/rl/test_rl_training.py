@@ -8,13 +8,13 @@ import time
 import pytest
 import torch
 
-from src.config import load_config
+from src.core.config import load_config
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
-from src.errors import GrabsError
-from src.mask_buffer import PseudoMaskBuffer
-from src.pseudo_masks import PseudoMaskStore
-from src.rl_loop import RLTrainer
+from src.core.errors import GrabsError
+from src.core.mask_buffer import PseudoMaskBuffer
+from src.core.pseudo_masks import PseudoMaskStore
+from src.stages.rl import RLTrainer
 
 # a lenient oracle, so that smoke-size rollouts find objects
 ORACLE = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0"]

@@ -6,7 +6,7 @@ import torch
 
 from segmentation.backbone import SparseUNet, scene_relative_features
 from segmentation.voxelize import batch_index_from_offset, collate, voxelize
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 QUICK = [16, 32, 64, 64]
 
@@ -117,7 +117,7 @@ def test_custom_features_and_bad_input():
 
 
 def test_from_config():
-    from src.config import load_config
+    from src.core.config import load_config
 
     cfg = load_config([]).seg.backbone
     net = SparseUNet.from_config(cfg, in_dim=4)

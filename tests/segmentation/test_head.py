@@ -11,7 +11,7 @@ from segmentation.criterion import SetCriterion
 from segmentation.mask3d_head import Mask3DHead
 from segmentation.matcher import hungarian_match, match_cost
 from segmentation.postprocess import postprocess
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 SEG_CFG = Path(__file__).resolve().parents[2] / "configs" / "seg" / "mask3d.yaml"
 BIG = 20.0  # a "confident" logit: sigmoid/softmax errors ~ e^-20
@@ -85,7 +85,7 @@ def test_head_rejects_bad_input():
 
 def test_from_config_reads_project_config():
     from segmentation.model import SegmentationModel
-    from src.config import load_config
+    from src.core.config import load_config
 
     for data, n_queries in (("synthetic", 10), ("scannet", 50)):  # seg.head.n_queries: null = the dataset's
         cfg = load_config([f"data={data}"])

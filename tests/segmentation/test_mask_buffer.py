@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from src.errors import GrabsError
-from src.mask_buffer import PseudoMaskBuffer
-from src.pseudo_masks import PseudoMaskStore
+from src.core.errors import GrabsError
+from src.core.mask_buffer import PseudoMaskBuffer
+from src.core.pseudo_masks import PseudoMaskStore
 
 REPO = Path(__file__).resolve().parents[2]
 SIZES = {"room_a": 300, "room_b": 420, "room_c": 257}
@@ -111,7 +111,7 @@ def test_flush_reopen_and_crash_before_flush(tmp_path, rng):
 
 @pytest.mark.parametrize("where", ["before_commit", "after_commit"])
 def test_kill_inside_flush(tmp_path, rng, monkeypatch, where):
-    import src.mask_buffer as mb
+    import src.core.mask_buffer as mb
 
     ref = PseudoMaskBuffer(tmp_path / "ref", capacity=30, max_scene_points=512)
     buf = PseudoMaskBuffer(tmp_path / "pm", capacity=30, max_scene_points=512)
@@ -193,7 +193,7 @@ def test_more_adds_than_capacity_in_one_flush(tmp_path):
 
 CHILD = textwrap.dedent("""
     import sys, numpy as np
-    from src.mask_buffer import PseudoMaskBuffer
+    from src.core.mask_buffer import PseudoMaskBuffer
     buf = PseudoMaskBuffer(sys.argv[1], capacity=100000, max_scene_points=4096)
     i = buf._state["total"]
     while True:
@@ -212,10 +212,10 @@ def test_killed_process_reopens_consistent(tmp_path):
     root = tmp_path / "pm"
     env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
     last = 0
-    slow = CHILD.replace("from src.mask_buffer import PseudoMaskBuffer",   # widens the commit..apply window
-                         "import time, src.mask_buffer as mb\n_save = mb.save_npz\n"
+    slow = CHILD.replace("from src.core.mask_buffer import PseudoMaskBuffer",   # widens the commit..apply window
+                         "import time, src.core.mask_buffer as mb\n_save = mb.save_npz\n"
                          "mb.save_npz = lambda *a, **k: (_save(*a, **k), time.sleep(0.01))\n"
-                         "from src.mask_buffer import PseudoMaskBuffer")
+                         "from src.core.mask_buffer import PseudoMaskBuffer")
     for delay, code in ((0.013, CHILD), (0.037, slow)):
         proc = subprocess.Popen([sys.executable, "-c", code, str(root)], cwd=REPO, env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from src.errors import GrabsError
-from src.pseudo_masks import PseudoMaskStore, merge_mask
+from src.core.errors import GrabsError
+from src.core.pseudo_masks import PseudoMaskStore, merge_mask
 
 
 def _mask(n, idx):
@@ -48,8 +48,8 @@ def test_store_persists_and_reloads(tmp_path):
 
 
 def test_merge_thresholds_come_from_config(tmp_path):
-    from src.config import load_config
-    from src.mask_buffer import PseudoMaskBuffer
+    from src.core.config import load_config
+    from src.core.mask_buffer import PseudoMaskBuffer
 
     cfg = load_config(["experiment=smoke", "rl.masks.merge_iou=0.9", "rl.masks.containment=0.95"]).rl.masks
     a, b = np.arange(0, 40), np.arange(10, 50)                            # IoU 0.6: one object at the paper's 0.5

@@ -6,14 +6,14 @@ import pytest
 import torch
 
 from segmentation.augment import augment_points
-from src.config import load_config
+from src.core.config import load_config
 from src.data.datasets import iter_scenes
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
-from src.errors import GrabsError
-from src.pseudo_masks import PseudoMaskStore
-from src.seg_eval import load_seg_bundle
-from src.seg_loop import SegTrainer, gt_instance_masks, train_seg
+from src.core.errors import GrabsError
+from src.core.pseudo_masks import PseudoMaskStore
+from src.evaluation.seg import load_seg_bundle
+from src.stages.seg import SegTrainer, gt_instance_masks, train_seg
 
 
 @pytest.fixture(scope="module")

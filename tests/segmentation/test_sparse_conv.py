@@ -7,7 +7,7 @@ from segmentation.sparse_conv import SparseConv3d, SparseConvTranspose3d, Subman
 from segmentation.sparse_tensor import SparseTensor, delinearise, linearise
 from segmentation.voxelize import (batch_index_from_offset, collate, devoxelize, split_by_offset,
                                    voxel_mean, voxelize)
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 
 def random_sites(g, batch, size, occupancy=0.3):

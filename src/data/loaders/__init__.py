@@ -7,7 +7,7 @@ from src.data.loaders.s3dis import list_s3dis_rooms, load_s3dis_room
 from src.data.loaders.scannet import list_scannet_scenes, load_scannet_scene
 from src.data.loaders.shapenet import SHAPENET_SYNSETS, ShapeNetObjects, load_shapenet_mesh
 from src.data.scene import Scene, load_scene
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 __all__ = ["SHAPENET_SYNSETS", "ShapeNetObjects", "list_s3dis_rooms", "list_scannet_scenes", "load_any_scene",
            "load_s3dis_room", "load_scannet_scene", "load_shapenet_mesh"]

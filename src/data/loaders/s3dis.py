@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from src.data.scene import Scene
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 S3DIS_CLASSES = ("ceiling", "floor", "wall", "beam", "column", "window", "door", "table", "chair", "sofa",
                  "bookcase", "board", "clutter")

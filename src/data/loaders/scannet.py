@@ -15,7 +15,7 @@ import numpy as np
 import trimesh
 
 from src.data.scene import Scene
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 NYU40_CHAIR = 5
 

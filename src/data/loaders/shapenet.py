@@ -12,8 +12,8 @@ import numpy as np
 import trimesh
 
 from src.data.mesh_shape import MeshShape, normalise_mesh
-from src.errors import GrabsError
-from src.seeding import make_rng
+from src.core.errors import GrabsError
+from src.core.seeding import make_rng
 
 SHAPENET_SYNSETS = {"chair": "03001627", "sofa": "04256520", "telephone": "04401088", "airplane": "02691156",
                     "rifle": "04090263", "cabinet": "02933112", "table": "04379243"}

@@ -1,7 +1,7 @@
 """`python -m src.train seg`: the segmentation branch trained on pseudo masks (or, labelled as the
 supervised upper bound, on ground-truth instances with `seg.targets=gt`).
 
-Pseudo masks come from the store `train rl` writes (src/pseudo_masks.py); the store is re-read
+Pseudo masks come from the store `train rl` writes (src/core/pseudo_masks.py); the store is re-read
 before every epoch, so training picks up masks added while RL is still running. Scenes without
 any mask are skipped. Checkpoints are written atomically every `seg.checkpoint_every` epochs
 and a run started again with the same `run.name` resumes from the last one. The final bundle
@@ -21,14 +21,14 @@ from tqdm import tqdm
 from segmentation.augment import augment_points
 from segmentation.criterion import SetCriterion
 from segmentation.model import SegmentationModel
-from src.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.data.datasets import iter_scenes
 from src.data.scene import Scene
-from src.errors import GrabsError
-from src.pseudo_masks import PseudoMaskStore
-from src.run_logger import RunLogger
-from src.seeding import derive_seed
-from src.seg_eval import SEG_FORMAT, evaluate_model, method_label, write_seg_eval
+from src.core.errors import GrabsError
+from src.core.pseudo_masks import PseudoMaskStore
+from src.core.run_logger import RunLogger
+from src.core.seeding import derive_seed
+from src.evaluation.seg import SEG_FORMAT, evaluate_model, method_label, write_seg_eval
 
 
 def gt_instance_masks(scene: Scene, class_ids=None) -> np.ndarray:

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from src.atomic import write_text
+from src.core.atomic import write_text
 from src.data.loaders import load_any_scene
 from src.data.scene import Scene
-from src.errors import GrabsError
-from src.metrics import InstanceEvaluator
+from src.core.errors import GrabsError
+from src.evaluation.metrics import InstanceEvaluator
 
 MASK_DIR = "predicted_masks"
 LABEL_MAP = "scannetv2-labels.combined.tsv"

@@ -17,7 +17,7 @@ from segmentation.backbone import SparseUNet
 from segmentation.criterion import SetCriterion
 from segmentation.model import SegmentationModel
 from src.data.scene import Scene
-from src.pseudo_masks import PseudoMaskStore
+from src.core.pseudo_masks import PseudoMaskStore
 
 
 class JointSegmentation:

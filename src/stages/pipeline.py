@@ -29,9 +29,9 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from src.atomic import write_json, write_text
-from src.config import config_to_yaml, repo_path
-from src.metrics import METRIC_COLUMNS, format_table
+from src.core.atomic import write_json, write_text
+from src.core.config import config_to_yaml, repo_path
+from src.evaluation.metrics import METRIC_COLUMNS, format_table
 
 PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25); docs/design.md §4
     "GrabS (ours)": (58.7, 85.0, 90.6), "EFEM-style search": (20.7, 34.1, 46.6),
@@ -111,8 +111,8 @@ class Pipeline:
 
     # --- the stages -----------------------------------------------------------------------------
     def run(self) -> dict:
-        from src.data_stage import run_data_stage
-        from src.prior_loop import train_prior
+        from src.stages.data import run_data_stage
+        from src.stages.prior import train_prior
 
         cfg = self.cfg
         self.stage("data", lambda d: run_data_stage(cfg, d))
@@ -136,7 +136,7 @@ class Pipeline:
         """`prior.pretrained`: the prior stage only evaluates that bundle (`src.evaluate prior`'s table
         in `<run>/prior/eval/`); stage 2 then uses it."""
         from priors.evaluation import evaluate_prior, load_prior_bundle
-        from src.errors import GrabsError
+        from src.core.errors import GrabsError
 
         if not path.exists():
             raise GrabsError(f"prior.pretrained: {path} does not exist (set prior.pretrained=null to train a prior)")
@@ -151,13 +151,13 @@ class Pipeline:
                                                                "median_of_class_median_yaw_symmetric_deg")}}
 
     def _rl(self, run_dir: Path) -> dict:
-        from src.rl_loop import RLTrainer
+        from src.stages.rl import RLTrainer
 
         return RLTrainer(self.rl_cfg, run_dir).train()
 
     def _seg(self, run_dir: Path, targets: str, store: Path | None) -> dict:
-        from src.pseudo_masks import PseudoMaskStore
-        from src.seg_loop import train_seg
+        from src.core.pseudo_masks import PseudoMaskStore
+        from src.stages.seg import train_seg
 
         over = {"seg.targets": targets}
         if store is not None:
@@ -180,7 +180,7 @@ class Pipeline:
     def _evaluate_rows(self, run_dir: Path) -> dict:
         """Every row on the test split, by the same evaluator; returns {row: metrics}."""
         from src.baselines.build import build_baseline
-        from src.seg_eval import evaluate_model, evaluate_predictor, load_seg_bundle
+        from src.evaluation.seg import evaluate_model, evaluate_predictor, load_seg_bundle
 
         cfg, seed = self.rl_cfg, int(self.cfg.seed)
         min_points, progress = int(cfg.seg.evaluation.min_points), bool(cfg.run.progress)

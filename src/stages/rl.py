@@ -29,13 +29,13 @@ from envs.build import build_reward_service, make_env
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
 from segmentation.backbone import SparseUNet
-from src.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.data.datasets import load_source, scene_sources
-from src.errors import GrabsError
-from src.mask_buffer import PseudoMaskBuffer
-from src.rl_rollout import keep_transitions, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
-from src.run_logger import RunLogger
-from src.seeding import derive_seed, make_rng
+from src.core.errors import GrabsError
+from src.core.mask_buffer import PseudoMaskBuffer
+from src.stages.rl_rollout import keep_transitions, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
+from src.core.run_logger import RunLogger
+from src.core.seeding import derive_seed, make_rng
 
 RL_FORMAT = "grabs-rl-checkpoint-v1"
 
@@ -80,7 +80,7 @@ class RLTrainer:
         if bool(rl.joint):
             if not self.trainable:
                 raise GrabsError("joint training needs a trained policy (policy=transformer or pointnet), not policy=random")
-            from src.joint_seg import JointSegmentation
+            from src.stages.joint import JointSegmentation
 
             self.joint = JointSegmentation(cfg, self.backbone, self.buffer.store, make_rng(int(cfg.seed), "rl-joint"))
             self.base.add_scene_listener(self.joint.remember)
@@ -202,7 +202,7 @@ class RLTrainer:
         self.logger.close()
         extra = {}
         if self.joint is not None:
-            from src.seg_loop import write_seg_bundle
+            from src.stages.seg import write_seg_bundle
 
             extra["seg_checkpoint"] = str(write_seg_bundle(self.run_dir / "checkpoints" / "seg.pt", self.cfg,
                                                            self.joint.model, "pseudo"))

@@ -6,14 +6,14 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from src.atomic import write_json
+from src.core.atomic import write_json
 from src.data.generate import generate_objects, generate_rooms, save_object_gallery
 from src.data.object_store import ObjectStore
 from src.data.render import render_scene
 from src.data.rooms import synthetic_rooms_dir
 from src.data.scene import load_scene
-from src.errors import GrabsError
-from src.run_logger import RunLogger
+from src.core.errors import GrabsError
+from src.core.run_logger import RunLogger
 
 
 def rooms_dir(cfg: DictConfig) -> Path:

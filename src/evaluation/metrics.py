@@ -13,7 +13,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from src.errors import GrabsError
+from src.core.errors import GrabsError
 
 # Same construction as ScanNet (float artefacts included) so strictness at each threshold matches.
 THRESHOLDS: tuple[float, ...] = tuple(float(t) for t in np.append(np.arange(0.5, 0.95, 0.05), 0.25))

@@ -2,7 +2,7 @@
 
 `PseudoMaskBuffer(root)` owns one folder (the RL run's `pseudo_masks/`), format version 1:
 
-    format.json, scenes/<id>.npz   the merged `src.pseudo_masks.PseudoMaskStore`: what
+    format.json, scenes/<id>.npz   the merged `src.core.pseudo_masks.PseudoMaskStore`: what
                                    `python -m src.train seg seg.pseudo_masks=<root>` reads (also while RL runs)
     buffer.json                    the commit record, replaced atomically: format, version, capacity,
                                    max_scene_points, seq (flushes), len, cursor, total (entries ever flushed),
@@ -42,9 +42,9 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import LazyMemmapStorage, ReplayBuffer
 
-from src.atomic import atomic_path, save_npz, write_json
-from src.errors import GrabsError
-from src.pseudo_masks import PseudoMaskStore, merge_mask
+from src.core.atomic import atomic_path, save_npz, write_json
+from src.core.errors import GrabsError
+from src.core.pseudo_masks import PseudoMaskStore, merge_mask
 
 BUFFER_FORMAT, BUFFER_VERSION = "grabs-mask-buffer", 1
 DEFAULT_CAPACITY, DEFAULT_MAX_POINTS = 100_000, 262_144

@@ -19,11 +19,11 @@ from priors.orientation import angles_from_sin_cos, orientation_loss
 from priors.rotation import canonicalise, euler_to_matrix, wrap_angle
 from priors.shape_prior import kl_divergence, sdf_loss
 from priors.training_data import PriorBatchSampler
-from src.checkpoint import load_checkpoint, load_weights, save_checkpoint
-from src.config import repo_path
-from src.errors import GrabsError
-from src.run_logger import RunLogger
-from src.seeding import derive_seed
+from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core.config import repo_path
+from src.core.errors import GrabsError
+from src.core.run_logger import RunLogger
+from src.core.seeding import derive_seed
 
 PRIOR_FORMAT = "grabs-prior"
 STAGES = ("orientation", "generative", "diffusion")

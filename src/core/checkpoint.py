@@ -8,8 +8,8 @@ from typing import Any
 import torch
 from torch import nn
 
-from src.atomic import atomic_path
-from src.errors import GrabsError
+from src.core.atomic import atomic_path
+from src.core.errors import GrabsError
 
 
 def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:

@@ -1,4 +1,4 @@
-"""Evaluate a segmentation network on a split with the ScanNet instance AP (src/metrics.py).
+"""Evaluate a segmentation network on a split with the ScanNet instance AP (src/evaluation/metrics.py).
 
 Class-agnostic where `data.segmentation.eval_class_ids` is null (synthetic rooms: every object
 instance pooled, walls and floor void), chair mode where it lists the chair id (ScanNet, S3DIS).
@@ -16,11 +16,11 @@ from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from segmentation.model import SegmentationModel
-from src.atomic import write_json, write_text
-from src.checkpoint import load_checkpoint, load_weights
+from src.core.atomic import write_json, write_text
+from src.core.checkpoint import load_checkpoint, load_weights
 from src.data.datasets import iter_scenes
 from src.data.render import render_comparison
-from src.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
+from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
 
 SEG_FORMAT = "grabs-seg"
 

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from src.atomic import save_npz, write_json
-from src.errors import GrabsError
+from src.core.atomic import save_npz, write_json
+from src.core.errors import GrabsError
 
 STORE_FORMAT, STORE_VERSION = "grabs-pseudo-masks", 1
 _SAFE_ID = re.compile(r"^[A-Za-z0-9_.\-]+$")

@@ -6,8 +6,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from src.atomic import write_text
-from src.config import config_to_yaml
+from src.core.atomic import write_text
+from src.core.config import config_to_yaml
 
 
 def create_run_dir(cfg: DictConfig, stage: str) -> Path:

@@ -1,0 +1,1 @@
+"""Shared infrastructure: config, errors, atomic writes, checkpoints, seeding, run directories, logging, the pseudo-mask store."""

@@ -1,0 +1,1 @@
+"""Metrics (ScanNet instance AP), the ScanNet export, and the evaluation of segmentation and RL runs."""
