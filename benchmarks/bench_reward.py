@@ -27,11 +27,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import machine, write_results  # noqa: E402
+from priors.build import bundle_verdict_settings  # noqa: E402
 from priors.coarse_to_fine import sdf_volume_coarse_to_fine  # noqa: E402
 from priors.evaluation import load_prior_bundle  # noqa: E402
 from priors.service import STAGES, PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
-from priors.verdict_settings import VerdictSettings  # noqa: E402
 from src.core.config import load_config  # noqa: E402
 from src.data.mesh_extraction import grid_points  # noqa: E402
 from src.data.object_store import ObjectStore  # noqa: E402
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> dict:
     for r in range(args.rooms):
         scene = generate_room(store, data_cfg, "test", 60_000 + r)
         rooms.append((scene.scene_id, *containers_of(scene, rng, args.per_room, args.points)))
-    settings = VerdictSettings.of_bundle(bundle)
+    settings = bundle_verdict_settings(bundle)
     n = args.rooms * args.per_room
 
     # the scorers take turns, `--repeats` times (machine drift hits both alike); each reports its

@@ -24,7 +24,7 @@ import torch  # noqa: E402
 
 from benchmarks.common import machine, write_results  # noqa: E402
 from segmentation.augment import augment_points  # noqa: E402
-from segmentation.criterion import SetCriterion  # noqa: E402
+from segmentation.build import build_criterion, build_model  # noqa: E402
 from segmentation.model import SegmentationModel  # noqa: E402
 from src.core.config import load_config  # noqa: E402
 from src.data.object_store import ObjectStore  # noqa: E402
@@ -58,7 +58,7 @@ def time_inference(name: str, model: SegmentationModel, rooms: list) -> dict:
 def time_training(row: dict, model: SegmentationModel, seg_cfg, rooms: list, train_steps: int) -> dict:
     if train_steps:
         bs = int(seg_cfg.batch_size)
-        criterion = SetCriterion.from_config(seg_cfg.loss)
+        criterion = build_criterion(seg_cfg.loss)
         optimiser = torch.optim.AdamW(model.parameters(), lr=1e-4)
         rng = np.random.default_rng(0)
         model.train()
@@ -95,7 +95,7 @@ def main() -> None:
         models.append((f"{args.checkpoint} (trained)", load_seg_bundle(args.checkpoint)[0], None))
     for exp in sorted(args.experiments, key=lambda e: e != "quick"):
         cfg = load_config([f"experiment={exp}"])
-        models.append((f"experiment={exp} (untrained)", SegmentationModel.from_config(cfg.seg, cfg.data).eval(), cfg.seg))
+        models.append((f"experiment={exp} (untrained)", build_model(cfg.seg, cfg.data).eval(), cfg.seg))
     rows = [time_inference(name, model, rooms) for name, model, _ in models]
     for row, (_, model, seg_cfg) in zip(rows, models):
         if seg_cfg is not None:

@@ -10,11 +10,11 @@ from torchrl.envs import Compose, StepCounter, TransformedEnv
 from envs.container_env import ContainerEnv
 from envs.prior_reward import PriorReward
 from envs.structure import StructurePlanes
+from priors.build import build_verdict_settings, bundle_verdict_settings
 from priors.evaluation import load_prior_bundle
 from priors.oracle import OraclePrior
 from priors.service import PriorService
 from priors.verdict_cache import VerdictCache
-from priors.verdict_settings import VerdictSettings
 from src.data.scene import Scene
 from src.core.errors import GrabsError
 
@@ -23,6 +23,14 @@ def container_max_height(cfg) -> float | None:
     """`rl.container.max_height`, or the dataset's cap when that is null (1.05 synthetic, 1.8 real)."""
     h = cfg.rl.container.max_height
     return cfg.data.container_max_height if h is None else h
+
+
+def build_structure_planes(cfg) -> StructurePlanes | None:
+    """`rl.container.structure` -> planes, or None when its `distance` is null (the option is off)."""
+    if cfg is None or cfg.get("distance") is None:
+        return None
+    return StructurePlanes(distance=float(cfg.distance), min_fraction=float(cfg.min_fraction),
+                           min_extent=float(cfg.min_extent), max_planes=int(cfg.max_planes))
 
 
 def make_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], service, seed: int | None = None) -> TransformedEnv:
@@ -36,7 +44,7 @@ def make_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], service, seed: 
                         move_step=float(rl.move_step), resize_ratio=float(rl.resize_ratio),
                         seed=int(cfg.seed if seed is None else seed),
                         floor_margin=None if c.floor_margin is None else float(c.floor_margin),
-                        structure=StructurePlanes.from_config(c.get("structure")))
+                        structure=build_structure_planes(c.get("structure")))
     reward = PriorReward(service, positive=float(rl.reward.positive), negative=float(rl.reward.negative),
                          superpoint_vote=bool(rl.reward.superpoint_vote))
     return TransformedEnv(base, Compose(reward, StepCounter(max_steps=int(rl.max_steps))))
@@ -54,8 +62,8 @@ def build_reward_service(cfg, prior_checkpoint=None, log=print):
     if prior_checkpoint is None:
         raise GrabsError("the reward needs a trained prior: pass its bundle (runs/<prior run>/checkpoints/prior.pt)")
     bundle = load_prior_bundle(prior_checkpoint)
-    settings = VerdictSettings.from_config(cfg.prior, float(cfg.data.chamfer_threshold))
-    changed = settings.differences(VerdictSettings.of_bundle(bundle))
+    settings = build_verdict_settings(cfg.prior, float(cfg.data.chamfer_threshold))
+    changed = settings.differences(bundle_verdict_settings(bundle))
     if changed:
         log(f"[reward] verdict settings from the config, not the prior bundle's: {'; '.join(changed)}")
     if bool(cfg.prior.objectness.latent_check.enabled) != (bundle.get("latent_reference") is not None):

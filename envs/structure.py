@@ -56,11 +56,3 @@ class StructurePlanes:
             structure[inliers] = True
             rest = rest[~structure[rest]]
         return structure
-
-    @classmethod
-    def from_config(cls, cfg) -> "StructurePlanes | None":
-        """`rl.container.structure` -> planes, or None when its `distance` is null (the option is off)."""
-        if cfg is None or cfg.get("distance") is None:
-            return None
-        return cls(distance=float(cfg.distance), min_fraction=float(cfg.min_fraction),
-                   min_extent=float(cfg.min_extent), max_planes=int(cfg.max_planes))

@@ -5,15 +5,23 @@ from priors.diffusion import LatentDiffusion
 from priors.encoder import PointEncoder
 from priors.orientation import OrientationNet
 from priors.shape_prior import ShapePrior
+from priors.verdict_settings import VerdictSettings
+
+
+def build_encoder(encoder_cfg) -> PointEncoder:
+    """From `prior.encoder` (its `n_points` is the input size the data sampler draws, not a layer's)."""
+    c = encoder_cfg
+    return PointEncoder([int(n) for n in c.sa_npoints], [float(r) for r in c.sa_radii], [int(k) for k in c.sa_nsample],
+                        [int(w) for w in c.sa_widths], int(c.attention_heads), int(c.out_dim))
 
 
 def build_orientation(prior_cfg) -> OrientationNet:
-    return OrientationNet(PointEncoder.from_config(prior_cfg.encoder), hidden=int(prior_cfg.orientation.hidden))
+    return OrientationNet(build_encoder(prior_cfg.encoder), hidden=int(prior_cfg.orientation.hidden))
 
 
 def build_shape_prior(prior_cfg) -> ShapePrior:
     kind = "ae" if prior_cfg.kind == "ae" else "vae"  # the diffusion variant sits on a VAE
-    return ShapePrior(PointEncoder.from_config(prior_cfg.encoder), int(prior_cfg.latent_dim),
+    return ShapePrior(build_encoder(prior_cfg.encoder), int(prior_cfg.latent_dim),
                       int(prior_cfg.decoder.width), int(prior_cfg.decoder.n_blocks), kind=kind,
                       fourier_frequencies=int(prior_cfg.decoder.fourier_frequencies),
                       latent_scale=float(prior_cfg.decoder.latent_scale),
@@ -23,6 +31,19 @@ def build_shape_prior(prior_cfg) -> ShapePrior:
 
 def build_diffusion(prior_cfg) -> LatentDiffusion:
     d = prior_cfg.diffusion
-    return LatentDiffusion(PointEncoder.from_config(prior_cfg.encoder), int(prior_cfg.latent_dim), int(d.denoiser_width),
+    return LatentDiffusion(build_encoder(prior_cfg.encoder), int(prior_cfg.latent_dim), int(d.denoiser_width),
                            int(d.denoiser_layers), int(d.time_embedding_dim), int(d.timesteps), float(d.beta_start),
                            float(d.beta_end))
+
+
+def build_verdict_settings(prior_cfg, chamfer_threshold: float) -> VerdictSettings:
+    """From a `prior` config section and δ_c (`data.chamfer_threshold`)."""
+    o, m = prior_cfg.objectness, prior_cfg.mesh
+    return VerdictSettings(float(o.sdf_threshold), float(chamfer_threshold), bool(o.reweight_rounds),
+                           int(o.min_candidate_points), int(m.grid_resolution), float(m.grid_extent),
+                           int(m.n_surface_samples), int(prior_cfg.diffusion.ddim_steps))
+
+
+def bundle_verdict_settings(bundle: dict) -> VerdictSettings:
+    """The settings a prior bundle was trained and evaluated with (its own config)."""
+    return build_verdict_settings(bundle["prior_cfg"], float(bundle["data_cfg"]["chamfer_threshold"]))

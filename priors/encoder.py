@@ -80,12 +80,6 @@ class PointEncoder(nn.Module):
         self.head = mlp([in_dim, out_dim, out_dim], last_act=False, norm=True, per_shape=True)
         self.out_dim = out_dim
 
-    @classmethod
-    def from_config(cls, cfg) -> "PointEncoder":
-        """From `prior.encoder` (its `n_points` is the input size the data sampler draws, not a layer's)."""
-        return cls([int(n) for n in cfg.sa_npoints], [float(r) for r in cfg.sa_radii], [int(k) for k in cfg.sa_nsample],
-                   [int(w) for w in cfg.sa_widths], int(cfg.attention_heads), int(cfg.out_dim))
-
     def forward(self, xyz: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
         feats = xyz
         for level, attention in zip(self.levels, self.attention):

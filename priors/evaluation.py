@@ -15,11 +15,10 @@ import torch
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from priors.build import build_diffusion, build_orientation, build_shape_prior
+from priors.build import build_diffusion, build_orientation, build_shape_prior, build_verdict_settings
 from priors.latent_reference import LatentReference
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
-from priors.verdict_settings import VerdictSettings
 from priors.reconstruction import chamfer_distance, reconstruct_surface
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.training_data import PriorBatchSampler
@@ -137,7 +136,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, "test", cache_dir or data_cfg.cache_dir, n_objects_per_class=n_obj)
     reference = bundle.get("latent_reference")
     judge = ObjectnessJudge(bundle["orientation"], bundle["shape_prior"],
-                            VerdictSettings.from_config(prior_cfg, float(data_cfg.chamfer_threshold)), bundle["diffusion"],
+                            build_verdict_settings(prior_cfg, float(data_cfg.chamfer_threshold)), bundle["diffusion"],
                             reference, latent_gate=False)
     rng = np.random.default_rng(derive_seed(seed, "prior-eval"))
     gen = torch.Generator().manual_seed(derive_seed(seed, "prior-eval-torch"))

@@ -121,7 +121,10 @@ class PriorService:
                     cache: VerdictCache | None = None, **options) -> "PriorService":
         """From `load_prior_bundle(...)`: the verdict `settings` (default: the bundle's own), the
         engine options of `prior.service` and any further keyword `options` of the constructor."""
-        settings = settings or VerdictSettings.of_bundle(bundle)
+        if settings is None:
+            from priors.build import bundle_verdict_settings  # build imports this module's neighbours
+
+            settings = bundle_verdict_settings(bundle)
         kwargs = dict(settings.service_kwargs(), diffusion=bundle.get("diffusion"), seed=int(bundle.get("seed", 0)),
                       latent_reference=bundle.get("latent_reference"))
         if service_cfg is not None:

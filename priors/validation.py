@@ -14,10 +14,10 @@ import math
 import numpy as np
 import torch
 
+from priors.build import build_verdict_settings
 from priors.evaluation import _yaw_matrix, verdict_auc, without_cut
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
-from priors.verdict_settings import VerdictSettings
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.training_data import PriorBatchSampler
 from src.data.object_store import ObjectKey
@@ -60,7 +60,7 @@ class VerdictValidation:
         shape_prior.eval()
         pred = orientation(self.observed)
         yaw = wrap_angle(pred[:, 0] - self.angles[:, 0]).abs().rad2deg().numpy()
-        judge = ObjectnessJudge(orientation, shape_prior, VerdictSettings.from_config(self.prior_cfg, self.chamfer_threshold),
+        judge = ObjectnessJudge(orientation, shape_prior, build_verdict_settings(self.prior_cfg, self.chamfer_threshold),
                                 diffusion, latent_reference)
         judge.service.seed = 0
         valid_obj = np.ones(self.observed.shape[:2], dtype=bool)

@@ -1,4 +1,5 @@
-"""The settings of the prior's verdict (reward steps 1-4), read from config in one place.
+"""The settings of the prior's verdict (reward steps 1-4), read from config in one place
+(`priors/build.py`: `build_verdict_settings`, `bundle_verdict_settings`).
 
 Every verdict — the RL reward's priors service, the prior's evaluation and its validation curves,
 the latent reference's fitting — is built from one `VerdictSettings`, so they cannot drift apart.
@@ -30,19 +31,6 @@ class VerdictSettings:
     grid_extent: float           # ... on [-extent, extent]^3 around the candidate's centre
     n_surface_samples: int       # dense samples of the reconstructed surface for the Chamfer
     ddim_steps: int              # diffusion prior only: DDIM steps of the latent sample
-
-    @classmethod
-    def from_config(cls, prior_cfg, chamfer_threshold: float) -> "VerdictSettings":
-        """From a `prior` config section and δ_c (`data.chamfer_threshold`)."""
-        o, m = prior_cfg.objectness, prior_cfg.mesh
-        return cls(float(o.sdf_threshold), float(chamfer_threshold), bool(o.reweight_rounds), int(o.min_candidate_points),
-                   int(m.grid_resolution), float(m.grid_extent), int(m.n_surface_samples),
-                   int(prior_cfg.diffusion.ddim_steps))
-
-    @classmethod
-    def of_bundle(cls, bundle: dict) -> "VerdictSettings":
-        """The settings a prior bundle was trained and evaluated with (its own config)."""
-        return cls.from_config(bundle["prior_cfg"], float(bundle["data_cfg"]["chamfer_threshold"]))
 
     def service_kwargs(self) -> dict:
         """Keyword arguments of `PriorService` (all fields but none else)."""

@@ -14,7 +14,6 @@ stays available for comparison.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
 
 import torch
 from torch import nn
@@ -133,26 +132,6 @@ class SparseUNet(nn.Module):
         self.up_act = nn.ModuleList([NormReLU(norm, a) for a in widths[:-1]])
         self.decoder = nn.ModuleList([_blocks(2 * w, w, n, norm) for w in widths[:-1]])
         self.head = nn.Linear(widths[0], out_dim)
-
-    @classmethod
-    def from_config(cls, cfg: Mapping[str, Any], in_dim: int = 4) -> SparseUNet:
-        """From the `seg.backbone` group: voxel_size, widths, out_dim, backend (torch | spconv),
-        optional blocks_per_level and norm."""
-        backend = cfg.get("backend", "torch")
-        if backend == "spconv":
-            try:
-                import spconv  # noqa: F401  (GPU-only path; import only when asked for)
-            except ImportError:
-                raise GrabsError("seg.backbone.backend=spconv needs the spconv package (GPU); use backend=torch") from None
-            raise GrabsError("seg.backbone.backend=spconv is not implemented yet; use backend=torch")
-        if backend != "torch":
-            raise GrabsError(f"unknown seg.backbone.backend '{backend}', expected torch or spconv")
-        for key in ("voxel_size", "widths", "out_dim"):
-            if key not in cfg:
-                raise GrabsError(f"seg.backbone.{key} is missing")
-        return cls(in_dim, list(cfg["widths"]), int(cfg["out_dim"]),
-                   blocks_per_level=int(cfg.get("blocks_per_level", 1)),
-                   voxel_size=float(cfg["voxel_size"]), norm=str(cfg.get("norm", "layer")))
 
     def forward(self, points: list[torch.Tensor], feats: list[torch.Tensor] | None = None) -> list[torch.Tensor]:
         """B clouds (N_b, 3) [features (N_b, in_dim)] -> B per-point features (N_b, out_dim)."""

@@ -67,12 +67,6 @@ class SetCriterion(nn.Module):
         self.match_kwargs = {"class_w": class_weight, "bce_w": bce_weight, "dice_w": dice_weight,
                              "num_points": match_points}
 
-    @classmethod
-    def from_config(cls, loss_cfg) -> "SetCriterion":
-        points = loss_cfg.get("match_points", None)
-        return cls(float(loss_cfg.class_weight), float(loss_cfg.bce_weight), float(loss_cfg.dice_weight),
-                   float(loss_cfg.no_object_weight), None if points is None else int(points))
-
     def forward(self, outputs: dict, targets: Sequence[torch.Tensor]) -> dict:
         masks = outputs["mask_logits"]
         if len(targets) != len(masks):

@@ -108,17 +108,6 @@ class Mask3DHead(nn.Module):
         self.class_head = nn.Linear(hidden_dim, 2)
         self.mask_embed = nn.Sequential(nn.Linear(hidden_dim, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, hidden_dim))
 
-    @classmethod
-    def from_config(cls, head_cfg, feat_dim: int) -> "Mask3DHead":
-        get = head_cfg.get
-        return cls(feat_dim, hidden_dim=int(get("hidden_dim", 128)), n_queries=int(head_cfg.n_queries),
-                   n_heads=int(head_cfg.n_heads), ffn_dim=int(head_cfg.ffn_dim), n_layers=int(head_cfg.n_layers),
-                   query_init=str(get("query_init", "learned")),
-                   max_attention_points=get("max_attention_points", 2048),
-                   subset_sampling=str(get("subset_sampling", "random")),
-                   masked_attention=bool(get("masked_attention", True)), dropout=float(get("dropout", 0.0)),
-                   mask_position=bool(get("mask_position", False)))
-
     def _subset(self, xyz: torch.Tensor, gen: torch.Generator | None) -> torch.Tensor:
         """Indices (M,) of the points one scene's cross-attention sees."""
         n, m = xyz.shape[0], self.max_attention_points

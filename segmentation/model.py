@@ -4,7 +4,6 @@ from __future__ import annotations
 from typing import Sequence
 
 import torch
-from omegaconf import OmegaConf
 from torch import nn
 
 from segmentation.backbone import SparseUNet
@@ -27,15 +26,6 @@ class SegmentationModel(nn.Module):
         super().__init__()
         self.backbone, self.head = backbone, head
         self.mask_threshold, self.min_points = float(mask_threshold), int(min_points)
-
-    @classmethod
-    def from_config(cls, seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> "SegmentationModel":
-        """`backbone`: an existing one to share (joint RL + segmentation training); default a new one."""
-        settings = resolved_seg_settings(seg_cfg, data_cfg)
-        backbone = SparseUNet.from_config(seg_cfg.backbone) if backbone is None else backbone
-        head_cfg = OmegaConf.create({**OmegaConf.to_container(seg_cfg.head), "n_queries": settings["n_queries"]})
-        head = Mask3DHead.from_config(head_cfg, backbone.out_dim)
-        return cls(backbone, head, float(seg_cfg.inference.mask_threshold), settings["min_points"])
 
     def forward(self, points: Sequence[torch.Tensor]) -> dict:
         return self.head(self.backbone(list(points)), list(points))

@@ -2,6 +2,7 @@
 import json
 import subprocess
 import sys
+from segmentation.build import build_model
 from types import SimpleNamespace
 
 import numpy as np
@@ -9,7 +10,6 @@ import pytest
 import torch
 import trimesh
 
-from segmentation.model import SegmentationModel
 from src.core.config import load_config
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
@@ -40,7 +40,7 @@ def env(tmp_path_factory):
     cfg = load_config(["experiment=smoke", f"data.cache_dir={root / 'cache'}"])
     rooms = generate_rooms(cfg.data, 0, "test", 2, synthetic_rooms_dir(cfg.data, 0), progress=False)
     torch.manual_seed(0)
-    ckpt = write_seg_bundle(root / "seg.pt", cfg, SegmentationModel.from_config(cfg.seg, cfg.data), "gt")
+    ckpt = write_seg_bundle(root / "seg.pt", cfg, build_model(cfg.seg, cfg.data), "gt")
     pts = load_scene(rooms[0]).points[:1500]
     write_ply(root / "scan0_vh_clean_2.ply", pts, np.full((len(pts), 3), 100))
     write_ply(root / "plain.ply", pts[:800])  # xyz only

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import OmegaConf
+from segmentation.build import build_model
 from tqdm import tqdm
 
 from segmentation.model import SegmentationModel
@@ -32,7 +33,7 @@ def load_seg_bundle(path: str | Path) -> tuple[SegmentationModel, dict]:
         path = path / "checkpoints" / "seg.pt"
     payload = load_checkpoint(path, SEG_FORMAT)
     seg_cfg, data_cfg = OmegaConf.create(payload["seg_cfg"]), OmegaConf.create(payload["data_cfg"])
-    model = SegmentationModel.from_config(seg_cfg, data_cfg)
+    model = build_model(seg_cfg, data_cfg)
     load_weights(model, payload["model"], path, "segmentation")
     payload["path"] = path
     return model.eval(), payload

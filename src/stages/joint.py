@@ -14,8 +14,7 @@ from omegaconf import DictConfig
 
 from segmentation.augment import augment_points
 from segmentation.backbone import SparseUNet
-from segmentation.criterion import SetCriterion
-from segmentation.model import SegmentationModel
+from segmentation.build import build_criterion, build_model
 from src.data.scene import Scene
 from src.core.pseudo_masks import PseudoMaskStore
 
@@ -23,8 +22,8 @@ from src.core.pseudo_masks import PseudoMaskStore
 class JointSegmentation:
     def __init__(self, cfg: DictConfig, backbone: SparseUNet, store: PseudoMaskStore, rng: np.random.Generator):
         self.cfg, self.store, self.rng = cfg, store, rng
-        self.model = SegmentationModel.from_config(cfg.seg, cfg.data, backbone=backbone)
-        self.criterion = SetCriterion.from_config(cfg.seg.loss)
+        self.model = build_model(cfg.seg, cfg.data, backbone=backbone)
+        self.criterion = build_criterion(cfg.seg.loss)
         self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=float(cfg.seg.lr),
                                            weight_decay=float(cfg.seg.weight_decay))
         self.scenes: dict[str, Scene] = {}     # visited scenes by id (their points feed the steps)

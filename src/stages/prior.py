@@ -14,7 +14,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from priors.build import build_diffusion, build_orientation, build_shape_prior
+from priors.build import build_diffusion, build_orientation, build_shape_prior, build_verdict_settings
 from priors.orientation import angles_from_sin_cos, orientation_loss
 from priors.rotation import canonicalise, euler_to_matrix, wrap_angle
 from priors.shape_prior import kl_divergence, sdf_loss
@@ -237,10 +237,9 @@ class PriorTrainer:
             return None
         from priors.latent_reference import fit_reference
         from priors.objectness import ObjectnessJudge
-        from priors.verdict_settings import VerdictSettings
 
         judge = ObjectnessJudge(self.orientation, self.shape_prior,
-                                VerdictSettings.from_config(self.cfg.prior, float(self.cfg.data.chamfer_threshold)),
+                                build_verdict_settings(self.cfg.prior, float(self.cfg.data.chamfer_threshold)),
                                 self.diffusion)
         judge.service.seed = int(self.cfg.seed)
         return fit_reference(judge.service, self.sampler, int(lc.objects_per_class), int(self.cfg.seed),

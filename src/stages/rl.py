@@ -20,15 +20,14 @@ import time
 from functools import partial
 from pathlib import Path
 
-import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
+from segmentation.build import build_backbone
 from tqdm import tqdm
 
 from envs.build import build_reward_service, make_env
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
-from segmentation.backbone import SparseUNet
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.data.datasets import load_source, scene_sources
 from src.core.errors import GrabsError
@@ -58,7 +57,7 @@ class RLTrainer:
         self.service = service if service is not None else build_reward_service(cfg, rl.prior_checkpoint)
         self.env = make_env(cfg, scenes if scenes is not None else training_scenes(cfg), self.service)
         self.base = self.env.base_env
-        self.backbone = SparseUNet.from_config(cfg.seg.backbone)
+        self.backbone = build_backbone(cfg.seg.backbone)
         self.encoder = SceneEncoder(self.backbone, share_grad_pass=True)   # actor + critic: one backbone pass per minibatch
         self.base.add_scene_listener(lambda s: self.encoder.set_scene(torch.from_numpy(s.points)))
         self.actor, self.critic = build_actor_critic(cfg.policy, self.encoder)

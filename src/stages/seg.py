@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
+from segmentation.build import build_criterion, build_model
 from tqdm import tqdm
 
 from segmentation.augment import augment_points
-from segmentation.criterion import SetCriterion
 from segmentation.model import SegmentationModel
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.data.datasets import iter_scenes
@@ -75,8 +75,8 @@ class SegTrainer:
             raise GrabsError("no training scenes")
         self.store = PseudoMaskStore(pseudo_store_path(cfg)) if s.targets == "pseudo" else None
         torch.manual_seed(derive_seed(int(cfg.seed), "seg-init"))
-        self.model = SegmentationModel.from_config(s, cfg.data)
-        self.criterion = SetCriterion.from_config(s.loss)
+        self.model = build_model(s, cfg.data)
+        self.criterion = build_criterion(s.loss)
         self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=float(s.lr), weight_decay=float(s.weight_decay))
         self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
 

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import torch
 
+from envs.build import build_structure_planes
 from envs.container_env import ContainerEnv
 from envs.container_geometry import expand_mask
 from envs.structure import StructurePlanes
@@ -54,9 +55,9 @@ def test_planes_reject_bad_input_and_settings():
         StructurePlanes().mask(np.full((100, 3), np.nan))
     with pytest.raises(ValueError, match="settings"):
         StructurePlanes(distance=0.0)
-    assert StructurePlanes.from_config(None) is None
+    assert build_structure_planes(None) is None
     cfg = load_config(["experiment=smoke"]).rl.container.structure
-    assert StructurePlanes.from_config(cfg) is None                      # off by default (the paper)
+    assert build_structure_planes(cfg) is None                      # off by default (the paper)
 
 
 def test_env_containers_and_masks_leave_the_structure_out():

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from segmentation.backbone import SparseUNet, scene_relative_features
+from segmentation.build import build_backbone
 from segmentation.voxelize import batch_index_from_offset, collate, voxelize
 from src.core.errors import GrabsError
 
@@ -120,18 +121,18 @@ def test_from_config():
     from src.core.config import load_config
 
     cfg = load_config([]).seg.backbone
-    net = SparseUNet.from_config(cfg, in_dim=4)
+    net = build_backbone(cfg, in_dim=4)
     assert net.widths == [32, 64, 128, 256, 256] and net.out_dim == 128 and net.voxel_size == 0.05
     spconv_cfg = dict(cfg, backend="spconv")
     try:
         import spconv  # noqa: F401
     except ImportError:
         with pytest.raises(GrabsError, match="needs the spconv package"):
-            SparseUNet.from_config(spconv_cfg, 4)
+            build_backbone(spconv_cfg, 4)
     with pytest.raises(GrabsError, match="unknown seg.backbone.backend"):
-        SparseUNet.from_config(dict(cfg, backend="minkowski"), 4)
+        build_backbone(dict(cfg, backend="minkowski"), 4)
     with pytest.raises(GrabsError, match="widths is missing"):
-        SparseUNet.from_config({"voxel_size": 0.05, "out_dim": 8}, 4)
+        build_backbone({"voxel_size": 0.05, "out_dim": 8}, 4)
 
 
 def test_learns_a_per_point_label():

@@ -7,6 +7,7 @@ import torch
 import torch.nn.functional as F
 from omegaconf import OmegaConf
 
+from segmentation.build import build_criterion, build_model
 from segmentation.criterion import SetCriterion
 from segmentation.mask3d_head import Mask3DHead
 from segmentation.matcher import hungarian_match, match_cost
@@ -84,15 +85,14 @@ def test_head_rejects_bad_input():
 
 
 def test_from_config_reads_project_config():
-    from segmentation.model import SegmentationModel
     from src.core.config import load_config
 
     for data, n_queries in (("synthetic", 10), ("scannet", 50)):  # seg.head.n_queries: null = the dataset's
         cfg = load_config([f"data={data}"])
-        head = SegmentationModel.from_config(cfg.seg, cfg.data).head
+        head = build_model(cfg.seg, cfg.data).head
         assert head.n_queries == n_queries and len(head.layers) == 1
     cfg = OmegaConf.load(SEG_CFG)
-    crit = SetCriterion.from_config(cfg.loss)
+    crit = build_criterion(cfg.loss)
     assert (crit.class_weight, crit.bce_weight, crit.dice_weight, crit.no_object_weight) == (2.0, 5.0, 2.0, 0.1)
 
 

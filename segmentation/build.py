@@ -1,0 +1,58 @@
+"""Build the segmentation networks and loss from the `seg` config section."""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from omegaconf import OmegaConf
+
+from segmentation.backbone import SparseUNet
+from segmentation.criterion import SetCriterion
+from segmentation.mask3d_head import Mask3DHead
+from segmentation.model import SegmentationModel, resolved_seg_settings
+from src.core.errors import GrabsError
+
+
+def build_backbone(cfg: Mapping[str, Any], in_dim: int = 4) -> SparseUNet:
+    """From the `seg.backbone` group: voxel_size, widths, out_dim, backend (torch | spconv),
+    optional blocks_per_level and norm."""
+    backend = cfg.get("backend", "torch")
+    if backend == "spconv":
+        try:
+            import spconv  # noqa: F401  (GPU-only path; import only when asked for)
+        except ImportError:
+            raise GrabsError("seg.backbone.backend=spconv needs the spconv package (GPU); use backend=torch") from None
+        raise GrabsError("seg.backbone.backend=spconv is not implemented yet; use backend=torch")
+    if backend != "torch":
+        raise GrabsError(f"unknown seg.backbone.backend '{backend}', expected torch or spconv")
+    for key in ("voxel_size", "widths", "out_dim"):
+        if key not in cfg:
+            raise GrabsError(f"seg.backbone.{key} is missing")
+    return SparseUNet(in_dim, list(cfg["widths"]), int(cfg["out_dim"]), blocks_per_level=int(cfg.get("blocks_per_level", 1)),
+                      voxel_size=float(cfg["voxel_size"]), norm=str(cfg.get("norm", "layer")))
+
+
+def build_head(head_cfg, feat_dim: int) -> Mask3DHead:
+    """From `seg.head` (with `n_queries` resolved) over backbone features of `feat_dim`."""
+    get = head_cfg.get
+    return Mask3DHead(feat_dim, hidden_dim=int(get("hidden_dim", 128)), n_queries=int(head_cfg.n_queries),
+                      n_heads=int(head_cfg.n_heads), ffn_dim=int(head_cfg.ffn_dim), n_layers=int(head_cfg.n_layers),
+                      query_init=str(get("query_init", "learned")), max_attention_points=get("max_attention_points", 2048),
+                      subset_sampling=str(get("subset_sampling", "random")),
+                      masked_attention=bool(get("masked_attention", True)), dropout=float(get("dropout", 0.0)),
+                      mask_position=bool(get("mask_position", False)))
+
+
+def build_model(seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> SegmentationModel:
+    """`backbone`: an existing one to share (joint RL + segmentation training); default a new one."""
+    settings = resolved_seg_settings(seg_cfg, data_cfg)
+    backbone = build_backbone(seg_cfg.backbone) if backbone is None else backbone
+    head_cfg = OmegaConf.create({**OmegaConf.to_container(seg_cfg.head), "n_queries": settings["n_queries"]})
+    return SegmentationModel(backbone, build_head(head_cfg, backbone.out_dim), float(seg_cfg.inference.mask_threshold),
+                             settings["min_points"])
+
+
+def build_criterion(loss_cfg) -> SetCriterion:
+    """From `seg.loss`."""
+    points = loss_cfg.get("match_points", None)
+    return SetCriterion(float(loss_cfg.class_weight), float(loss_cfg.bce_weight), float(loss_cfg.dice_weight),
+                        float(loss_cfg.no_object_weight), None if points is None else int(points))
