@@ -15,7 +15,7 @@ demo: $(STAMP)
 	$(PY) -m src.train pipeline experiment=demo run.name=demo
 
 test: $(STAMP)
-	$(PY) -m pytest tests
+	$(PY) -m pytest tests --durations=15
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_data.py

@@ -81,7 +81,7 @@ def load_input(path: Path, label_map: str | None = None) -> tuple[str, Scene]:
     if not path.exists():
         raise GrabsError(f"input not found: {path}")
     if path.is_file() and path.suffix == ".npz":
-        return path.stem, load_scene(path)
+        return path.stem, load_scene(path, labels_required=False)
     if path.is_file() and path.suffix == ".ply":
         scene_id = path.stem[: -len(PLY_SUFFIX)] if path.stem.endswith(PLY_SUFFIX) else path.stem
         return scene_id, _unlabelled(scene_id, path)

@@ -52,21 +52,21 @@ def test_pipeline_writes_every_row_and_resumes(cache, tmp_path):
 
 
 def test_stage_clock_adds_the_time_of_earlier_interrupted_runs(tmp_path):
-    import time
-
     from src.stages.pipeline import StageClock
 
+    now = [100.0]
     path = tmp_path / "elapsed.json"
-    with StageClock(path, every=0.02):
-        time.sleep(0.1)
-        # a kill now would leave the heartbeat's last value on disk
-        assert 0.0 < json.loads(path.read_text())["seconds"] <= 0.1 + 0.05
-    first = json.loads(path.read_text())["seconds"]
-    clock = StageClock(path, every=0.02)          # the stage resumed: starts from the earlier total
-    assert clock.before == pytest.approx(first)
-    with clock:
-        time.sleep(0.05)
-    assert clock.seconds() >= first + 0.05 and json.loads(path.read_text())["seconds"] >= first + 0.05
+    with StageClock(path, every=3600, clock=lambda: now[0]) as clock:   # heartbeats by hand, on a fake clock
+        now[0] += 4.0
+        clock.write()
+        now[0] += 1.0                                                   # a kill now leaves the last heartbeat
+        assert json.loads(path.read_text())["seconds"] == pytest.approx(4.0)
+    assert json.loads(path.read_text())["seconds"] == pytest.approx(5.0)
+    resumed = StageClock(path, every=3600, clock=lambda: now[0])       # the stage resumed: starts from the total
+    assert resumed.before == pytest.approx(5.0)
+    with resumed:
+        now[0] += 2.5
+    assert resumed.seconds() == pytest.approx(7.5) and json.loads(path.read_text())["seconds"] == pytest.approx(7.5)
 
 
 def test_pretrained_prior_is_evaluated_not_trained(tmp_path):

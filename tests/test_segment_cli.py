@@ -44,6 +44,7 @@ def env(tmp_path_factory):
     pts = load_scene(rooms[0]).points[:1500]
     write_ply(root / "scan0_vh_clean_2.ply", pts, np.full((len(pts), 3), 100))
     write_ply(root / "plain.ply", pts[:800])  # xyz only
+    np.savez(root / "points_only.npz", points=pts[:900])  # a scan to segment: no labels
     scene = dict(np.load(rooms[0]))
     scene["points"] = scene["points"].copy()
     scene["points"][5] = np.nan
@@ -51,7 +52,7 @@ def env(tmp_path_factory):
     (root / "corrupt.npz").write_bytes(b"not a zip")
     out = root / "out"
     code = segment_main([str(rooms[0].parent), str(root / "scan0_vh_clean_2.ply"), str(root / "plain.ply"),
-                         str(root / "nan_room.npz"),
+                         str(root / "points_only.npz"), str(root / "nan_room.npz"),
                          str(root / "corrupt.npz"), str(root / "missing.npz"), "--ckpt", str(ckpt),
                          "--out", str(out), "--format", "scannet", "--no-progress"])
     return SimpleNamespace(root=root, cfg=cfg, rooms=rooms, ckpt=ckpt, out=out, code=code, gt_dir=rooms[0].parent)
@@ -59,7 +60,7 @@ def env(tmp_path_factory):
 
 def test_segment_writes_outputs_and_skips_bad_inputs(env):
     assert env.code == 1  # three bad inputs
-    ids = [r.stem for r in env.rooms] + ["scan0", "plain"]
+    ids = [r.stem for r in env.rooms] + ["scan0", "plain", "points_only"]
     for sid in ids:
         for ext in ("npz", "ply", "png"):
             assert (env.out / f"{sid}.{ext}").is_file(), f"{sid}.{ext}"
@@ -143,7 +144,7 @@ def test_round_trip_equals_in_memory(env, tmp_path, chair_id):
 
 
 def test_prediction_without_ground_truth(env):
-    with pytest.raises(GrabsError, match="2 predicted scene.*no ground truth.*plain, scan0"):
+    with pytest.raises(GrabsError, match="3 predicted scene.*no ground truth.*plain, points_only, scan0"):
         evaluate_prediction_folder(env.out / "scannet", env.gt_dir)
 
 

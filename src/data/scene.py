@@ -77,18 +77,23 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> Path:
     return Path(path)
 
 
-def load_scene(path: str | os.PathLike) -> Scene:
-    """Read a room `.npz`; a missing, corrupt or incomplete file raises `GrabsError`."""
+def load_scene(path: str | os.PathLike, labels_required: bool = True) -> Scene:
+    """Read a room `.npz`; a missing, corrupt or incomplete file raises `GrabsError`. With
+    `labels_required=False` (a scan to segment) only `points` is needed: absent `instance` and
+    `semantic` read as 0 (unlabelled)."""
     path = Path(path)
     if not path.is_file():
         raise GrabsError(f"scene file not found: {path}")
     try:
         with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in ("points", "instance", "semantic") if k not in z]
+            needed = ("points", "instance", "semantic") if labels_required else ("points",)
+            missing = [k for k in needed if k not in z]
             if missing:
-                raise GrabsError(f"{path}: missing array(s) {', '.join(missing)} (a room .npz needs points, instance, semantic)")
+                raise GrabsError(f"{path}: missing array(s) {', '.join(missing)} (a room .npz needs {', '.join(needed)})")
             meta = json.loads(str(z["meta"])) if "meta" in z else {}
-            arrays = {k: z[k] for k in ("points", "instance", "semantic")}
+            points = z["points"]
+            arrays = {"points": points, **{k: z[k] if k in z else np.zeros(len(points), np.int32)
+                                           for k in ("instance", "semantic")}}
             colors = z["colors"] if "colors" in z else None
             superpoints = z["superpoints"] if "superpoints" in z else None
     except GrabsError:

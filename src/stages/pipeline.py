@@ -60,20 +60,24 @@ class StageClock:
     stage, rewritten every `every` seconds while it runs, so a killed and resumed stage reports its
     whole time (up to one interval lost per kill)."""
 
-    def __init__(self, path: Path, every: float = 10.0):
-        self.path, self.every = Path(path), float(every)
+    def __init__(self, path: Path, every: float = 10.0, clock=time.time):
+        self.path, self.every, self.clock = Path(path), float(every), clock
         self.before = float(json.loads(self.path.read_text())["seconds"]) if self.path.exists() else 0.0
         self._stop = threading.Event()
 
     def seconds(self) -> float:
-        return self.before + time.time() - self._t0
+        return self.before + self.clock() - self._t0
+
+    def write(self) -> None:
+        """Record the stage's seconds so far (the heartbeat; what a kill leaves on disk)."""
+        write_json(self.path, {"seconds": self.seconds()})
 
     def _beat(self) -> None:
         while not self._stop.wait(self.every):
-            write_json(self.path, {"seconds": self.seconds()})
+            self.write()
 
     def __enter__(self) -> "StageClock":
-        self._t0 = time.time()
+        self._t0 = self.clock()
         self._thread = threading.Thread(target=self._beat, daemon=True)
         self._thread.start()
         return self
@@ -81,7 +85,7 @@ class StageClock:
     def __exit__(self, *exc) -> None:
         self._stop.set()
         self._thread.join()
-        write_json(self.path, {"seconds": self.seconds()})
+        self.write()
 
 
 class Pipeline:

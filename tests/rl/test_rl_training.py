@@ -3,7 +3,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 import torch
@@ -69,18 +68,34 @@ def test_joint_training_writes_a_segmentation_bundle(cache, tmp_path):
     assert any(not torch.equal(a, b) for a, b in zip(head_before, trainer.joint.model.head.parameters()))
 
 
+# the CLI, with every checkpoint reported on stdout: the parent kills the run right after a known
+# iteration's checkpoint (read from the pipe, no polling)
+_REPORTING_CLI = """
+import sys
+import src.stages.rl as rl
+_save = rl.RLTrainer.save
+def save(self):
+    _save(self)
+    print("checkpoint", self.iteration, flush=True)
+rl.RLTrainer.save = save
+from src.train import main
+main(sys.argv[1:])
+"""
+
+
 def test_a_killed_run_resumes_with_its_buffer(cache, tmp_path):
-    args = [sys.executable, "-m", "src.train", "rl", *[a for a in _cfg_args(tmp_path, cache)]]
+    args = [sys.executable, "-m", "src.train", "rl", *_cfg_args(tmp_path, cache)]
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    proc = subprocess.Popen(args + ["rl.iterations=1000"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    log = tmp_path / "child.err"
+    with open(log, "w") as err:  # a file, not a pipe: the progress bars never block the child
+        proc = subprocess.Popen([sys.executable, "-c", _REPORTING_CLI, "rl", *_cfg_args(tmp_path, cache),
+                                 "rl.iterations=1000"], env=env, stdout=subprocess.PIPE, stderr=err, text=True)
     ckpt = tmp_path / "r" / "checkpoints" / "rl_last.pt"
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        if ckpt.exists() and ckpt.stat().st_size > 0:
-            state = torch.load(ckpt, weights_only=False)
-            if state["iteration"] >= 2:
-                break
-        time.sleep(0.2)
+    for line in proc.stdout:
+        if line.startswith("checkpoint ") and int(line.split()[1]) >= 2:
+            break
+    else:
+        raise AssertionError(log.read_text()[-2000:])
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     state = torch.load(ckpt, weights_only=False)
