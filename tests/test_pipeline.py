@@ -29,6 +29,7 @@ def _run(tmp_path, cache, *extra):
                                                                                   "PATH": "/usr/bin:/bin"})
 
 
+@pytest.mark.slow
 def test_pipeline_writes_every_row_and_resumes(cache, tmp_path):
     # the oracle prior (diagnostic) with lenient verdicts, so smoke-size agents find masks
     extra = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0"]
@@ -69,6 +70,7 @@ def test_stage_clock_adds_the_time_of_earlier_interrupted_runs(tmp_path):
     assert resumed.seconds() == pytest.approx(7.5) and json.loads(path.read_text())["seconds"] == pytest.approx(7.5)
 
 
+@pytest.mark.slow
 def test_pretrained_prior_is_evaluated_not_trained(tmp_path):
     """prior.pretrained: the prior stage evaluates the bundle (no training) and stage 2 scores with it;
     a missing bundle or one of another kind is a one-line error."""

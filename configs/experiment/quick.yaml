@@ -1,4 +1,8 @@
-# A meaningful run on 2 CPU cores: fewer and smaller samples, same method.
+# A meaningful run on 2 CPU cores: fewer and smaller samples and networks, shorter budgets. It also
+# turns on these options beside the paper (each documented where it is defined):
+#   prior.pretrained (the shipped prior), prior.decoder.fourier_frequencies and latent_scale,
+#   prior.latent_norm, prior.logvar_init, prior.kl_warmup, prior.clutter_warmup (for a prior it trains),
+#   seg.head.mask_position, seg.schedule=onecycle.
 data:
   objects:
     per_class: {train: 100, val: 20, test: 40}

@@ -3,6 +3,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from src.data.scene import load_scene
 
@@ -51,6 +52,7 @@ def test_train_data_stage(tmp_path):
     assert (run / "data.csv").read_text().startswith("step,objects,seconds")
 
 
+@pytest.mark.slow
 def test_generated_rooms_are_found_through_the_config(tmp_path):
     from src.core.config import load_config
     from src.data.datasets import iter_scenes

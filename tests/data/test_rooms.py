@@ -27,6 +27,7 @@ def test_same_seed_same_room(room_cfg):
     assert not np.array_equal(a.points, c.points)
 
 
+@pytest.mark.slow
 def test_hundred_test_rooms_follow_the_recipe(test_rooms):
     seen = set()
     for room in test_rooms:

@@ -3,7 +3,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 
+
+@pytest.mark.slow
 def test_prior_table_script_smoke(tmp_path):
     root = Path(__file__).resolve().parents[2]
     res = subprocess.run([sys.executable, str(root / "benchmarks" / "prior_table.py"), "--experiment", "smoke",

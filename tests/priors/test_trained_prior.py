@@ -44,6 +44,7 @@ def _objects(store, rng):
     return np.stack(out).astype(np.float32)
 
 
+@pytest.mark.slow
 def test_trained_prior_accepts_objects_and_rejects_floor_and_walls(trained):
     bundle, data_cfg, store = trained
     rng = np.random.default_rng(0)

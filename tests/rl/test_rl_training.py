@@ -83,6 +83,7 @@ main(sys.argv[1:])
 """
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_with_its_buffer(cache, tmp_path):
     args = [sys.executable, "-m", "src.train", "rl", *_cfg_args(tmp_path, cache)]
     env = dict(os.environ, OMP_NUM_THREADS="1")
