@@ -128,12 +128,12 @@ def _accept_rates(positives: list, typicalities: list, reference) -> dict:
 
 @torch.no_grad()
 def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = None, non_objects_per_kind: int | None = None,
-                   cache_dir: str | None = None, progress: bool = True) -> dict:
+                   cache_dir: str | None = None, progress: bool = True, split: str = "test") -> dict:
     prior_cfg, data_cfg, seed = bundle["prior_cfg"], bundle["data_cfg"], bundle["seed"]
     n_obj = int(objects_per_class or prior_cfg.evaluation.objects_per_class)
     n_non = int(non_objects_per_kind or prior_cfg.evaluation.non_objects_per_kind)
     data_cfg = without_cut(data_cfg)
-    sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, "test", cache_dir or data_cfg.cache_dir, n_objects_per_class=n_obj)
+    sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, split, cache_dir or data_cfg.cache_dir, n_objects_per_class=n_obj)
     reference = bundle.get("latent_reference")
     judge = ObjectnessJudge(bundle["orientation"], bundle["shape_prior"],
                             build_verdict_settings(prior_cfg, float(data_cfg.chamfer_threshold)), bundle["diffusion"],
@@ -155,7 +155,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     for category in data_cfg.categories:
         yaw, yaw_sym, cd_full, cd_clutter, accepted, verdict_cd, typ = [], [], [], [], [], [], []
         for i in range(n_obj):
-            key = ObjectKey(str(category), "test", i)
+            key = ObjectKey(str(category), split, i)
             truth = sampler.samples(key).surface
             truth = truth[rng.choice(len(truth), min(len(truth), 5000), replace=False)]
             cloud, _ = sampler.input_cloud(key, rng)
@@ -190,7 +190,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     for kind in tqdm(NON_OBJECT_KINDS, desc="prior/eval non-objects", disable=not progress):
         verdicts, verdict_cd, typ = [], [], []
         for i in range(n_non):
-            pts = non_object(kind, sampler.store, data_cfg, keys, rng, n_points, i)
+            pts = non_object(kind, sampler.store, data_cfg, keys, rng, n_points, i, split)
             verdict = judge(pts @ _yaw_matrix(rng.uniform(-math.pi, math.pi)).T, seed=i)
             verdicts.append(verdict.positive)
             verdict_cd.append(float(verdict.chamfer))
@@ -200,7 +200,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     all_yaw = [v["median_yaw_error_deg"] for v in per_class.values()]
     object_cds = [c for v in per_class.values() for c in v["verdict_chamfers"]]
     non_cds = [c for v in non.values() for c in v["verdict_chamfers"]]
-    summary = {"checkpoint": str(bundle["path"]), "kind": bundle["kind"], "per_class": per_class, "non_objects": non,
+    summary = {"checkpoint": str(bundle["path"]), "kind": bundle["kind"], "split": split, "per_class": per_class, "non_objects": non,
                "objects_accept_rate": float(np.mean([v["accept_rate"] for v in per_class.values()])),
                "non_objects_accept_rate": float(np.mean([v["accept_rate"] for v in non.values()])),
                "objects_accept_rate_chamfer_only": float(np.mean([v["accept_rate_chamfer_only"] for v in per_class.values()])),
@@ -232,7 +232,8 @@ def _median_cd(entry: dict) -> str:
 
 
 def format_prior_table(summary: dict) -> str:
-    lines = [f"Prior `{summary['kind']}` ({summary['checkpoint']}), δ_c = {summary['chamfer_threshold']}", "",
+    lines = [f"Prior `{summary['kind']}` ({summary['checkpoint']}), δ_c = {summary['chamfer_threshold']}, "
+             f"{summary.get('split', 'test')} split", "",
              "| class | median yaw err (°) | p90 yaw err (°) | median, up to symmetry (°) | CD full | CD cluttered "
              "| no surface | verdict CD | accepted |",
              "|---|---|---|---|---|---|---|---|---|"]

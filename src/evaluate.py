@@ -31,6 +31,8 @@ def main(argv: list[str] | None = None) -> int:
     prior.add_argument("--objects-per-class", type=int, default=None)
     prior.add_argument("--non-objects-per-kind", type=int, default=None)
     prior.add_argument("--cache-dir", default=None, help="object cache (default: the training run's data.cache_dir)")
+    prior.add_argument("--split", default="test", choices=["val", "test"],
+                       help="objects and rooms to judge: choose thresholds on val, report test (default test)")
     prior.add_argument("--no-progress", action="store_true")
     seg = sub.add_parser("seg", help="instance AP of a segmentation checkpoint on a split of its dataset, "
                                      "or of a ScanNet-format prediction folder (--pred, --gt)")
@@ -84,9 +86,9 @@ def main(argv: list[str] | None = None) -> int:
     bundle = load_prior_bundle(args.checkpoint)
     path = bundle["path"]
     default = path.parent.parent / "eval" if path.parent.name == "checkpoints" else Path("results") / "priors" / path.stem
-    out = Path(args.out) if args.out else default
+    out = Path(args.out) if args.out else default if args.split == "test" else default / args.split
     summary = evaluate_prior(bundle, out, args.objects_per_class, args.non_objects_per_kind, args.cache_dir,
-                             progress=not args.no_progress)
+                             progress=not args.no_progress, split=args.split)
     print(format_prior_table(summary))
     print(f"\nwrote {out / 'prior_eval.json'}, {out / 'prior_eval.md'}")
     return 0

@@ -85,6 +85,13 @@ def test_evaluate_cli_writes_table(tmp_path, cache):
         assert len(cds) == entry["n"]
         assert np.mean(cds < summary["chamfer_threshold"]) == pytest.approx(entry["accept_rate"])
     assert "verdict CD" in res.stdout and 0.0 <= summary["verdict_auc"] <= 1.0
+    assert summary["split"] == "test" and "test split" in res.stdout
+    val = subprocess.run([sys.executable, "-m", "src.evaluate", "prior", str(tmp_path / "r"), "--no-progress",
+                          "--cache-dir", cache, "--split", "val", "--objects-per-class", "1", "--non-objects-per-kind", "1"],
+                         capture_output=True, text=True)
+    assert val.returncode == 0, val.stderr
+    on_val = json.loads((tmp_path / "r" / "eval" / "val" / "prior_eval.json").read_text())
+    assert on_val["split"] == "val" and "val split" in val.stdout   # thresholds are chosen here, never on test
 
 
 def test_yaw_symmetries_of_a_box_a_square_and_a_chair():
