@@ -49,7 +49,7 @@ def run_policy(overrides: list[str], policy: str, iterations: int, eval_scenes: 
     rows = list(csv.DictReader(open(root / policy / "rl.csv")))
     tail = rows[-max(1, len(rows) // 4):]
     train_scenes = {s.scene_id: s.instance for s in (f() for f in training_scenes(cfg))}
-    masks, matched, background = store_precision(trainer.buffer.store, train_scenes)
+    masks, matched, background = store_precision(trainer.buffer.reader(), train_scenes)
     t1 = time.time()
     ev = evaluate_policy(cfg, trainer.actor, trainer.encoder, trainer.service, eval_scenes, seed=int(cfg.seed) + 1)
     out = {"policy": policy, "iterations": iterations, "train_seconds": train_seconds, "eval_seconds": time.time() - t1,

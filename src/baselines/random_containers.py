@@ -2,6 +2,7 @@
 radii, judged by the prior; the positives become pseudo masks for the segmentation branch."""
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,7 @@ import torch
 
 from src.baselines.containers import score_cylinders
 from src.data.scene import Scene
-from src.core.pseudo_masks import PseudoMaskStore
+from src.core.mask_buffer import PseudoMaskBuffer
 from src.core.seeding import derive_seed, make_rng
 
 
@@ -22,12 +23,13 @@ def random_cylinders(scene: Scene, n: int, rng: np.random.Generator, init_radius
     return np.c_[centres, radii].astype(np.float32)
 
 
-def write_random_container_masks(service, scenes, store: PseudoMaskStore, n: int, n_points: int,
+def write_random_container_masks(service, scenes, buffer: PseudoMaskBuffer, n: int, n_points: int,
                                  max_height: float | None, seed: int, init_radius: float = 1.5,
                                  min_radius: float = 0.15, ratio: float = 0.75) -> dict:
-    """Judge `n` random cylinders in every scene; positives go into `store`. Returns counts."""
+    """Judge `n` random cylinders in every scene; positives go into the pseudo-mask `buffer` (flushed
+    after each scene, its index as the entries' iteration). Returns counts."""
     judged = positives = kept = 0
-    for scene in scenes:
+    for index, scene in enumerate(scenes):
         rng = make_rng(seed, "random-containers", scene.scene_id)
         gen = torch.Generator().manual_seed(derive_seed(seed, "random-containers-slots", scene.scene_id))
         states = random_cylinders(scene, n, rng, init_radius, min_radius, ratio)
@@ -35,7 +37,8 @@ def write_random_container_masks(service, scenes, store: PseudoMaskStore, n: int
             judged += 1
             if positive and len(idx):
                 positives += 1
-                kept += store.add(scene.scene_id, scene.num_points, idx, score)
+                kept += buffer.add(scene.scene_id, scene.num_points, idx, score, index)
+        buffer.flush()
     return {"containers": judged, "positives": positives, "masks_kept": kept}
 
 
@@ -49,11 +52,16 @@ def run_random_containers(cfg, run_dir, service=None) -> dict:
         from envs.build import build_reward_service
 
         service = build_reward_service(cfg, cfg.rl.prior_checkpoint)
-    store = PseudoMaskStore(Path(run_dir) / "pseudo_masks", create=True, merge_iou=float(cfg.rl.masks.merge_iou),
-                            containment=float(cfg.rl.masks.containment))
-    c = cfg.rl.container
-    counts = write_random_container_masks(
-        service, iter_scenes(cfg.data, "train", int(cfg.seed)), store, int(cfg.baselines.random_containers.per_scene),
-        int(cfg.policy.n_points), container_max_height(cfg), int(cfg.seed), float(c.init_radius), float(c.min_radius),
-        float(cfg.rl.resize_ratio))
-    return counts | {"pseudo_masks": str(store.root)}
+    root = Path(run_dir) / "pseudo_masks"
+    if root.exists():  # an unfinished earlier start: the baseline is redone from its first scene
+        print(f"[random_masks] {root} holds an unfinished start: written again from the first scene")
+        shutil.rmtree(root)
+    b = cfg.rl.buffer
+    with PseudoMaskBuffer(root, capacity=int(b.capacity), max_scene_points=int(b.max_scene_points),
+                          merge_iou=float(cfg.rl.masks.merge_iou), containment=float(cfg.rl.masks.containment)) as buffer:
+        c = cfg.rl.container
+        counts = write_random_container_masks(
+            service, iter_scenes(cfg.data, "train", int(cfg.seed)), buffer, int(cfg.baselines.random_containers.per_scene),
+            int(cfg.policy.n_points), container_max_height(cfg), int(cfg.seed), float(c.init_radius),
+            float(c.min_radius), float(cfg.rl.resize_ratio))
+    return counts | {"pseudo_masks": str(root)}

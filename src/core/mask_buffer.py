@@ -2,8 +2,8 @@
 
 `PseudoMaskBuffer(root)` owns one folder (the RL run's `pseudo_masks/`), format version 1:
 
-    format.json, scenes/<id>.npz   the merged `src.core.pseudo_masks.PseudoMaskStore`: what
-                                   `python -m src.train seg seg.pseudo_masks=<root>` reads (also while RL runs)
+    format.json, scenes/<id>.npz   the merged masks (format: `src/core/pseudo_masks.py`), what training
+                                   reads through `PseudoMaskStore` (`seg.pseudo_masks=<root>`, also while RL runs)
     buffer.json                    the commit record, replaced atomically: format, version, capacity,
                                    max_scene_points, seq (flushes), len, cursor, total (entries ever flushed),
                                    scene_ids (stream scene index -> id), last (the last flush: its state before,
@@ -17,8 +17,8 @@
         `s = LazyMemmapStorage(capacity, scratch_dir=root/"stream"); s.loads(root/"stream")` (zero-copy).
     .lock                          flock of the one writer
 
-Semantics. `add` merges into an in-memory copy of the scene (as `PseudoMaskStore.add`: IoU >= 0.5 keeps the
-higher score, > 80% containment drops the smaller) and queues the entry; nothing reaches the disk until
+Semantics. `add` merges into an in-memory copy of the scene (`merge_mask` with the buffer's thresholds: IoU >= 0.5
+keeps the higher score, > 80% containment drops the smaller) and queues the entry; nothing reaches the disk until
 `flush`: journal, then buffer.json (the commit point), then the stream slots (fsynced) and the scene files,
 then phase "done". Opening re-applies a committed flush left half done, so after a kill at any moment the
 buffer and store equal those of the last committed flush: later adds are lost from both, nothing flushed is
@@ -44,7 +44,8 @@ from torchrl.data import LazyMemmapStorage, ReplayBuffer
 
 from src.core.atomic import atomic_path, save_npz, write_json
 from src.core.errors import GrabsError
-from src.core.pseudo_masks import PseudoMaskStore, merge_mask
+from src.core.pseudo_masks import (PseudoMaskStore, check_thresholds, merge_mask, open_folder, read_scene, scene_path,
+                                   stored_scene_ids, unpack)
 
 BUFFER_FORMAT, BUFFER_VERSION = "grabs-mask-buffer", 1
 DEFAULT_CAPACITY, DEFAULT_MAX_POINTS = 100_000, 262_144
@@ -65,8 +66,8 @@ class PseudoMaskBuffer:
 
     def __init__(self, root: str | Path, capacity: int | None = None, max_scene_points: int | None = None,
                  merge_iou: float = 0.5, containment: float = 0.8):
-        self.root = self.store_root = Path(root)
-        self._merge = (float(merge_iou), float(containment))
+        self.root = Path(root)
+        self._merge = check_thresholds(merge_iou, containment)
         self.root.mkdir(parents=True, exist_ok=True)
         self._lock = open(self.root / ".lock", "w")
         try:
@@ -81,7 +82,7 @@ class PseudoMaskBuffer:
             raise
 
     def _load(self, capacity: int | None, max_scene_points: int | None) -> None:
-        self.store = PseudoMaskStore(self.root, create=True, merge_iou=self._merge[0], containment=self._merge[1])
+        open_folder(self.root, create=True)
         self._meta, self._stream = self.root / "buffer.json", self.root / "stream"
         for stale in [*self.root.glob(".*.*"), *self._stream.glob(".*.*"), *(self.root / "scenes").glob(".*")]:
             if stale.name != ".lock":
@@ -92,7 +93,7 @@ class PseudoMaskBuffer:
                 if want is not None and want != self._state[key]:
                     raise GrabsError(f"{self._meta}: {key} is {self._state[key]}, asked for {want}")
         else:
-            if self.store.scene_ids():
+            if stored_scene_ids(self.root):
                 raise GrabsError(f"{self.root}: holds pseudo masks but no buffer.json (not a PseudoMaskBuffer folder)")
             self._state = {"format": BUFFER_FORMAT, "version": BUFFER_VERSION, "capacity": int(capacity or DEFAULT_CAPACITY),
                            "max_scene_points": int(max_scene_points or DEFAULT_MAX_POINTS), "seq": 0, "len": 0,
@@ -119,7 +120,7 @@ class PseudoMaskBuffer:
         self._scene_index = {s: i for i, s in enumerate(self._state["scene_ids"])}
         self._pending: list[tuple] = []
         self._work: dict[str, list] = {}                        # scene -> [masks, scores, version, dirty]
-        self._counts = {s: len(self.store.load(s)[1]) for s in self.store.scene_ids()}
+        self._counts = {s: len(read_scene(scene_path(self.root, s))[1]) for s in stored_scene_ids(self.root)}
 
     @classmethod
     def open(cls, root: str | Path) -> "PseudoMaskBuffer":
@@ -132,12 +133,17 @@ class PseudoMaskBuffer:
     def _read_state(self) -> dict:
         try:
             state = json.loads(self._meta.read_text())
-            assert state["format"] == BUFFER_FORMAT and state["version"] == BUFFER_VERSION, "wrong format"
-            assert all(isinstance(state[k], int) for k in ("capacity", "max_scene_points", "seq", "len", "cursor",
-                                                            "total")), "counters"
-            assert isinstance(state["scene_ids"], list) and "last" in state, "scene_ids/last"
-        except (OSError, ValueError, KeyError, TypeError, AssertionError) as exc:
+        except (OSError, ValueError) as exc:
             raise GrabsError(f"{self._meta}: corrupt buffer record ({type(exc).__name__}: {exc})") from None
+        problem = None
+        if not isinstance(state, dict) or state.get("format") != BUFFER_FORMAT or state.get("version") != BUFFER_VERSION:
+            problem = "wrong format or version"
+        elif not all(isinstance(state.get(k), int) for k in ("capacity", "max_scene_points", "seq", "len", "cursor", "total")):
+            problem = "counters missing or not integers"
+        elif not isinstance(state.get("scene_ids"), list) or "last" not in state:
+            problem = "scene_ids or last missing"
+        if problem:
+            raise GrabsError(f"{self._meta}: corrupt buffer record ({problem})")
         return state
 
     def _read_journal(self) -> dict:
@@ -157,10 +163,13 @@ class PseudoMaskBuffer:
             self._write_storage_len(length)
             try:
                 self._rb.storage.loads(self._stream)
-                assert tuple(self._rb.storage._storage["bits"].shape) == (self.capacity, self._nbytes), "shape"
+                width = self._rb.storage.get(torch.tensor([0]))["bits"].shape[-1]
             except Exception as exc:
                 raise GrabsError(f"{self._stream}: corrupt replay-buffer storage ({type(exc).__name__}: {exc})") from None
-        self._rb.writer.load_state_dict({"_cursor": cursor})
+            if width != self._nbytes or len(self._rb) != length:
+                raise GrabsError(f"{self._stream}: replay-buffer storage holds {len(self._rb)} entries of {width} bytes, "
+                                 f"{self._meta} says {length} of {self._nbytes}")
+        # the write position is the record's `cursor`; slots are written by index (`_redo`), never by the writer
 
     def _write_storage_len(self, length: int) -> None:
         # torchrl's TensorStorageCheckpointer metadata, written atomically (its own dumps writes it in place)
@@ -185,10 +194,12 @@ class PseudoMaskBuffer:
     # ---- adding -----------------------------------------------------------------------------------------
     def _scene(self, scene_id: str, n_points: int) -> list:
         if scene_id not in self._work:
-            masks, scores = self.store.load(scene_id)          # also rejects ids that cannot name a file
+            path = scene_path(self.root, scene_id)             # also rejects ids that cannot name a file
+            bits, scores, stored_n = read_scene(path)
             version = -1
             if len(scores):
-                with np.load(self.root / "scenes" / f"{scene_id}.npz") as f:
+                masks = unpack(bits, stored_n)
+                with np.load(path) as f:
                     version = int(f["version"])
             else:
                 masks = np.zeros((0, n_points), dtype=bool)
@@ -213,7 +224,7 @@ class PseudoMaskBuffer:
         full = np.zeros(self.max_scene_points, dtype=bool)
         full[idx] = True
         masks, scores, kept = merge_mask(work[0], work[1], full[:n_points], score, *self._merge)
-        if kept:                                                # PseudoMaskStore.add keeps the scene as is otherwise
+        if kept:                                                # otherwise the scene stays as it is
             work[0], work[1], work[3] = masks, scores, True
             self._counts[scene_id] = len(scores)
         self._scene_index.setdefault(scene_id, len(self._scene_index))
@@ -260,11 +271,12 @@ class PseudoMaskBuffer:
 
     def _redo(self, arrays: dict, state: dict) -> None:
         """Write a committed flush's entries and scene files (idempotent from the flush's start state)."""
-        self._rb.writer.load_state_dict({"_cursor": state["last"]["start"]})
-        self._rb.extend(TensorDict({k: torch.from_numpy(np.ascontiguousarray(arrays[k])) for k in FIELDS},
-                                   batch_size=[len(arrays["scene"])]))
-        if len(self._rb) != state["len"] or self._rb.writer.state_dict()["_cursor"] != state["cursor"]:
-            raise GrabsError(f"{self._stream}: stream length/cursor disagree with {self._meta}")
+        n = len(arrays["scene"])
+        slots = torch.from_numpy((state["last"]["start"] + np.arange(n)) % self.capacity)
+        self._rb.storage.set(slots, TensorDict({k: torch.from_numpy(np.ascontiguousarray(arrays[k])) for k in FIELDS},
+                                               batch_size=[n]))
+        if len(self._rb) != state["len"]:
+            raise GrabsError(f"{self._stream}: stream length {len(self._rb)} disagrees with {self._meta} ({state['len']})")
         self._sync_stream()
         self._write_storage_len(state["len"])
         for j, sid in enumerate(arrays["scene_files"].tolist()):
@@ -318,6 +330,10 @@ class PseudoMaskBuffer:
         self.close()
 
     # ---- queries ----------------------------------------------------------------------------------------
+    def reader(self) -> PseudoMaskStore:
+        """The merged masks as training reads them (flushed ones only)."""
+        return PseudoMaskStore(self.root)
+
     @property
     def total(self) -> int:
         """Entries ever flushed (what a checkpoint records for `rollback`)."""

@@ -1,8 +1,11 @@
-"""The pseudo-mask store: positive candidate masks of the discovery agent, merged per scene.
+"""Pseudo masks merged per scene: the on-disk format, the merge rule, and the read side.
 
-Written by `python -m src.train rl`, read by `python -m src.train seg` (also while RL runs).
+One folder holds the pseudo-mask replay buffer of a run (`src/core/mask_buffer.py`, the only
+writer: `train rl`, and the random-containers baseline). Training reads its merged masks through
+`PseudoMaskStore`, a torchrl `ReplayBuffer` with one item per scene (`train seg`, the joint mode;
+also while RL runs).
 
-On-disk format (version 1), a folder:
+On-disk format (version 1) of the merged masks:
 
     format.json            {"format": "grabs-pseudo-masks", "version": 1}
     scenes/<scene_id>.npz  one file per scene that has at least one mask:
@@ -12,9 +15,9 @@ On-disk format (version 1), a folder:
         version   ()  int64                incremented on every rewrite of this scene
 
 Every scene file is replaced atomically (written beside, then renamed), so a reader never sees
-a half-written file and a crash loses at most the mask being added. Merging (docs/design.md §3,
-thresholds `rl.masks`): a new mask with IoU >= 0.5 against a stored one keeps only the higher-scoring
-of the two; a mask more than 80% contained in another is dropped.
+a half-written file. Merging (docs/design.md §3, thresholds `rl.masks`): a new mask with IoU >=
+0.5 against a stored one keeps only the higher-scoring of the two; a mask more than 80% contained
+in another is dropped.
 """
 from __future__ import annotations
 
@@ -23,12 +26,71 @@ import re
 from pathlib import Path
 
 import numpy as np
+from torchrl.data import ListStorage, ReplayBuffer
 
-from src.core.atomic import save_npz, write_json
+from src.core.atomic import write_json
 from src.core.errors import GrabsError
 
 STORE_FORMAT, STORE_VERSION = "grabs-pseudo-masks", 1
 _SAFE_ID = re.compile(r"^[A-Za-z0-9_.\-]+$")
+
+
+def check_thresholds(merge_iou: float, containment: float) -> tuple[float, float]:
+    if not (0.0 < float(merge_iou) <= 1.0 and 0.0 < float(containment) <= 1.0):
+        raise GrabsError(f"pseudo-mask merge thresholds must lie in (0, 1], got merge_iou={merge_iou}, "
+                         f"containment={containment}")
+    return float(merge_iou), float(containment)
+
+
+def open_folder(root: str | Path, create: bool = False) -> Path:
+    """Check (or with `create`, make) a pseudo-mask folder's format marker; returns the root."""
+    root = Path(root)
+    marker = root / "format.json"
+    if create and not marker.exists():
+        (root / "scenes").mkdir(parents=True, exist_ok=True)
+        write_json(marker, {"format": STORE_FORMAT, "version": STORE_VERSION})
+    if not marker.is_file():
+        raise GrabsError(f"{root}: not a pseudo-mask store (no format.json); run `python -m src.train rl` first")
+    try:
+        info = json.loads(marker.read_text())
+    except json.JSONDecodeError as exc:
+        raise GrabsError(f"{marker}: corrupt store marker ({exc.msg})") from None
+    if info.get("format") != STORE_FORMAT or info.get("version") != STORE_VERSION:
+        raise GrabsError(f"{marker}: format {info.get('format')!r} v{info.get('version')}, "
+                         f"expected {STORE_FORMAT!r} v{STORE_VERSION}")
+    return root
+
+
+def scene_path(root: Path, scene_id: str) -> Path:
+    if not _SAFE_ID.match(scene_id):
+        raise GrabsError(f"scene id {scene_id!r} cannot name a file (letters, digits, '_', '-', '.')")
+    return Path(root) / "scenes" / f"{scene_id}.npz"
+
+
+def stored_scene_ids(root: Path) -> list[str]:
+    """Scenes holding at least one mask, sorted."""
+    # names starting with "." are the atomic writer's temporary files, never a scene
+    return sorted(p.stem for p in (Path(root) / "scenes").glob("*.npz") if not p.name.startswith("."))
+
+
+def read_scene(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
+    """One scene file -> (bits (K, ceil(N/8)) uint8, scores (K,) float32, N); K = 0 (N = 0) when absent."""
+    if not path.exists():
+        return np.zeros((0, 0), np.uint8), np.zeros(0, np.float32), 0
+    try:
+        with np.load(path) as f:
+            bits, n, scores = f["bits"], int(f["n_points"]), f["scores"].astype(np.float32)
+    except Exception as exc:  # zip, key and shape errors all mean a damaged file
+        raise GrabsError(f"{path}: corrupt pseudo-mask file ({type(exc).__name__}: {exc})") from None
+    if bits.ndim != 2 or bits.shape[0] != scores.shape[0] or (len(bits) and bits.shape[1] != (n + 7) // 8):
+        raise GrabsError(f"{path}: {bits.shape[0]} packed masks of {bits.shape[1:]} bytes, {scores.shape[0]} scores, "
+                         f"{n} points")
+    return bits, scores, n
+
+
+def unpack(bits: np.ndarray, n_points: int) -> np.ndarray:
+    """(K, ceil(N/8)) uint8 -> (K, N) bool."""
+    return np.unpackbits(bits, axis=1, count=n_points).astype(bool) if len(bits) else np.zeros((0, n_points), bool)
 
 
 def merge_mask(masks: np.ndarray, scores: np.ndarray, mask: np.ndarray, score: float,
@@ -54,82 +116,57 @@ def merge_mask(masks: np.ndarray, scores: np.ndarray, mask: np.ndarray, score: f
 
 
 class PseudoMaskStore:
-    """A pseudo-mask folder (see the module docstring); `create=True` makes it if absent.
-    `merge_iou` / `containment`: the merge thresholds of `add` (`rl.masks`; the paper's 0.5 / 0.8)."""
+    """The merged masks of a pseudo-mask folder, read side: a torchrl `ReplayBuffer` over a
+    `ListStorage` holding one item per scene ({"scene_id", "bits", "n_points", "scores"}, masks kept
+    packed). It takes no lock and reads only whole, atomically replaced scene files, so it may run
+    while RL writes; `refresh()` picks up what was flushed since."""
 
-    def __init__(self, root: str | Path, create: bool = False, merge_iou: float = 0.5, containment: float = 0.8):
-        self.root = Path(root)
-        if not (0.0 < float(merge_iou) <= 1.0 and 0.0 < float(containment) <= 1.0):
-            raise GrabsError(f"pseudo-mask merge thresholds must lie in (0, 1], got merge_iou={merge_iou}, "
-                             f"containment={containment}")
-        self.merge_iou, self.containment = float(merge_iou), float(containment)
-        marker = self.root / "format.json"
-        if create and not marker.exists():
-            (self.root / "scenes").mkdir(parents=True, exist_ok=True)
-            write_json(marker, {"format": STORE_FORMAT, "version": STORE_VERSION})
-        if not marker.is_file():
-            raise GrabsError(f"{self.root}: not a pseudo-mask store (no format.json); run `python -m src.train rl` first")
-        try:
-            info = json.loads(marker.read_text())
-        except json.JSONDecodeError as exc:
-            raise GrabsError(f"{marker}: corrupt store marker ({exc.msg})") from None
-        if info.get("format") != STORE_FORMAT or info.get("version") != STORE_VERSION:
-            raise GrabsError(f"{marker}: format {info.get('format')!r} v{info.get('version')}, "
-                             f"expected {STORE_FORMAT!r} v{STORE_VERSION}")
+    def __init__(self, root: str | Path):
+        self.root = open_folder(root)
+        self.buffer: ReplayBuffer | None = None
+        self._slot: dict[str, int] = {}
+        self._seen: dict[str, tuple[int, int]] = {}       # scene -> (mtime_ns, size) of the file read
+        self.refresh()
 
-    def _path(self, scene_id: str) -> Path:
-        if not _SAFE_ID.match(scene_id):
-            raise GrabsError(f"scene id {scene_id!r} cannot name a file (letters, digits, '_', '-', '.')")
-        return self.root / "scenes" / f"{scene_id}.npz"
+    def refresh(self) -> int:
+        """Re-read the scene files that changed; returns the number of scenes with masks."""
+        ids = stored_scene_ids(self.root)
+        items = {} if self.buffer is None else {sid: self.buffer[i] for sid, i in self._slot.items()}
+        for sid in ids:
+            path = scene_path(self.root, sid)
+            try:
+                stat = path.stat()
+            except FileNotFoundError:                       # replaced between the listing and now: next time
+                continue
+            key = (stat.st_mtime_ns, stat.st_size)
+            if self._seen.get(sid) != key or sid not in items:
+                bits, scores, n = read_scene(path)
+                items[sid], self._seen[sid] = {"scene_id": sid, "bits": bits, "n_points": n, "scores": scores}, key
+        ids = [sid for sid in ids if sid in items]
+        self.buffer = ReplayBuffer(storage=ListStorage(max_size=max(1, len(ids))), collate_fn=list)
+        for sid in ids:
+            self.buffer.add(items[sid])
+        self._slot = {sid: i for i, sid in enumerate(ids)}
+        return len(ids)
 
     def scene_ids(self) -> list[str]:
-        """Scenes holding at least one mask, sorted."""
-        # names starting with "." are the atomic writer's temporary files, never a scene
-        return sorted(p.stem for p in (self.root / "scenes").glob("*.npz") if not p.name.startswith("."))
+        """Scenes holding at least one mask (as of the last refresh), sorted."""
+        return list(self._slot)
 
     def load(self, scene_id: str) -> tuple[np.ndarray, np.ndarray]:
         """(masks (K, N) bool, scores (K,) float32); K = 0 for a scene without masks (N unknown: 0)."""
-        path = self._path(scene_id)
-        if not path.exists():
+        scene_path(self.root, scene_id)                     # rejects ids that cannot name a file
+        if scene_id not in self._slot:
             return np.zeros((0, 0), dtype=bool), np.zeros(0, dtype=np.float32)
-        try:
-            with np.load(path) as f:
-                n = int(f["n_points"])
-                masks = np.unpackbits(f["bits"], axis=1, count=n).astype(bool)
-                scores = f["scores"].astype(np.float32)
-        except Exception as exc:  # zip, key and shape errors all mean a damaged file
-            raise GrabsError(f"{path}: corrupt pseudo-mask file ({type(exc).__name__}: {exc})") from None
-        if masks.shape[0] != scores.shape[0]:
-            raise GrabsError(f"{path}: {masks.shape[0]} masks but {scores.shape[0]} scores")
-        return masks, scores
+        item = self.buffer[self._slot[scene_id]]
+        return unpack(item["bits"], item["n_points"]), item["scores"]
 
-    def add(self, scene_id: str, n_points: int, mask: np.ndarray, score: float) -> bool:
-        """Merge one mask (N,) bool (or point indices) into the scene; True if it was kept."""
-        mask = np.asarray(mask)
-        if mask.dtype != bool:
-            indices = mask.astype(np.int64)
-            if indices.size and (indices.min() < 0 or indices.max() >= n_points):
-                raise GrabsError(f"scene {scene_id}: mask indices outside [0, {n_points})")
-            mask = np.zeros(n_points, dtype=bool)
-            mask[indices] = True
-        if mask.shape != (n_points,):
-            raise GrabsError(f"scene {scene_id}: mask has shape {mask.shape}, expected ({n_points},)")
-        masks, scores = self.load(scene_id)
-        if len(scores) and masks.shape[1] != n_points:
-            raise GrabsError(f"scene {scene_id}: stored masks cover {masks.shape[1]} points, the new one {n_points}")
-        if not len(scores):
-            masks = np.zeros((0, n_points), dtype=bool)
-        masks, scores, kept = merge_mask(masks, scores, mask, float(score), self.merge_iou, self.containment)
-        if kept:
-            path = self._path(scene_id)
-            version = 0
-            if path.exists():
-                with np.load(path) as f:
-                    version = int(f["version"]) + 1
-            save_npz(path, bits=np.packbits(masks, axis=1), n_points=np.int64(n_points), scores=scores,
-                     version=np.int64(version))
-        return kept
+    def sample(self, n: int) -> list[dict]:
+        """`n` scene items drawn uniformly with replacement (torchrl's sampler, torch's RNG)."""
+        if not self._slot:
+            raise GrabsError(f"{self.root}: no scene has a pseudo mask yet")
+        return self.buffer.sample(int(n))
 
     def count(self) -> int:
         """Masks over all scenes."""
-        return sum(len(self.load(s)[1]) for s in self.scene_ids())
+        return sum(len(self.buffer[i]["scores"]) for i in self._slot.values())

@@ -33,6 +33,7 @@ class JointSegmentation:
 
     def step(self) -> dict:
         """One segmentation step on scenes with masks; seg_loss NaN (no step) when none has a mask yet."""
+        self.store.refresh()                          # the buffer's last flush
         ids = [i for i in self.store.scene_ids() if i in self.scenes]
         if not ids:
             return {"seg_loss": float("nan")}

@@ -81,7 +81,7 @@ class RLTrainer:
                 raise GrabsError("joint training needs a trained policy (policy=transformer or pointnet), not policy=random")
             from src.stages.joint import JointSegmentation
 
-            self.joint = JointSegmentation(cfg, self.backbone, self.buffer.store, make_rng(int(cfg.seed), "rl-joint"))
+            self.joint = JointSegmentation(cfg, self.backbone, self.buffer.reader(), make_rng(int(cfg.seed), "rl-joint"))
             self.base.add_scene_listener(self.joint.remember)
         self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
         self.iteration = 0
@@ -206,7 +206,7 @@ class RLTrainer:
             extra["seg_checkpoint"] = str(write_seg_bundle(self.run_dir / "checkpoints" / "seg.pt", self.cfg,
                                                            self.joint.model, "pseudo"))
         return extra | {"iterations": self.iteration, "buffer_masks": self.buffer.n_masks(),
-                "pseudo_masks": str(self.buffer.store_root), "positives_this_session": positives,
+                "pseudo_masks": str(self.buffer.root), "positives_this_session": positives,
                 "gt_precision_this_session": matched / positives if positives else float("nan")}
 
 

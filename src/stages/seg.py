@@ -84,6 +84,8 @@ class SegTrainer:
         """scene_id -> target masks (T, N) bool for every scene that has any (re-read each epoch)."""
         out = {}
         class_ids = self.cfg.data.segmentation.eval_class_ids
+        if self.store is not None:
+            self.store.refresh()                      # what RL flushed since the last epoch
         for scene in self.scenes:
             if self.store is None:
                 masks = gt_instance_masks(scene, class_ids)

@@ -7,6 +7,7 @@ from src.baselines.efem_search import EFEMSearch
 from src.baselines.hdbscan_baseline import hdbscan_masks
 from src.baselines.random_containers import random_cylinders, write_random_container_masks
 from src.data.scene import Scene
+from src.core.mask_buffer import PseudoMaskBuffer
 from src.core.pseudo_masks import PseudoMaskStore
 from omegaconf import OmegaConf
 
@@ -63,8 +64,9 @@ def test_random_containers_write_pseudo_masks(tmp_path):
     rng = np.random.default_rng(0)
     cyl = random_cylinders(scene, 200, rng)
     assert cyl.shape == (200, 3) and np.isclose(cyl[:, 2].max(), 1.5) and cyl[:, 2].min() >= 0.15 * 0.75
-    store = PseudoMaskStore(tmp_path / "pm", create=True)
-    counts = write_random_container_masks(OraclePrior(coverage=0.9, purity=0.8), [scene], store, 50, 256, None, seed=0)
+    with PseudoMaskBuffer(tmp_path / "pm") as buffer:
+        counts = write_random_container_masks(OraclePrior(coverage=0.9, purity=0.8), [scene], buffer, 50, 256, None, seed=0)
+    store = PseudoMaskStore(tmp_path / "pm")
     assert counts["containers"] == 50 and counts["masks_kept"] == store.count() <= counts["positives"]
     if store.count():
         masks, _ = store.load(scene.scene_id)

@@ -47,15 +47,15 @@ def test_mask_matches_gt():
 
 
 def test_store_precision_counts_matches_and_background_masks(tmp_path):
-    from src.core.pseudo_masks import PseudoMaskStore
+    from src.core.mask_buffer import PseudoMaskBuffer
     from src.evaluation.rl import store_precision
 
     inst = np.r_[np.ones(100, int), np.full(100, 2), np.zeros(200, int)]
-    store = PseudoMaskStore(tmp_path / "masks", create=True)
     masks = [np.arange(0, 95), np.arange(200, 400), np.r_[np.arange(100, 130), np.arange(200, 300)]]
-    for i, idx in enumerate(masks):   # object 1; floor only; a sliver of object 2 with much floor
-        m = np.zeros(400, bool)
-        m[idx] = True
-        assert store.add("room", 400, m, 9.0 - i)
+    with PseudoMaskBuffer(tmp_path / "masks") as buffer:
+        for i, idx in enumerate(masks):   # object 1; floor only; a sliver of object 2 with much floor
+            assert buffer.add("room", 400, idx, 9.0 - i, 0)
+        store = buffer
+    store = store.reader()
     assert store_precision(store, {"room": inst}) == (3, 1, 1)
     assert store_precision(store, {"other": inst}) == (0, 0, 0)

@@ -13,7 +13,8 @@ import pytest
 
 from src.core.errors import GrabsError
 from src.core.mask_buffer import PseudoMaskBuffer
-from src.core.pseudo_masks import PseudoMaskStore
+from src.core.atomic import save_npz
+from src.core.pseudo_masks import PseudoMaskStore, merge_mask, open_folder
 
 REPO = Path(__file__).resolve().parents[2]
 SIZES = {"room_a": 300, "room_b": 420, "room_c": 257}
@@ -40,12 +41,15 @@ def _same_entries(a, b):
         assert np.array_equal(a[k], b[k]), k
 
 
-def _replay(entries, scene_ids, folder):
-    """The store a plain PseudoMaskStore fed the stream's entries in order holds (streams that never wrapped)."""
-    store = PseudoMaskStore(folder, create=True)
+def _replay(entries, scene_ids):
+    """The merged masks the rule gives when fed the stream's entries in order (streams that never wrapped)."""
+    merged: dict = {}
     for sc, bits, n, score in zip(entries["scene"], entries["bits"], entries["n_points"], entries["score"]):
-        store.add(scene_ids[sc], int(n), np.unpackbits(bits, count=n).astype(bool), float(score))
-    return _store(folder)
+        sid, n = scene_ids[sc], int(n)
+        masks, scores = merged.get(sid, (np.zeros((0, n), bool), np.zeros(0, np.float32)))
+        masks, scores, _ = merge_mask(masks, scores, np.unpackbits(bits, count=n).astype(bool), float(score))
+        merged[sid] = (masks, scores)
+    return merged
 
 
 def _random_adds(buf, rng, n, iteration=0):
@@ -91,7 +95,7 @@ def test_flush_reopen_and_crash_before_flush(tmp_path, rng):
     _random_adds(buf, rng, 40)
     buf.flush()
     entries, store, n_masks = _entries(buf), _store(root), buf.n_masks()
-    _same_store(store, _replay(entries, buf.scene_ids(), tmp_path / "replay1"))
+    _same_store(store, _replay(entries, buf.scene_ids()))
     _random_adds(buf, rng, 25, iteration=1)                            # never flushed
     _same_store(_store(root), store)                                   # readable while open, unchanged
     _drop(buf)
@@ -106,7 +110,7 @@ def test_flush_reopen_and_crash_before_flush(tmp_path, rng):
     buf.close()
     buf = PseudoMaskBuffer(root)
     assert len(buf) == 50 and _entries(buf)["iteration"][-10:].tolist() == [2] * 10
-    _same_store(_store(root), _replay(_entries(buf), buf.scene_ids(), tmp_path / "replay2"))
+    _same_store(_store(root), _replay(_entries(buf), buf.scene_ids()))
 
 
 @pytest.mark.parametrize("where", ["before_commit", "after_commit"])
@@ -231,7 +235,7 @@ def test_killed_process_reopens_consistent(tmp_path):
         n = len(buf)
         assert n % 7 == 0 and n >= last and buf._state["total"] == n
         assert e["iteration"].tolist() == list(range(n))
-        _same_store(_store(root), _replay(e, buf.scene_ids(), tmp_path / f"replay_{delay}"))
+        _same_store(_store(root), _replay(e, buf.scene_ids()))
         buf.close()
 
 
@@ -263,7 +267,8 @@ def test_errors(tmp_path):
         PseudoMaskBuffer(root)
     with pytest.raises(GrabsError, match="buffer.json: missing"):
         PseudoMaskBuffer.open(tmp_path / "nothing")
-    other = PseudoMaskStore(tmp_path / "plain", create=True)
-    other.add("s", 10, np.arange(3), 9.0)
+    open_folder(tmp_path / "plain", create=True)       # merged masks written by something else
+    save_npz(tmp_path / "plain" / "scenes" / "s.npz", bits=np.packbits(np.ones((1, 10), bool), axis=1),
+             n_points=np.int64(10), scores=np.ones(1, np.float32), version=np.int64(0))
     with pytest.raises(GrabsError, match="no buffer.json"):
         PseudoMaskBuffer(tmp_path / "plain")

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from src.core.errors import GrabsError
+from src.core.mask_buffer import PseudoMaskBuffer
 from src.core.pseudo_masks import PseudoMaskStore, merge_mask
 
 
@@ -34,55 +35,63 @@ def test_merge_rules():
     assert not merge_mask(masks, scores, np.zeros(n, bool), 10.0)[2]
 
 
-def test_store_persists_and_reloads(tmp_path):
-    store = PseudoMaskStore(tmp_path / "pm", create=True)
+def test_the_read_side_is_a_replay_buffer_that_refreshes(tmp_path):
+    from torchrl.data import ReplayBuffer
+
+    buffer = PseudoMaskBuffer(tmp_path / "pm")
+    store = PseudoMaskStore(tmp_path / "pm")
     assert store.scene_ids() == [] and store.load("room_1")[0].shape == (0, 0)
-    assert store.add("room_1", 1000, np.arange(100, 300), 9.2)            # point indices
-    assert store.add("room_1", 1000, _mask(1000, range(500, 700)), 8.1)   # or a bool mask
-    assert not store.add("room_1", 1000, np.arange(110, 300), 9.0)       # same object, lower score
-    reopened = PseudoMaskStore(tmp_path / "pm")
-    masks, scores = reopened.load("room_1")
+    assert buffer.add("room_1", 1000, np.arange(100, 300), 9.2, 0)            # point indices
+    assert buffer.add("room_1", 1000, _mask(1000, range(500, 700)), 8.1, 0)   # or a bool mask
+    assert not buffer.add("room_1", 1000, np.arange(110, 300), 9.0, 0)       # same object, lower score
+    buffer.flush()
+    assert store.scene_ids() == [] and store.refresh() == 1                   # flushed masks, seen on refresh
+    masks, scores = store.load("room_1")
+    assert isinstance(store.buffer, ReplayBuffer) and store.buffer[0]["scene_id"] == "room_1"
     assert masks.shape == (2, 1000) and masks.sum(1).tolist() == [200, 200]
-    assert np.allclose(scores, [9.2, 8.1]) and reopened.scene_ids() == ["room_1"] and reopened.count() == 2
-    assert not list((tmp_path / "pm" / "scenes").glob("*.tmp*"))  # atomic writes leave no temporaries
+    assert np.allclose(scores, [9.2, 8.1]) and store.count() == 2 and store.sample(3)[0]["scene_id"] == "room_1"
+    assert buffer.add("room_2", 50, np.arange(10, 40), 9.9, 1)
+    buffer.close()
+    assert store.refresh() == 2 and PseudoMaskStore(tmp_path / "pm").scene_ids() == ["room_1", "room_2"]
+    assert not list((tmp_path / "pm" / "scenes").glob(".*"))             # atomic writes leave no temporaries
 
 
 def test_merge_thresholds_come_from_config(tmp_path):
     from src.core.config import load_config
-    from src.core.mask_buffer import PseudoMaskBuffer
 
     cfg = load_config(["experiment=smoke", "rl.masks.merge_iou=0.9", "rl.masks.containment=0.95"]).rl.masks
     a, b = np.arange(0, 40), np.arange(10, 50)                            # IoU 0.6: one object at the paper's 0.5
-    paper = PseudoMaskStore(tmp_path / "paper", create=True)
-    assert paper.add("s", 100, a, 9.0) and not paper.add("s", 100, b, 8.0)
-    strict = PseudoMaskStore(tmp_path / "strict", create=True, merge_iou=cfg.merge_iou, containment=cfg.containment)
-    assert strict.add("s", 100, a, 9.0) and strict.add("s", 100, b, 8.0)  # below 0.9: two masks
+    with PseudoMaskBuffer(tmp_path / "paper") as paper:
+        assert paper.add("s", 100, a, 9.0, 0) and not paper.add("s", 100, b, 8.0, 0)
+        assert paper.add("s", 100, np.arange(60, 80), 7.0, 0)
+        assert not paper.add("s", 100, np.r_[np.arange(60, 69), 90], 7.5, 0)   # 90% inside: dropped at 0.8
     with PseudoMaskBuffer(tmp_path / "buf", capacity=10, max_scene_points=128, merge_iou=cfg.merge_iou,
                           containment=cfg.containment) as buf:
-        assert buf.add("s", 100, a, 9.0, 0) and buf.add("s", 100, b, 8.0, 0)
+        assert buf.add("s", 100, a, 9.0, 0) and buf.add("s", 100, b, 8.0, 0)  # below 0.9: two masks
         assert buf.add("s", 100, np.arange(60, 80), 7.0, 0)
-        inside = np.r_[np.arange(60, 69), 90]                             # 90% inside the last one: kept below 0.95
-        assert buf.add("s", 100, inside, 7.5, 0) and not paper.add("s", 100, np.arange(0, 40)[:9].tolist() + [90], 9.5)
+        assert buf.add("s", 100, np.r_[np.arange(60, 69), 90], 7.5, 0)       # 90% inside: kept below 0.95
     with pytest.raises(GrabsError, match="merge thresholds"):
-        PseudoMaskStore(tmp_path / "bad", create=True, merge_iou=1.5)
+        PseudoMaskBuffer(tmp_path / "bad", merge_iou=1.5)
 
 
 def test_store_errors(tmp_path):
     with pytest.raises(GrabsError, match="not a pseudo-mask store"):
         PseudoMaskStore(tmp_path / "missing")
-    store = PseudoMaskStore(tmp_path / "pm", create=True)
+    buffer = PseudoMaskBuffer(tmp_path / "pm")
     with pytest.raises(GrabsError, match=r"indices outside \[0, 10\)"):
-        store.add("s", 10, np.array([3, 12]), 9.0)
-    with pytest.raises(GrabsError, match="expected \\(10,\\)"):
-        store.add("s", 10, np.zeros(11, bool), 9.0)
+        buffer.add("s", 10, np.array([3, 12]), 9.0, 0)
     with pytest.raises(GrabsError, match="cannot name a file"):
-        store.add("../evil", 10, np.array([1]), 9.0)
-    store.add("s", 10, np.array([1, 2, 3]), 9.0)
+        buffer.add("../evil", 10, np.array([1]), 9.0, 0)
+    buffer.add("s", 10, np.array([1, 2, 3]), 9.0, 0)
     with pytest.raises(GrabsError, match="stored masks cover 10 points"):
-        store.add("s", 12, np.array([5, 6]), 9.0)
+        buffer.add("s", 12, np.array([5, 6]), 9.0, 0)
+    buffer.close()
+    store = PseudoMaskStore(tmp_path / "pm")
+    with pytest.raises(GrabsError, match="cannot name a file"):
+        store.load("../evil")
     (tmp_path / "pm" / "scenes" / "s.npz").write_bytes(b"not a zip")
     with pytest.raises(GrabsError, match="s.npz: corrupt pseudo-mask file"):
-        store.load("s")
+        store.refresh()
 
 
 def test_merge_leaves_the_list_unchanged_when_the_new_mask_is_dropped():

@@ -11,7 +11,7 @@ from src.data.datasets import iter_scenes
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
 from src.core.errors import GrabsError
-from src.core.pseudo_masks import PseudoMaskStore
+from src.core.mask_buffer import PseudoMaskBuffer
 from src.evaluation.seg import load_seg_bundle
 from src.stages.seg import SegTrainer, gt_instance_masks, train_seg
 
@@ -31,13 +31,15 @@ def _cfg(tmp_path, cache, *extra):
 
 
 def _buffer(tmp_path, cfg, skip_last=True):
-    """A pseudo-mask store with the GT objects of every train room but the last (that one has none)."""
-    store = PseudoMaskStore(tmp_path / "pm", create=True)
+    """A pseudo-mask buffer with the GT objects of every train room but the last (that one has none),
+    flushed and left open (the RL run still going)."""
+    buffer = PseudoMaskBuffer(tmp_path / "pm")
     scenes = list(iter_scenes(cfg.data, "train", 0))
     for scene in scenes[:-1] if skip_last else scenes:
         for mask in gt_instance_masks(scene):
-            store.add(scene.scene_id, scene.num_points, np.flatnonzero(mask), 9.0)
-    return store, scenes
+            buffer.add(scene.scene_id, scene.num_points, np.flatnonzero(mask), 9.0, 0)
+    buffer.flush()
+    return buffer, scenes
 
 
 def test_gt_instance_masks(cache, tmp_path):
@@ -65,8 +67,12 @@ def test_smoke_training_from_a_written_buffer(cache, tmp_path):
     assert (tmp_path / "r" / "seg.csv").exists() and (tmp_path / "r" / "seg_eval.json").exists()
     # masks added while "RL is still running" are seen at the next epoch
     last = scenes[-1]
-    store.add(last.scene_id, last.num_points, np.flatnonzero(gt_instance_masks(last)[0]), 9.5)
-    assert last.scene_id in SegTrainer(cfg, tmp_path / "r2").targets()
+    trainer = SegTrainer(cfg, tmp_path / "r2")
+    assert last.scene_id not in trainer.targets()
+    store.add(last.scene_id, last.num_points, np.flatnonzero(gt_instance_masks(last)[0]), 9.5, 1)
+    store.flush()
+    assert last.scene_id in trainer.targets()
+    store.close()
 
 
 def test_resume_is_deterministic(cache, tmp_path):
@@ -95,9 +101,9 @@ def test_bad_inputs(cache, tmp_path):
         SegTrainer(_cfg(tmp_path, cache), tmp_path / "r")
     with pytest.raises(GrabsError, match="not a pseudo-mask store"):
         SegTrainer(_cfg(tmp_path, cache, f"seg.pseudo_masks={tmp_path / 'nothing'}"), tmp_path / "r")
-    empty = PseudoMaskStore(tmp_path / "empty", create=True)
+    PseudoMaskBuffer(tmp_path / "empty").close()
     with pytest.raises(GrabsError, match="no scene has a pseudo mask yet"):
-        SegTrainer(_cfg(tmp_path, cache, f"seg.pseudo_masks={empty.root}"), tmp_path / "r").train()
+        SegTrainer(_cfg(tmp_path, cache, f"seg.pseudo_masks={tmp_path / 'empty'}"), tmp_path / "r").train()
     (tmp_path / "bad.pt").write_bytes(b"garbage")
     with pytest.raises(GrabsError, match="bad.pt: corrupt checkpoint"):
         load_seg_bundle(tmp_path / "bad.pt")
