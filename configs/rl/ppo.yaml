@@ -7,13 +7,11 @@ container:
   max_radius: 1.5
   max_height: null         # m above the floor; null = the dataset's data.container_max_height
   min_points: 50           # a move leaving <= this many points inside is rejected
-  floor_margin: null       # our option (null = off, paper): containers leave out points within this height of the
-                           # floor. With the cap and flatness checks on, 95% of the background points in a quick run's
-                           # masks were floor points (z = 0), and 84% of its wrong masks were object + floor
+  floor_margin: null       # our option (null = off, paper): containers leave out points within this height of the floor
   structure:               # our option (distance null = off, paper): containers leave out the room's large planes
-    distance: null         # (floor, walls; envs/structure.py), m from a RANSAC plane. Measured on a quick run's buffer
-    min_fraction: 0.05     # with the other checks on, most wrong masks were object + wall. A plane counts while it holds
-    min_extent: 1.5        # this share of the scene's points and spans this many m
+    distance: null         # (floor, walls; envs/structure.py): points within this many m of a RANSAC plane
+    min_fraction: 0.05     # a plane counts while it holds this share of the scene's points ...
+    min_extent: 1.5        # ... and spans this many m
     max_planes: 8
 move_step: 0.3             # Δs
 resize_ratio: 0.75         # ×0.75 / ÷0.75
@@ -24,11 +22,8 @@ reward:                    # the verdict itself: prior.objectness and data.chamf
   size_checks: true        # the dataset's data.object_size_bounds (real scans: spread 0.15–0.6 m, height <= 1.8 m; synthetic: none)
   superpoint_vote: true
   cap_margin: null         # our option (null = off, paper): a candidate whose top is within this of the container's
-                           # height cap is cut by the container (walls are), so negative; measured on a quick run's
-                           # buffer, 70% of the masks were wall strips cut at the 1.05 cap, objects top out at 1.0
-  min_height: null         # our option (null = off, paper): a candidate less tall than this is flat (a floor patch):
-                           # negative. With the cap check on, 29% of a quick run's masks were floor patches of height 0;
-                           # the flattest object candidates in 8 quick test rooms (rifles) were 0.14 tall
+                           # height cap is cut by the container (walls are), so negative
+  min_height: null         # our option (null = off, paper): a candidate less tall than this is flat (a floor patch): negative
 ppo:
   clip: 0.2
   gae_lambda: 0.5

@@ -5,7 +5,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -195,10 +194,23 @@ def test_more_adds_than_capacity_in_one_flush(tmp_path):
     assert len(buf) == 0 and buf.n_masks() == 0 and _store(tmp_path / "pm") == {}
 
 
+# A writer that kills itself with SIGKILL just before its `kill_before`-th file write (journal,
+# commit record, storage length, scene files, phase record: every write the buffer makes goes
+# through these two functions), so each run crashes at a known point of a flush or of a recovery.
 CHILD = textwrap.dedent("""
-    import sys, numpy as np
-    from src.core.mask_buffer import PseudoMaskBuffer
-    buf = PseudoMaskBuffer(sys.argv[1], capacity=100000, max_scene_points=4096)
+    import os, signal, sys
+    import numpy as np
+    import src.core.mask_buffer as mb
+    kill_before, writes = int(sys.argv[2]), [0]
+    def counted(write):
+        def wrapper(*args, **kwargs):
+            writes[0] += 1
+            if writes[0] == kill_before:
+                os.kill(os.getpid(), signal.SIGKILL)
+            return write(*args, **kwargs)
+        return wrapper
+    mb.save_npz, mb.write_json = counted(mb.save_npz), counted(mb.write_json)
+    buf = mb.PseudoMaskBuffer(sys.argv[1], capacity=100000, max_scene_points=4096)
     i = buf._state["total"]
     while True:
         for _ in range(7):
@@ -215,28 +227,21 @@ CHILD = textwrap.dedent("""
 def test_killed_process_reopens_consistent(tmp_path):
     root = tmp_path / "pm"
     env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
-    last = 0
-    slow = CHILD.replace("from src.core.mask_buffer import PseudoMaskBuffer",   # widens the commit..apply window
-                         "import time, src.core.mask_buffer as mb\n_save = mb.save_npz\n"
-                         "mb.save_npz = lambda *a, **k: (_save(*a, **k), time.sleep(0.01))\n"
-                         "from src.core.mask_buffer import PseudoMaskBuffer")
-    for delay, code in ((0.013, CHILD), (0.037, slow)):
-        proc = subprocess.Popen([sys.executable, "-c", code, str(root)], cwd=REPO, env=env,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        for _ in range(4):                                             # a few flushes, then kill mid-work
-            line = proc.stdout.readline()
-            assert line, proc.stderr.read()
-            last = int(line)
-        time.sleep(delay)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
+    flushed = 0
+    for kill_before in range(12, 20):      # one run per point: each write of a flush (and of a recovery)
+        proc = subprocess.run([sys.executable, "-c", CHILD, str(root), str(kill_before)], cwd=REPO, env=env,
+                              capture_output=True, text=True)
+        assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
+        printed = [int(line) for line in proc.stdout.split()]
+        flushed = printed[-1] if printed else flushed           # entries of the last flush that returned
         buf = PseudoMaskBuffer(root)
         e = _entries(buf)
         n = len(buf)
-        assert n % 7 == 0 and n >= last and buf._state["total"] == n
+        assert n % 7 == 0 and n >= flushed and buf._state["total"] == n
         assert e["iteration"].tolist() == list(range(n))
         _same_store(_store(root), _replay(e, buf.scene_ids()))
         buf.close()
+        flushed = n
 
 
 def test_errors(tmp_path):
