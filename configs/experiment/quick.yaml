@@ -2,7 +2,8 @@
 # turns on these options beside the paper (each documented where it is defined):
 #   prior.pretrained (the shipped prior), prior.decoder.fourier_frequencies and latent_scale,
 #   prior.latent_norm, prior.logvar_init, prior.kl_warmup, prior.clutter_warmup (for a prior it trains),
-#   seg.head.mask_position, seg.schedule=onecycle.
+#   rl.container.structure (floor and walls left out of containers), seg.head.mask_position,
+#   seg.schedule=onecycle.
 # Why these values (the measurements behind them): docs/measurements/stage1.md and stage2.md.
 data:
   objects:
@@ -37,4 +38,6 @@ seg:
 policy: {n_points: 512, feature_dim: 64, trunk_hidden: 128}   # half the paper's container sample, narrower projections
 rl:
   n_agents: 10             # the authors' setting for the synthetic rooms
+  container:
+    structure: {distance: 0.02}   # containers leave out floor and walls: the best measured setting (docs/measurements/stage2.md)
   iterations: 150          # training rooms visited (~13 s each with the quick prior on one core: bench_rl)
