@@ -31,6 +31,7 @@ import numpy as np
 import torch
 import trimesh
 
+from priors.build import bundle_verdict_settings
 from priors.coarse_to_fine import ROWS_PER_CALL, sdf_volume_coarse_to_fine, sdf_volume_dense
 from priors.latent_reference import LatentReference
 from priors.reconstruction import chamfer_distance
@@ -121,10 +122,7 @@ class PriorService:
                     cache: VerdictCache | None = None, **options) -> "PriorService":
         """From `load_prior_bundle(...)`: the verdict `settings` (default: the bundle's own), the
         engine options of `prior.service` and any further keyword `options` of the constructor."""
-        if settings is None:
-            from priors.build import bundle_verdict_settings  # build imports this module's neighbours
-
-            settings = bundle_verdict_settings(bundle)
+        settings = settings or bundle_verdict_settings(bundle)
         kwargs = dict(settings.service_kwargs(), diffusion=bundle.get("diffusion"), seed=int(bundle.get("seed", 0)),
                       latent_reference=bundle.get("latent_reference"))
         if service_cfg is not None:

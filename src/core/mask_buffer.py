@@ -102,14 +102,14 @@ class PseudoMaskBuffer:
         self.capacity, self.max_scene_points = self._state["capacity"], self._state["max_scene_points"]
         last = self._state["last"]
         if last and last["phase"] == "apply":                  # killed inside a committed flush: finish it
-            self._open_stream(last["len"], last["start"])
+            self._open_stream(last["len"])
             self._redo(self._read_journal(), self._state)
             self._set_phase("done")
         elif last and last["phase"] == "undo":                 # killed inside a rollback: finish it
-            self._open_stream(self._state["len"], self._state["cursor"])
+            self._open_stream(self._state["len"])
             self._undo(self._read_journal())
         else:
-            self._open_stream(self._state["len"], self._state["cursor"])
+            self._open_stream(self._state["len"])
         keep = f"flush-{last['seq']}.npz" if self._state["last"] else None
         for old in self.root.glob("flush-*.npz"):
             if old.name != keep:
@@ -154,8 +154,8 @@ class PseudoMaskBuffer:
         except Exception as exc:
             raise GrabsError(f"{path}: corrupt or missing flush journal ({type(exc).__name__}: {exc})") from None
 
-    def _open_stream(self, length: int, cursor: int) -> None:
-        """The torchrl buffer over stream/, holding its first `length` slots (in place), writer at `cursor`."""
+    def _open_stream(self, length: int) -> None:
+        """The torchrl buffer over stream/, holding its first `length` slots (in place)."""
         if length == 0 and self._stream.exists():
             shutil.rmtree(self._stream)                         # nothing committed: start the files afresh
         self._rb = ReplayBuffer(storage=LazyMemmapStorage(self.capacity, scratch_dir=self._stream))
@@ -195,14 +195,8 @@ class PseudoMaskBuffer:
     def _scene(self, scene_id: str, n_points: int) -> list:
         if scene_id not in self._work:
             path = scene_path(self.root, scene_id)             # also rejects ids that cannot name a file
-            bits, scores, stored_n = read_scene(path)
-            version = -1
-            if len(scores):
-                masks = unpack(bits, stored_n)
-                with np.load(path) as f:
-                    version = int(f["version"])
-            else:
-                masks = np.zeros((0, n_points), dtype=bool)
+            bits, scores, stored_n, version = read_scene(path)
+            masks = unpack(bits, stored_n) if len(scores) else np.zeros((0, n_points), dtype=bool)
             self._work[scene_id] = [masks, scores, version, False]
         work = self._work[scene_id]
         if work[0].shape[1] != n_points:
@@ -301,7 +295,7 @@ class PseudoMaskBuffer:
         self._state = dict(self._state, seq=last["seq"] - 1, len=last["len"], cursor=last["cursor"],
                            total=last["total"], scene_ids=self._state["scene_ids"][:last["n_scenes"]], last=None)
         write_json(self._meta, self._state)
-        self._open_stream(self._state["len"], self._state["cursor"])
+        self._open_stream(self._state["len"])
         (self.root / f"flush-{last['seq']}.npz").unlink(missing_ok=True)
 
     def rollback(self, total: int) -> None:

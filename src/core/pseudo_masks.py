@@ -73,19 +73,21 @@ def stored_scene_ids(root: Path) -> list[str]:
     return sorted(p.stem for p in (Path(root) / "scenes").glob("*.npz") if not p.name.startswith("."))
 
 
-def read_scene(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
-    """One scene file -> (bits (K, ceil(N/8)) uint8, scores (K,) float32, N); K = 0 (N = 0) when absent."""
+def read_scene(path: Path) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """One scene file -> (bits (K, ceil(N/8)) uint8, scores (K,) float32, N, version); K = 0, N = 0
+    and version -1 when absent."""
     if not path.exists():
-        return np.zeros((0, 0), np.uint8), np.zeros(0, np.float32), 0
+        return np.zeros((0, 0), np.uint8), np.zeros(0, np.float32), 0, -1
     try:
         with np.load(path) as f:
             bits, n, scores = f["bits"], int(f["n_points"]), f["scores"].astype(np.float32)
+            version = int(f["version"])
     except Exception as exc:  # zip, key and shape errors all mean a damaged file
         raise GrabsError(f"{path}: corrupt pseudo-mask file ({type(exc).__name__}: {exc})") from None
     if bits.ndim != 2 or bits.shape[0] != scores.shape[0] or (len(bits) and bits.shape[1] != (n + 7) // 8):
         raise GrabsError(f"{path}: {bits.shape[0]} packed masks of {bits.shape[1:]} bytes, {scores.shape[0]} scores, "
                          f"{n} points")
-    return bits, scores, n
+    return bits, scores, n, version
 
 
 def unpack(bits: np.ndarray, n_points: int) -> np.ndarray:
@@ -140,7 +142,7 @@ class PseudoMaskStore:
                 continue
             key = (stat.st_mtime_ns, stat.st_size)
             if self._seen.get(sid) != key or sid not in items:
-                bits, scores, n = read_scene(path)
+                bits, scores, n, _ = read_scene(path)
                 items[sid], self._seen[sid] = {"scene_id": sid, "bits": bits, "n_points": n, "scores": scores}, key
         ids = [sid for sid in ids if sid in items]
         self.buffer = ReplayBuffer(storage=ListStorage(max_size=max(1, len(ids))), collate_fn=list)
