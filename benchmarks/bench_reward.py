@@ -3,7 +3,7 @@ service with a warm verdict cache — on the same containers from synthetic room
 
   python benchmarks/bench_reward.py PRIOR_BUNDLE [--rooms 4] [--per-room 50] [--points 1024]
                                     [--lipschitz 2] [--repeats 3] [--out results/bench]
-                                    [--objects-cache DIR]
+                                    [--objects-cache DIR] [--device cpu|cuda]
 
 Containers: per room, `--per-room` cylinders at random scene points with radii on the action
 lattice (1.5 x 0.75^k), their points subsampled or padded to `--points`. The naive loop scores one
@@ -33,6 +33,7 @@ from priors.evaluation import load_prior_bundle  # noqa: E402
 from priors.service import STAGES, PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
 from src.core.config import load_config  # noqa: E402
+from src.core.device import CPU, resolve_device  # noqa: E402
 from src.data.mesh_extraction import grid_points  # noqa: E402
 from src.data.object_store import ObjectStore  # noqa: E402
 from src.data.rooms import generate_room  # noqa: E402
@@ -64,7 +65,7 @@ def grid_diagnostics(service: PriorService, rooms) -> dict:
                 "max_gradient_median": float("nan"), "max_gradient_max": float("nan")}
     _, stats = sdf_volume_coarse_to_fine(service.prior.sdf_from_condition, service.prior.sdf_condition(z),
                                          service.grid_resolution, service.grid_extent, lipschitz=service.lipschitz)
-    nodes = torch.from_numpy(grid_points(service.grid_resolution, service.grid_extent)[0]).float()
+    nodes = torch.from_numpy(grid_points(service.grid_resolution, service.grid_extent)[0]).float().to(z.device)
     grads = []
     for i in range(len(z)):
         q = nodes[None].clone().requires_grad_(True)
@@ -84,8 +85,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--repeats", type=int, default=3, help="timed runs per scorer, taking turns; the median is reported")
     p.add_argument("--out", default="results/bench")
     p.add_argument("--objects-cache", default=None, help="cache the generated objects there (default: no cache)")
+    p.add_argument("--device", default=CPU.type, help="where the prior's networks run: cpu | cuda | cuda:N")
     args = p.parse_args(argv)
-    bundle = load_prior_bundle(args.prior)
+    bundle = load_prior_bundle(args.prior, resolve_device(args.device))
     data_cfg = load_config(["experiment=quick"]).data
     store = ObjectStore(data_cfg, 0, cache_dir=args.objects_cache)
     rng = np.random.default_rng(0)
@@ -139,7 +141,8 @@ def main(argv: list[str] | None = None) -> dict:
     cd_diff = float(np.abs(ref_cd[both] - bat_cd[both]).max()) if both.any() else 0.0
     positives = int(sum(b.positive.sum() for b in batched_out))
     grid = grid_diagnostics(batched, rooms)
-    result = {"machine": machine(), "prior": str(bundle["path"]), "containers": n, "points": args.points,
+    result = {"machine": machine(), "device": str(batched.device), "prior": str(bundle["path"]), "containers": n,
+              "points": args.points,
               "positives": positives, "reconstructions": reconstructions, "identical_verdicts": same,
               "identical_positives": same_positive, "containers_with_mask_differences": mask_mismatch,
               "max_mask_difference_points": mask_diff,
@@ -154,7 +157,7 @@ def main(argv: list[str] | None = None) -> dict:
               "speedup_bound_free_grid": t_naive / (t_batched - stages["batched"]["grid"]),
               "speedup_bound_free_grid_and_surface": t_naive / (t_batched - stages["batched"]["grid"]
                                                                 - stages["batched"]["surface"])}
-    lines = [f"Machine: {result['machine']}; prior {result['prior']}", "",
+    lines = [f"Machine: {result['machine']}; networks on {result['device']}; prior {result['prior']}", "",
              "| scorer | containers/s | × naive |", "|---|---|---|",
              f"| naive per-container loop, dense grid | {result['naive_per_s']:.2f} | 1.0 |",
              f"| batched service, coarse-to-fine grid | {result['batched_per_s']:.2f} | {result['batched_speedup']:.1f} |",

@@ -10,7 +10,8 @@ actions sampled as in training. Reported per policy: success rate (episodes endi
 verdict) in training (last quarter of the iterations) and in evaluation; precision of the
 buffer's merged masks against ground truth at IoU 0.5 (a diagnostic, never used for training);
 the evaluation masks' precision; wall time. Ratios are trained / random. Writes
-`<out>/<name>.json` and `.md`.
+`<out>/<name>.json` and `.md`. The config's `device` and `amp` place the networks (the env stays
+on the CPU); both are recorded with the timings.
 
 Example (the quick prior): python benchmarks/bench_rl.py experiment=quick \\
     rl.prior_checkpoint=runs/quick-vae-kl5/checkpoints/prior.pt --iterations 80
@@ -52,7 +53,7 @@ def run_policy(overrides: list[str], policy: str, iterations: int, eval_scenes: 
     masks, matched, background = store_precision(trainer.buffer.reader(), train_scenes)
     t1 = time.time()
     ev = evaluate_policy(cfg, trainer.actor, trainer.encoder, trainer.service, eval_scenes, seed=int(cfg.seed) + 1)
-    out = {"policy": policy, "iterations": iterations, "train_seconds": train_seconds, "eval_seconds": time.time() - t1,
+    out = {"policy": policy, "device": str(trainer.device), "amp": trainer.amp, "iterations": iterations, "train_seconds": train_seconds, "eval_seconds": time.time() - t1,
            "train_success_rate_last_quarter": float(np.mean([float(r["success_rate"]) for r in tail])),
            "train_success_rate_first_quarter": float(np.mean([float(r["success_rate"]) for r in rows[:len(tail)]])),
            "buffer_masks": masks, "buffer_masks_matching_gt": matched,
@@ -91,7 +92,7 @@ def main() -> None:
     ratios = {k: ratio(float(t[k]), float(r[k])) for k, _ in keys}
     lines = [f"# Trained `{args.policy}` vs `random` containers — {args.iterations} training rooms each",
              "", f"`python benchmarks/bench_rl.py {' '.join(args.overrides)} --iterations {args.iterations} "
-             f"--eval-scenes {args.eval_scenes} --name {args.name}` on {machine()}", "",
+             f"--eval-scenes {args.eval_scenes} --name {args.name}` on {machine()}, device {t['device']}, amp {t['amp']}", "",
              f"| | {args.policy} | random | ratio |", "|---|---|---|---|"]
     for k, label in keys:
         fmt = (lambda v: f"{v:.3f}") if isinstance(t[k], float) else str

@@ -11,7 +11,8 @@ defaults:
                          # the paper that an experiment turns on (listed in its header; paper turns on none)
 
 seed: 0                  # every entry point derives all randomness from this
-device: cpu              # cpu | cuda
+device: cpu              # cpu | cuda | cuda:N: where every stage runs its networks (src/core/device.py)
+amp: "off"               # off | bf16 | fp16: mixed precision of the forward passes on CUDA (ignored on CPU)
 
 run:
   root: runs             # run directories are created below this folder

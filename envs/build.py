@@ -1,6 +1,7 @@
 """Build the discovery environment from config: `ContainerEnv` + `PriorReward` + `StepCounter`, and
 the scorer behind the reward (the in-process priors service over a trained prior bundle, or, with
-`prior=oracle`, diagnostics only, the ground-truth oracle)."""
+`prior=oracle`, diagnostics only, the ground-truth oracle). The env stays on the CPU; the prior
+bundle's networks go to the config's `device`."""
 from __future__ import annotations
 
 from typing import Callable, Sequence
@@ -15,6 +16,7 @@ from priors.evaluation import load_prior_bundle
 from priors.oracle import OraclePrior
 from priors.service import PriorService
 from priors.verdict_cache import VerdictCache
+from src.core.device import resolve_device
 from src.data.scene import Scene
 from src.core.errors import GrabsError
 
@@ -55,13 +57,14 @@ def build_reward_service(cfg, prior_checkpoint=None, log=print):
 
     The verdict follows the config (`prior.objectness`, `prior.mesh`, `data.chamfer_threshold`);
     where it differs from the settings the bundle was evaluated with, one line says so. The latent
-    reference (`prior.objectness.latent_check`) is fitted with the prior: the bundle's is used."""
+    reference (`prior.objectness.latent_check`) is fitted with the prior: the bundle's is used.
+    The bundle's networks are loaded onto `cfg.device`; the service is handed CPU data."""
     if cfg.prior.kind == "oracle":
         return OraclePrior(coverage=float(cfg.prior.oracle.coverage), purity=float(cfg.prior.oracle.purity),
                            min_points=int(cfg.prior.objectness.min_candidate_points))
     if prior_checkpoint is None:
         raise GrabsError("the reward needs a trained prior: pass its bundle (runs/<prior run>/checkpoints/prior.pt)")
-    bundle = load_prior_bundle(prior_checkpoint)
+    bundle = load_prior_bundle(prior_checkpoint, device=resolve_device(cfg.device))
     settings = build_verdict_settings(cfg.prior, float(cfg.data.chamfer_threshold))
     changed = settings.differences(bundle_verdict_settings(bundle))
     if changed:

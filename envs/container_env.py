@@ -17,6 +17,8 @@ stays). With `floor_margin` or `structure` (our options) the floor or the room's
 are not block members: no container holds them, and masks expanded over a block leave them out.
 Reward is 0 here: the `PriorReward` transform writes it and `terminated`; `StepCounter`
 writes `truncated`.
+The env and its scene data live on the CPU whatever `device` the networks use: the policy takes
+its observations to its own device and hands its actions back here on the CPU.
 """
 from __future__ import annotations
 

@@ -5,6 +5,8 @@ actor:  ProbabilisticActor, CompositeDistribution of two Categorical heads. Read
         Samples by default; under `set_exploration_type(DETERMINISTIC)` takes each head's mode.
 critic: ValueOperator reading OBS_KEYS, writing "state_value" (..., 1).
 Both wrap the same `ActorCritic`, so the SceneEncoder, the trunk and the backbone are shared.
+`DevicePolicy(actor, device, amp)` is the actor as collection runs it: networks on `device`, the
+env's data and the action draws on the CPU.
 """
 from __future__ import annotations
 
@@ -12,7 +14,8 @@ from typing import Any, Mapping
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import CompositeDistribution, InteractionType, TensorDictModule, composite_lp_aggregate
+from tensordict.nn import (CompositeDistribution, InteractionType, TensorDictModule, TensorDictModuleBase,
+                           composite_lp_aggregate)
 from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import ProbabilisticActor, ValueOperator
@@ -22,6 +25,7 @@ from policies.pointnet import PointNetActorCritic
 from policies.random_policy import RandomPolicy, ZeroCritic
 from policies.scene_encoder import SceneEncoder
 from policies.transformer import TransformerActorCritic
+from src.core.device import CPU, autocast, to_device
 from src.core.errors import GrabsError
 
 KINDS = ("transformer", "pointnet", "random")
@@ -106,3 +110,27 @@ def deterministic_actions(actor: ProbabilisticActor, td: TensorDictBase) -> Tens
     """Run `actor` on `td` taking each head's mode (argmax logits); for evaluation."""
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         return actor(td)
+
+
+class DevicePolicy(TensorDictModuleBase):
+    """`actor` for an env on the CPU whose networks live on `device` (e.g. `env.rollout(DevicePolicy(...))`).
+
+    The observations go to `device`, where the deterministic part (the networks, under
+    `autocast(device, amp)`) gives the distribution parameters; those come back to the CPU as
+    float32, and the actor's sampling module draws the actions there with the global CPU RNG (a
+    seed gives the same draws on every device) and writes actions and log-probs into the env's
+    tensordict. With `device` the CPU this computes exactly what `actor(td)` does.
+    """
+
+    def __init__(self, actor: ProbabilisticActor, device: torch.device, amp: str = "off") -> None:
+        super().__init__()
+        self.actor, self.net_device, self.amp = actor, device, amp
+        self.in_keys, self.out_keys = list(actor.det_part.in_keys), list(actor.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        det = self.actor.det_part
+        obs = to_device(tensordict.select(*det.in_keys), self.net_device)
+        with autocast(self.net_device, self.amp):
+            params = self.actor.get_dist_params(obs).select(*det.out_keys)
+        tensordict.update(to_device(params, CPU).apply(lambda t: t.float()))
+        return self.actor[-1](tensordict)

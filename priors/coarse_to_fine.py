@@ -33,6 +33,7 @@ from typing import Callable
 import numpy as np
 import torch
 
+from src.core.device import to_numpy
 from src.data.mesh_extraction import grid_points
 
 # decoder rows per network call. Measured on the quick decoder (3 x 128), 2 threads: 1.15 us per
@@ -80,7 +81,7 @@ def _upsample(cells: np.ndarray, n_child: int) -> np.ndarray:
 
 
 def _to_numpy(values) -> np.ndarray:
-    values = values.detach().cpu().numpy() if torch.is_tensor(values) else np.asarray(values)
+    values = to_numpy(values) if torch.is_tensor(values) else np.asarray(values)
     return values.astype(np.float32, copy=False)
 
 
@@ -107,7 +108,7 @@ def _evaluate(sdf_fn: SDFFn, z: torch.Tensor | None, points: torch.Tensor, flat:
         cuts = np.linspace(0, len(idx), -(-len(idx) // chunk) + 1).round().astype(int)
         for lo, hi in zip(cuts[:-1], cuts[1:]):
             sl = slice(lo, hi)
-            v = sdf_fn(z[torch.from_numpy(owner[sl])], points[torch.from_numpy(idx[sl])][:, None, :])
+            v = sdf_fn(z[torch.from_numpy(owner[sl]).to(z.device)], points[torch.from_numpy(idx[sl]).to(points.device)][:, None, :])
             values[sl] = _to_numpy(v)[:, 0]
             sent, calls = sent + len(idx[sl]), calls + 1
         bounds = np.cumsum([0] + [len(f) for f in flat])
@@ -122,7 +123,7 @@ def _evaluate(sdf_fn: SDFFn, z: torch.Tensor | None, points: torch.Tensor, flat:
         for b, p in enumerate(parts):
             idx[b, :len(p)] = p
             idx[b, len(p):] = p[0] if len(p) else 0
-        values = _to_numpy(sdf_fn(z, points[torch.from_numpy(idx)]))
+        values = _to_numpy(sdf_fn(z, points[torch.from_numpy(idx).to(points.device)]))
         for b, p in enumerate(parts):
             out[b][lo:lo + len(p)] = values[b, :len(p)]
         sent, calls = sent + idx.size, calls + 1
@@ -138,6 +139,8 @@ def sdf_volume_dense(sdf_fn: SDFFn, z: torch.Tensor | None, resolution: int, ext
                      chunk: int = 65536) -> np.ndarray:
     """Reference: `sdf_fn` on every node of `grid_points(R, extent)` -> (B, R, R, R) float32."""
     pts = torch.from_numpy(grid_points(resolution, extent)[0]).float()
+    if z is not None:
+        pts = pts.to(z.device)  # the grid goes where the latents are
     b = _batch_size(z)
     out = []
     for lo in range(0, len(pts), chunk):
@@ -180,6 +183,8 @@ def sdf_volume_coarse_to_fine(sdf_fn: SDFFn, z: torch.Tensor | None, resolution:
         raise ValueError(f"lipschitz must be >= 0, got {lipschitz}")
     pts_np, spacing = grid_points(R, extent)
     points = torch.from_numpy(pts_np).float()  # the same float32 coordinates as the dense grid
+    if z is not None:
+        points = points.to(z.device)
     values = np.full((B, R, R, R), np.nan, dtype=np.float32)
     done = np.zeros((B, R, R, R), dtype=bool)
     filled = np.zeros((B, R, R, R), dtype=bool)

@@ -39,8 +39,9 @@ class LatentDiffusion(nn.Module):
     def loss(self, z0: torch.Tensor, points: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         """MSE of the x0 prediction at a random step; z0 (B, L) are the VAE's latents of `points`."""
         b = z0.shape[0]
-        t = torch.randint(0, self.timesteps, (b,), generator=generator, device=z0.device)
-        noise = torch.randn(z0.shape, generator=generator, device=z0.device)
+        # drawn by the (CPU) generator, then moved: the same draws on every device
+        t = torch.randint(0, self.timesteps, (b,), generator=generator).to(z0.device)
+        noise = torch.randn(z0.shape, generator=generator).to(z0.device)
         ab = self.alpha_bar[t].unsqueeze(-1)
         z_t = ab.sqrt() * z0 + (1 - ab).sqrt() * noise
         return (self.predict_x0(z_t, self.encoder(points), t) - z0).pow(2).mean()
@@ -51,8 +52,8 @@ class LatentDiffusion(nn.Module):
         """DDIM (eta = 0) from pure noise to a latent (B, L), conditioned on points (B, N, 3).
         `noise` (B, L) gives the starting noise (e.g. one seeded draw per row), else `generator` draws it."""
         cond = self.encoder(points, valid)
-        z = noise.clone() if noise is not None else torch.randn(points.shape[0], self.latent_dim, generator=generator,
-                                                                device=points.device)
+        z = (noise.clone() if noise is not None else
+             torch.randn(points.shape[0], self.latent_dim, generator=generator)).to(points.device)
         ts = torch.linspace(self.timesteps - 1, 0, steps).round().long().tolist()
         for i, t in enumerate(ts):
             tt = torch.full((points.shape[0],), t, dtype=torch.long, device=points.device)

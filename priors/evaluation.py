@@ -27,12 +27,14 @@ from src.core.checkpoint import load_checkpoint, load_weights
 from src.core.config import load_config
 from src.data.object_store import ObjectKey
 from src.data.render import render_gallery
+from src.core.device import CPU, module_device, resolve_device
 from src.core.errors import GrabsError
 from src.core.seeding import derive_seed
 
 
-def load_prior_bundle(path: str | Path) -> dict:
-    """Networks and configs of a `checkpoints/prior.pt` bundle (or of a run directory holding one)."""
+def load_prior_bundle(path: str | Path, device=None) -> dict:
+    """Networks (on `device`, default CPU) and configs of a `checkpoints/prior.pt` bundle (or of a
+    run directory holding one)."""
     path = Path(path)
     if path.is_dir():
         path = path / "checkpoints" / "prior.pt"
@@ -58,9 +60,10 @@ def load_prior_bundle(path: str | Path) -> dict:
     elif bool(prior_cfg.objectness.latent_check.enabled):
         raise GrabsError(f"{path}: prior.objectness.latent_check is on but the bundle has no latent reference; "
                          "start its training command again (finished stages are skipped) to write one")
+    device = resolve_device(device or CPU)
     return {"path": path, "latent_reference": reference, "prior_cfg": prior_cfg, "data_cfg": data_cfg, "seed": int(payload["seed"]),
-            "kind": payload["kind"], "orientation": orientation.eval(), "shape_prior": shape_prior.eval(),
-            "diffusion": diffusion}
+            "kind": payload["kind"], "orientation": orientation.to(device).eval(), "shape_prior": shape_prior.to(device).eval(),
+            "diffusion": None if diffusion is None else diffusion.to(device)}
 
 
 def without_cut(data_cfg):
@@ -161,7 +164,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
             cloud, _ = sampler.input_cloud(key, rng)
             angles = random_angles(1, gen, float(prior_cfg.orientation.max_tilt_deg))
             observed = rotate(torch.from_numpy(cloud - cloud.mean(0)).float()[None], angles)
-            pred = bundle["orientation"](observed)
+            pred = bundle["orientation"](observed.to(module_device(bundle["orientation"]))).to(CPU)
             error = float(wrap_angle(pred[0, 0] - angles[0, 0]))
             yaw.append(math.degrees(abs(error)))
             yaw_sym.append(math.degrees(symmetric_yaw_error(error, yaw_symmetries(truth))))

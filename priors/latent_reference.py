@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from sklearn.neighbors import NearestNeighbors
 
+from src.core.device import to_numpy
 from src.core.errors import GrabsError
 
 
@@ -43,7 +44,7 @@ class LatentReference:
         """z (B, L) -> (B,) mean distance to the k nearest reference codes."""
         if z.shape[-1] != self.latents.shape[1]:
             raise GrabsError(f"latent reference has codes of size {self.latents.shape[1]}, the prior gives {z.shape[-1]}")
-        d = torch.cdist(z.float(), self.latents)
+        d = torch.cdist(z.float().to(self.latents.device), self.latents)  # the reference stays on the CPU
         return d.topk(self.k, dim=1, largest=False).values.mean(1).numpy()
 
     def typical(self, z: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
@@ -82,4 +83,4 @@ def fit_reference(service, sampler, objects_per_class: int, seed: int, max_tilt_
         x = torch.from_numpy(np.stack([c - c.mean(0) for c in clouds])).float()
         observed = rotate(x, random_angles(len(clouds), gen, max_tilt_deg))
         codes.append(service.candidate_latents(observed, torch.ones(observed.shape[:2], dtype=torch.bool)))
-    return LatentReference.fit(torch.cat(codes).numpy(), k, quantile)
+    return LatentReference.fit(to_numpy(torch.cat(codes)), k, quantile)

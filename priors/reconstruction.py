@@ -7,6 +7,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from priors.shape_prior import ShapePrior
+from src.core.device import to_numpy
 from src.data.mesh_extraction import grid_points, mesh_from_volume
 
 
@@ -14,9 +15,9 @@ from src.data.mesh_extraction import grid_points, mesh_from_volume
 def sdf_volume(prior: ShapePrior, z: torch.Tensor, resolution: int, extent: float, chunk: int = 65536) -> np.ndarray:
     """SDF of latent z (L,) on `grid_points(resolution, extent)` -> (R, R, R) numpy array."""
     pts, _ = grid_points(resolution, extent)
-    q = torch.from_numpy(pts).float()
+    q = torch.from_numpy(pts).float().to(z.device)
     values = [prior.sdf(z[None], q[i:i + chunk][None])[0] for i in range(0, len(q), chunk)]
-    return torch.cat(values).reshape(resolution, resolution, resolution).numpy()
+    return to_numpy(torch.cat(values).reshape(resolution, resolution, resolution))
 
 
 def reconstruct_surface(prior: ShapePrior, z: torch.Tensor, resolution: int, extent: float, n_samples: int,

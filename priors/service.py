@@ -38,6 +38,7 @@ from priors.reconstruction import chamfer_distance
 from priors.rotation import canonicalise
 from priors.verdict_cache import VerdictCache
 from priors.verdict_settings import VerdictSettings
+from src.core.device import module_device, to_numpy
 from src.data.mesh_extraction import mesh_from_volume
 
 MASK_SCORE_OFFSET = 10.0  # a positive's mask score is 10 - Chamfer (the paper's)
@@ -130,6 +131,11 @@ class PriorService:
         kwargs.update(options)
         return cls(bundle["orientation"], bundle["shape_prior"], cache=cache, **kwargs)
 
+    @property
+    def device(self) -> torch.device:
+        """Where the networks are: container points move there, verdicts come back as numpy."""
+        return module_device(self.prior)
+
     @contextmanager
     def _timed(self, stage: str):
         t0 = time.perf_counter()
@@ -177,7 +183,7 @@ class PriorService:
     def latent(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         """Canonical centred points (B, K, 3) with mask (B, K) -> z (B, L): mu, or a seeded DDIM sample."""
         with self._timed("encoder"):
-            return self._latent(x, m)
+            return self._latent(x.to(self.device), m.to(self.device))
 
     def _latent(self, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         if self.diffusion is None:
@@ -204,16 +210,17 @@ class PriorService:
         if len(rows) == 0:
             return rows, None, None, None
         v = valid[rows]
-        pts = points[rows]                                                    # (b', K, 3) scene frame
-        x = torch.where(v.unsqueeze(-1), pts, torch.zeros(()))
-        x = x - _masked_mean(x, v)
+        pts = points[rows]                                                    # (b', K, 3) scene frame (host)
+        vd = v.to(self.device)
+        x = torch.where(vd.unsqueeze(-1), pts.to(self.device), 0.0)           # the networks' device from here
+        x = x - _masked_mean(x, vd)
         with self._timed("orientation"):
-            can = canonicalise(x, self.orientation(x, v))                     # (b', K, 3)
-        keep = v.clone()
+            can = canonicalise(x, self.orientation(x, vd))                    # (b', K, 3)
+        keep = vd.clone()
         sdf = self._sdf_at_points(can, keep)
-        active = torch.ones(len(rows), dtype=torch.bool)
+        active = torch.ones(len(rows), dtype=torch.bool, device=vd.device)
         for sharpness, cut in self.rounds:                                    # re-encode what the shape explains
-            new_keep = v & (torch.exp(-sharpness * sdf.abs()) > cut)
+            new_keep = vd & (torch.exp(-sharpness * sdf.abs()) > cut)
             active &= new_keep.sum(1) >= self.min_points                      # a round that keeps too few stops
             if not active.any():
                 break
@@ -223,7 +230,7 @@ class PriorService:
             if len(a):
                 keep[a] = new_keep[a]
                 sdf[a] = self._sdf_at_points(can[a], keep[a])
-        mask = (v & (sdf.abs() < self.sdf_threshold)).numpy()
+        mask = to_numpy(vd & (sdf.abs() < self.sdf_threshold))
         if superpoints is not None:
             sp = np.asarray(superpoints)[rows.numpy()]
             mask = np.stack([superpoint_vote(mask[j], v[j].numpy(), sp[j]) for j in range(len(rows))])
@@ -248,8 +255,8 @@ class PriorService:
         rows, mask, ok, can = self._candidates(points, valid, None)
         if len(rows) == 0 or not ok.any():
             return torch.zeros(0, self.prior.latent_dim)
-        m = torch.from_numpy(mask[ok])
-        c = can[torch.from_numpy(ok)]
+        m = torch.from_numpy(mask[ok]).to(can.device)
+        c = can[torch.from_numpy(ok).to(can.device)]
         return self.latent(c - _masked_mean(c, m), m)
 
     def _score_batch(self, points: torch.Tensor, valid: torch.Tensor, superpoints) -> ContainerScores:
@@ -263,8 +270,8 @@ class PriorService:
         cand_rows = np.flatnonzero(ok)
         if len(cand_rows) == 0:
             return out
-        m = torch.from_numpy(mask[cand_rows])
-        c = can[cand_rows]
+        m = torch.from_numpy(mask[cand_rows]).to(can.device)
+        c = can[torch.from_numpy(cand_rows).to(can.device)]
         c = c - _masked_mean(c, m)
         z = self.latent(c, m)
         if self.latent_reference is not None:                                 # our option: typical latents only
@@ -272,14 +279,15 @@ class PriorService:
             out.typicality[rows[cand_rows].numpy()] = dist
             if self.latent_gate:                                              # atypical: negative, no reconstruction
                 keep = np.flatnonzero(typical)
-                cand_rows, m, c, z = cand_rows[keep], m[keep], c[keep], z[keep]
+                sel = torch.from_numpy(keep).to(can.device)
+                cand_rows, m, c, z = cand_rows[keep], m[sel], c[sel], z[sel]
                 if len(cand_rows) == 0:
                     return out
         with self._timed("grid"):
             volumes = self._volumes(z)
         for j, (vol, r) in enumerate(zip(volumes, cand_rows)):
             with self._timed("surface"):
-                cd = self._chamfer(c[j][m[j]].numpy(), vol)
+                cd = self._chamfer(to_numpy(c[j][m[j]]), vol)
             i = int(rows[r])
             out.chamfer[i] = cd
             if cd < self.chamfer_threshold:

@@ -21,6 +21,7 @@ from priors.objectness import ObjectnessJudge
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.training_data import PriorBatchSampler
 from src.data.object_store import ObjectKey
+from src.core.device import module_device, to_numpy
 from src.core.seeding import derive_seed
 
 
@@ -58,8 +59,8 @@ class VerdictValidation:
         the median yaw error, for the given networks (put in eval mode and left there)."""
         orientation.eval()
         shape_prior.eval()
-        pred = orientation(self.observed)
-        yaw = wrap_angle(pred[:, 0] - self.angles[:, 0]).abs().rad2deg().numpy()
+        pred = to_numpy(orientation(self.observed.to(module_device(orientation))))
+        yaw = np.degrees(np.abs(to_numpy(wrap_angle(torch.from_numpy(pred[:, 0]) - self.angles[:, 0]))))
         judge = ObjectnessJudge(orientation, shape_prior, build_verdict_settings(self.prior_cfg, self.chamfer_threshold),
                                 diffusion, latent_reference)
         judge.service.seed = 0

@@ -2,6 +2,10 @@
 # One-shot set-up on a fresh machine: system libraries for open3d, a virtual
 # environment, torch 2.13.0 (CPU build, installed first so nothing pulls a CUDA
 # build), then this project with its dev extra. Safe to re-run.
+#   GPU=1 bash scripts/setup.sh   (or `make setup GPU=1`): a CUDA build of torch 2.13.0 instead. pip's
+#   configured index decides the build: the standard Linux wheel of torch is its CUDA build; set
+#   TORCH_INDEX_URL to the wheel index of another CUDA variant. The install fails if torch then
+#   sees no GPU, so a CPU build never passes for a GPU one.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
@@ -26,6 +30,12 @@ if [ ! -x "$VENV/bin/python" ]; then
     "$PY" -m venv "$VENV"
 fi
 "$VENV/bin/python" -m pip install -q --upgrade pip
-"$VENV/bin/python" -m pip install -q "torch==2.13.0"
+if [ "${GPU:-0}" = "1" ]; then
+    echo "[setup] GPU=1: installing a CUDA build of torch 2.13.0"
+    "$VENV/bin/python" -m pip install -q --force-reinstall ${TORCH_INDEX_URL:+--index-url "$TORCH_INDEX_URL"} "torch==2.13.0"
+    "$VENV/bin/python" -c "import sys, torch; ok = torch.version.cuda is not None and torch.cuda.is_available(); print('[setup] torch', torch.__version__, 'CUDA', torch.version.cuda, 'GPU visible:', ok); sys.exit(0 if ok else '[setup] GPU=1 but torch sees no CUDA GPU: set TORCH_INDEX_URL to a CUDA wheel index, check the driver')"
+else
+    "$VENV/bin/python" -m pip install -q "torch==2.13.0"
+fi
 "$VENV/bin/python" -m pip install -q -e ".[dev]"
 "$VENV/bin/python" -c "import torch, torchrl, tensordict, open3d, trimesh, skimage, omegaconf; print('[setup] ok: torch', torch.__version__, 'torchrl', torchrl.__version__, 'open3d', open3d.__version__)"

@@ -13,17 +13,9 @@ from src.core.errors import GrabsError
 
 
 def build_backbone(cfg: Mapping[str, Any], in_dim: int = 4) -> SparseUNet:
-    """From the `seg.backbone` group: voxel_size, widths, out_dim, backend (torch | spconv),
-    optional blocks_per_level and norm."""
-    backend = cfg.get("backend", "torch")
-    if backend == "spconv":
-        try:
-            import spconv  # noqa: F401  (GPU-only path; import only when asked for)
-        except ImportError:
-            raise GrabsError("seg.backbone.backend=spconv needs the spconv package (GPU); use backend=torch") from None
-        raise GrabsError("seg.backbone.backend=spconv is not implemented yet; use backend=torch")
-    if backend != "torch":
-        raise GrabsError(f"unknown seg.backbone.backend '{backend}', expected torch or spconv")
+    """From the `seg.backbone` group: voxel_size, widths, out_dim, optional blocks_per_level and norm.
+    The sparse convolutions are our own torch implementation (segmentation/sparse_conv.py), the same
+    code on a CPU and on a GPU."""
     for key in ("voxel_size", "widths", "out_dim"):
         if key not in cfg:
             raise GrabsError(f"seg.backbone.{key} is missing")

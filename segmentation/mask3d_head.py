@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from priors.point_ops import farthest_point_sample
+from src.core.device import CPU
 from src.core.errors import GrabsError
 
 OBJECT, NO_OBJECT = 0, 1
@@ -115,7 +116,8 @@ class Mask3DHead(nn.Module):
             return torch.arange(n, device=xyz.device)
         if self.subset_sampling == "fps":
             return farthest_point_sample(xyz[None], m)[0]
-        return torch.randperm(n, generator=gen, device="cpu")[:m].to(xyz.device)
+        # drawn on the CPU generator (seeded or global) then moved: the same subset on every device
+        return torch.randperm(n, generator=gen, device=CPU)[:m].to(xyz.device)
 
     def _predict(self, q: torch.Tensor, mask_feats: Sequence[torch.Tensor]) -> dict:
         """Queries (B, Q, H) -> class logits (B, Q, 2) and per-scene mask logits (Q, N_i)."""

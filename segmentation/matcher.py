@@ -5,6 +5,7 @@ import torch
 import torch.nn.functional as F
 from scipy.optimize import linear_sum_assignment
 
+from src.core.device import to_numpy
 from src.core.errors import GrabsError
 
 OBJECT = 0  # class index of "object" in class logits (Q, 2); index 1 is "no-object"
@@ -64,11 +65,12 @@ def hungarian_match(class_logits: torch.Tensor, mask_logits: torch.Tensor, targe
         empty = torch.empty(0, dtype=torch.long, device=dev)
         return empty, empty.clone()
     if num_points is not None and num_points < mask_logits.shape[1]:
+        # a CPU draw (generator or the global CPU one), then moved: the same points on every device
         pick = torch.randperm(mask_logits.shape[1], generator=generator)[:num_points].to(dev)
         mask_logits, target_masks = mask_logits[:, pick], target_masks[:, pick]
     cost = match_cost(class_logits, mask_logits, target_masks, class_w, bce_w, dice_w)
     if not torch.isfinite(cost).all():
         raise GrabsError("matching cost is not finite (NaN/inf in the predictions)")
-    rows, cols = linear_sum_assignment(cost.cpu().double().numpy())
+    rows, cols = linear_sum_assignment(to_numpy(cost.double()))
     return (torch.as_tensor(rows, dtype=torch.long, device=dev),
             torch.as_tensor(cols, dtype=torch.long, device=dev))

@@ -37,8 +37,10 @@ def apply_kernel_map(feats: torch.Tensor, weight: torch.Tensor, kmap: KernelMap)
         if b[k + 1] > b[k]:
             # Scatter each offset straight away: a single scatter of the concatenated products
             # measured slower (the concatenation copies all P x c_out rows once more).
+            # .to(out.dtype): under autocast the product is bf16/fp16 while a zero-initialised
+            # accumulator keeps the features' dtype (a no-op without autocast)
             out = out.index_add_(0, kmap.out_idx[b[k]:b[k + 1]],
-                                 feats.index_select(0, kmap.in_idx[b[k]:b[k + 1]]) @ weight[k])
+                                 (feats.index_select(0, kmap.in_idx[b[k]:b[k + 1]]) @ weight[k]).to(out.dtype))
     return out
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from src.core.device import CPU
 from src.core.errors import GrabsError, run_cli
 
 
@@ -34,6 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     prior.add_argument("--split", default="test", choices=["val", "test"],
                        help="objects and rooms to judge: choose thresholds on val, report test (default test)")
     prior.add_argument("--no-progress", action="store_true")
+    prior.add_argument("--device", default=CPU.type, help="where the prior's networks run: cpu | cuda | cuda:N")
     seg = sub.add_parser("seg", help="instance AP of a segmentation checkpoint on a split of its dataset, "
                                      "or of a ScanNet-format prediction folder (--pred, --gt)")
     seg.add_argument("checkpoint", nargs="?", default=None,
@@ -54,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     seg.add_argument("--out", default=None, help="output stem (default: <run>/eval/seg_<split>, "
                                                  "or <pred>/seg_eval with --pred)")
     seg.add_argument("--no-progress", action="store_true")
+    seg.add_argument("--device", default=CPU.type, help="where the network runs: cpu | cuda | cuda:N")
     base = sub.add_parser("baseline", help="a baseline (hdbscan | efem | discovery) on a split, by the same evaluator")
     base.add_argument("name", help="hdbscan | efem | discovery")
     base.add_argument("overrides", nargs="*", help="config overrides, e.g. experiment=quick rl.prior_checkpoint=...")
@@ -83,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         return _evaluate_seg(args)
     from priors.evaluation import evaluate_prior, format_prior_table, load_prior_bundle
 
-    bundle = load_prior_bundle(args.checkpoint)
+    bundle = load_prior_bundle(args.checkpoint, args.device)
     path = bundle["path"]
     default = path.parent.parent / "eval" if path.parent.name == "checkpoints" else Path("results") / "priors" / path.stem
     out = Path(args.out) if args.out else default if args.split == "test" else default / args.split
@@ -125,7 +128,7 @@ def _evaluate_seg(args) -> int:
 
     from src.evaluation.seg import evaluate_model, load_seg_bundle, method_label, write_seg_eval
 
-    model, payload = load_seg_bundle(args.checkpoint)
+    model, payload = load_seg_bundle(args.checkpoint, args.device)
     data_cfg = OmegaConf.create(payload["data_cfg"])
     out = Path(args.out) if args.out else payload["path"].parent.parent / "eval" / f"seg_{args.split}"
     result = evaluate_model(model, data_cfg, args.split, int(payload["seed"]), args.min_points, args.limit,

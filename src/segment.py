@@ -1,4 +1,5 @@
-"""`python -m src.segment INPUT... --ckpt CKPT --out DIR [--format scannet]` — segment scans with a trained model.
+"""`python -m src.segment INPUT... --ckpt CKPT --out DIR [--format scannet] [--device cuda]` — segment scans with a
+trained model.
 
 INPUT: room `.npz` files, `.ply` point clouds or meshes (vertices xyz, optional rgb; ScanNet
 `<scene>_vh_clean_2.ply` included; no labels needed), ScanNet scene folders, S3DIS room folders
@@ -16,6 +17,8 @@ Scene ids: a `.npz` file's stem, a `.ply` file's stem without `_vh_clean_2`, a S
 name, `<Area_N>_<room>` for S3DIS. The ScanNet label_id of every prediction is the chair id
 (the bundle's `data.segmentation.eval_class_ids[0]`) for a chair-mode bundle, else 1 (class
 agnostic). A bad input is reported on one line and skipped; the exit status is 1 if any was.
+--device (cpu | cuda | cuda:N, default cpu) is where the network runs; a device this machine lacks
+is a one-line error (exit status 2) before anything is read.
 """
 from __future__ import annotations
 
@@ -29,6 +32,7 @@ import trimesh
 from tqdm import tqdm
 
 from src.core.atomic import atomic_path, save_npz
+from src.core.device import CPU, resolve_device, to_device, to_numpy
 from src.data.loaders import load_any_scene
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene, load_scene
@@ -141,13 +145,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--label-map", default=None, help="ScanNet scannetv2-labels.combined.tsv for labelled scene "
                                                      "folders (default: looked up beside them)")
     p.add_argument("--seed", type=int, default=0, help="torch seed set before each scene (default 0)")
+    p.add_argument("--device", default=CPU.type, help="where the network runs: cpu | cuda | cuda:N (default cpu)")
     p.add_argument("--no-pictures", action="store_true", help="skip the .png pictures")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
 
     from src.evaluation.seg import load_seg_bundle
 
-    model, payload = load_seg_bundle(args.ckpt)
+    device = resolve_device(args.device)  # a missing GPU: one line, exit 2, before the bundle is read
+    model, payload = load_seg_bundle(args.ckpt, device)
     label_id = bundle_label_id(payload)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -164,8 +170,8 @@ def main(argv: list[str] | None = None) -> int:
             if scene_id in done:
                 raise GrabsError(f"scene id {scene_id} already written from {done[scene_id]}")
             torch.manual_seed(args.seed)
-            masks, scores = model.segment(torch.from_numpy(scene.points))
-            write_outputs(out, scene_id, scene, masks.numpy(), scores.numpy(), label_id, args.format == "scannet",
+            masks, scores = model.segment(to_device(torch.from_numpy(scene.points), device))
+            write_outputs(out, scene_id, scene, to_numpy(masks), to_numpy(scores), label_id, args.format == "scannet",
                           picture=not args.no_pictures)
             done[scene_id] = source
         except (GrabsError, OSError, ValueError) as exc:

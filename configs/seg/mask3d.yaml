@@ -7,7 +7,6 @@ backbone:
   out_dim: 128
   blocks_per_level: 1      # residual blocks per encoder level
   norm: layer              # layer | batch (LayerNorm keeps scenes of a batch independent)
-  backend: torch           # torch (CPU-capable) | spconv (GPU)
 head:
   n_queries: null          # null = the dataset's data.segmentation.n_queries (50 real scans, 10 synthetic)
   hidden_dim: 128

@@ -9,6 +9,7 @@ import torch
 from torch import nn
 
 from src.core.atomic import atomic_path
+from src.core.device import CPU
 from src.core.errors import GrabsError
 
 
@@ -20,13 +21,13 @@ def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
 
 
 def load_checkpoint(path: str | os.PathLike, expected_format: str | None = None) -> dict[str, Any]:
-    """Load a checkpoint dict; raise `GrabsError` naming the file when it is missing or unreadable,
+    """Load a checkpoint dict onto the CPU (networks copy it to their own device); raise `GrabsError` naming the file when it is missing or unreadable,
     or when its `format` is not `expected_format`."""
     path = Path(path)
     if not path.is_file():
         raise GrabsError(f"checkpoint not found: {path}")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
+        payload = torch.load(path, map_location=CPU, weights_only=False)
     except Exception as exc:  # pickle, zip and torch errors all mean a damaged file
         raise GrabsError(f"{path}: corrupt checkpoint ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})") from None
     if not isinstance(payload, dict):

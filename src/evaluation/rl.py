@@ -11,6 +11,7 @@ import torch
 
 from envs.build import make_env
 from src.baselines.containers import merged_masks
+from src.core.device import precision
 from src.core.pseudo_masks import PseudoMaskStore
 from src.stages.rl_rollout import RolloutStats, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
 
@@ -34,8 +35,9 @@ def store_precision(store: PseudoMaskStore, instances: dict[str, np.ndarray],
 @torch.no_grad()
 def discover(env, actor, cfg) -> tuple[RolloutStats, np.ndarray, np.ndarray]:
     """Reset `env` to its next scene, roll out `rl.max_steps` steps (actions sampled, as in
-    training) -> (stats, merged masks (K, N) bool, scores (K,))."""
-    rollout = rollout_scene(env, actor, int(cfg.rl.max_steps))
+    training; the actor's networks run where its parameters are, under the config's `amp`)
+    -> (stats, merged masks (K, N) bool, scores (K,))."""
+    rollout = rollout_scene(env, actor, int(cfg.rl.max_steps), amp=precision(cfg.amp))
     masks, scores = merged_masks(positive_masks(rollout, env.base_env), env.base_env.scene.num_points,
                                  float(cfg.rl.masks.merge_iou), float(cfg.rl.masks.containment))
     return rollout_stats(rollout), masks, scores

@@ -19,6 +19,7 @@ from tqdm import tqdm
 from segmentation.model import SegmentationModel
 from src.core.atomic import write_json, write_text
 from src.core.checkpoint import load_checkpoint, load_weights
+from src.core.device import CPU, module_device, resolve_device, to_device, to_numpy
 from src.data.datasets import iter_scenes
 from src.data.render import render_comparison
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
@@ -26,14 +27,19 @@ from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_tab
 SEG_FORMAT = "grabs-seg"
 
 
-def load_seg_bundle(path: str | Path) -> tuple[SegmentationModel, dict]:
-    """A `checkpoints/seg.pt` (or its run directory) -> (model in eval mode, payload)."""
+def load_seg_bundle(path: str | Path, device=None) -> tuple[SegmentationModel, dict]:
+    """A `checkpoints/seg.pt` (or its run directory) -> (model in eval mode on `device`, payload).
+
+    device: cpu | cuda | cuda:N or a torch.device (default CPU); checked before the file is read,
+    so an absent GPU is the one-line GrabsError of `resolve_device`. The weights load onto the CPU
+    and are copied to the model's device, so a bundle trained anywhere runs anywhere."""
+    device = resolve_device(CPU if device is None else device)
     path = Path(path)
     if path.is_dir():
         path = path / "checkpoints" / "seg.pt"
     payload = load_checkpoint(path, SEG_FORMAT)
     seg_cfg, data_cfg = OmegaConf.create(payload["seg_cfg"]), OmegaConf.create(payload["data_cfg"])
-    model = build_model(seg_cfg, data_cfg)
+    model = to_device(build_model(seg_cfg, data_cfg), device)
     load_weights(model, payload["model"], path, "segmentation")
     payload["path"] = path
     return model.eval(), payload
@@ -63,10 +69,13 @@ def evaluate_model(model: SegmentationModel, data_cfg, split: str, seed: int, mi
                    limit: int | None = None, progress: bool = True, pictures: Path | None = None,
                    n_pictures: int = 3) -> dict:
     """Segment every scene of `split`; returns the metrics plus timing (seconds per scene).
-    With `pictures`, the first `n_pictures` scenes are drawn there as ground truth | prediction."""
+    With `pictures`, the first `n_pictures` scenes are drawn there as ground truth | prediction.
+    Each scene's points go to the model's device; the masks and scores come back as numpy."""
+    device = module_device(model)
+
     def predict(scene):
-        masks, scores = model.segment(torch.from_numpy(scene.points))
-        return masks.numpy(), scores.numpy()
+        masks, scores = model.segment(to_device(torch.from_numpy(scene.points), device))
+        return to_numpy(masks), to_numpy(scores)
 
     return evaluate_predictor(predict, data_cfg, split, seed, min_points, limit, progress, pictures, n_pictures)
 

@@ -31,6 +31,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from src.core.atomic import write_json, write_text
 from src.core.config import config_to_yaml, repo_path
+from src.core.device import resolve_device
 from src.evaluation.metrics import METRIC_COLUMNS, format_table
 
 PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25); docs/design.md §4
@@ -144,7 +145,7 @@ class Pipeline:
 
         if not path.exists():
             raise GrabsError(f"prior.pretrained: {path} does not exist (set prior.pretrained=null to train a prior)")
-        bundle = load_prior_bundle(path)
+        bundle = load_prior_bundle(path, resolve_device(self.cfg.device))
         if bundle["kind"] != str(self.cfg.prior.kind):
             raise GrabsError(f"prior.pretrained: {path} is a {bundle['kind']} prior but prior={self.cfg.prior.kind}; "
                              "choose the matching prior or set prior.pretrained=null to train one")
@@ -198,7 +199,7 @@ class Pipeline:
         def seg_row(stage: str, pics: bool = False) -> dict:
             if not (self.root / stage / "checkpoints" / "seg.pt").exists():      # no pseudo masks: no model
                 return predictor_row(stage, lambda scene: (np.zeros((0, scene.num_points), bool), np.zeros(0)))
-            model, _ = load_seg_bundle(self.root / stage)
+            model, _ = load_seg_bundle(self.root / stage, resolve_device(cfg.device))
             return evaluate_model(model, cfg.data, "test", seed, min_points, progress=progress,
                                   pictures=pictures / stage if pics else None)
 

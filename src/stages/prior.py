@@ -21,6 +21,7 @@ from priors.shape_prior import kl_divergence, sdf_loss
 from priors.training_data import PriorBatchSampler
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.core.config import repo_path
+from src.core.device import autocast, grad_scaler, precision, resolve_device, to_device
 from src.core.errors import GrabsError
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed
@@ -66,6 +67,10 @@ class PriorTrainer:
         self.diffusion = build_diffusion(cfg.prior) if cfg.prior.kind == "diffusion" else None
         if cfg.prior.init_from:
             self._init_from(repo_path(str(cfg.prior.init_from)))
+        self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
+        for network in (self.orientation, self.shape_prior, self.diffusion):
+            if network is not None:
+                network.to(self.device)
         self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
         self._validation = None  # built on first use: VerdictValidation of prior.validation
 
@@ -127,7 +132,7 @@ class PriorTrainer:
             inputs = canonicalise(batch["observed"], pred_angles)
         if stage == "generative":
             mu, logvar = self.shape_prior.encode(inputs)
-            z = mu if logvar is None else mu + torch.randn(mu.shape, generator=generator) * (0.5 * logvar).exp()
+            z = mu if logvar is None else mu + torch.randn(mu.shape, generator=generator).to(mu.device) * (0.5 * logvar).exp()
             queries = _to_frame_of(batch["queries"], batch["angles"], pred_angles)
             l_sdf = sdf_loss(self.shape_prior.sdf(z, queries), batch["sdf"], float(p.sdf_loss.far_error), float(p.sdf_loss.far_weight),
                              bool(p.sdf_loss.balance_sign))
@@ -146,6 +151,7 @@ class PriorTrainer:
         model = self.model_of(stage)
         iterations, lr, batch_size = _stage_settings(self.cfg, stage)
         optimiser = torch.optim.Adam(model.parameters(), lr=lr)
+        scaler = grad_scaler(self.device, self.amp)  # fp16 on CUDA only; otherwise it passes through
         rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "prior", stage))
         generator = torch.Generator().manual_seed(derive_seed(int(self.cfg.seed), "prior-torch", stage))
         path = self.ckpt_dir / f"{stage}.pt"
@@ -179,12 +185,15 @@ class PriorTrainer:
             # our options (0 = the paper's constant schedule): clutter and KL weight ramp in
             self.sampler.clutter_strength = warmup_factor(it, clutter_warmup)
             kl_factor = warmup_factor(it, kl_warmup)
-            batch = self.sampler.batch(batch_size, rng, generator, with_sdf=stage == "generative")
-            loss, metrics = self._loss(stage, batch, generator, kl_factor)
+            batch = to_device(self.sampler.batch(batch_size, rng, generator, with_sdf=stage == "generative"), self.device)
+            with autocast(self.device, self.amp):
+                loss, metrics = self._loss(stage, batch, generator, kl_factor)
             optimiser.zero_grad(set_to_none=True)
-            loss.backward()
+            scaler.scale(loss).backward()
+            scaler.unscale_(optimiser)
             torch.nn.utils.clip_grad_norm_(model.parameters(), float(self.cfg.prior.grad_clip))
-            optimiser.step()
+            scaler.step(optimiser)
+            scaler.update()
             if (it + 1) % log_every == 0 or it + 1 == iterations:
                 self.logger.log(stage, it + 1, **metrics)
                 bar.set_postfix(loss=f"{metrics['loss']:.4f}")
@@ -224,6 +233,7 @@ class PriorTrainer:
         def clouds():
             for _ in range(int(self.cfg.prior.latent_norm_batches)):
                 observed = self.sampler.batch(batch_size, rng, generator, with_sdf=False, negatives=True)["observed"]
+                observed = observed.to(self.device)
                 with torch.no_grad():
                     yield canonicalise(observed, self.orientation(observed))
 

@@ -13,6 +13,11 @@ buffer, and — a diagnostic only, never used for training or selection — the 
 iteration's positive masks matching a ground-truth instance at IoU 0.5 (`gt_precision`).
 The buffer is flushed, then the checkpoint written, every `rl.checkpoint_every` iterations; a
 run started again with the same `run.name` resumes from it.
+
+Devices: the env and its scene data stay on the CPU; the backbone, the actor-critic, PPO and GAE
+run on `device` (forward passes under `autocast(device, amp)`, fp16 with a loss scaler). The
+policy reads its observations there and hands its actions back to the env on the CPU, where they
+are drawn (`rollout_scene`); every random draw stays on the CPU RNGs, checkpointed as before.
 """
 from __future__ import annotations
 
@@ -29,6 +34,7 @@ from envs.build import build_reward_service, make_env
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core.device import autocast, grad_scaler, precision, resolve_device, to_device
 from src.data.datasets import load_source, scene_sources
 from src.core.errors import GrabsError
 from src.core.mask_buffer import PseudoMaskBuffer
@@ -53,24 +59,27 @@ class RLTrainer:
     def __init__(self, cfg: DictConfig, run_dir: Path, scenes: list | None = None, service=None):
         self.cfg, self.run_dir, rl = cfg, Path(run_dir), cfg.rl
         self.ckpt = self.run_dir / "checkpoints" / "rl_last.pt"
+        self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
         torch.manual_seed(derive_seed(int(cfg.seed), "rl-init"))
         self.service = service if service is not None else build_reward_service(cfg, rl.prior_checkpoint)
         self.env = make_env(cfg, scenes if scenes is not None else training_scenes(cfg), self.service)
         self.base = self.env.base_env
-        self.backbone = build_backbone(cfg.seg.backbone)
+        self.backbone = to_device(build_backbone(cfg.seg.backbone), self.device)   # initialised on the CPU RNG, then moved
         self.encoder = SceneEncoder(self.backbone, share_grad_pass=True)   # actor + critic: one backbone pass per minibatch
         self.base.add_scene_listener(lambda s: self.encoder.set_scene(torch.from_numpy(s.points)))
         self.actor, self.critic = build_actor_critic(cfg.policy, self.encoder)
+        self.actor, self.critic = to_device(self.actor, self.device), to_device(self.critic, self.device)
         self.trainable = str(cfg.policy.kind) != "random"     # the random policy has nothing to train
         if self.trainable:
             from torchrl.objectives import ClipPPOLoss
             from torchrl.objectives.value import GAE
 
             p = rl.ppo
-            self.gae = GAE(gamma=float(p.gamma), lmbda=float(p.gae_lambda), value_network=self.critic)
-            self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=float(p.clip),
-                                    entropy_coeff=float(p.entropy_coef), critic_coeff=float(p.critic_coef))
+            self.gae = GAE(gamma=float(p.gamma), lmbda=float(p.gae_lambda), value_network=self.critic, device=self.device)
+            self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=float(p.clip), entropy_coeff=float(p.entropy_coef),
+                                    critic_coeff=float(p.critic_coef), device=self.device)
             self.optimiser = torch.optim.Adam(self.loss.parameters(), lr=float(p.lr))
+            self.scaler = grad_scaler(self.device, self.amp)    # fp16 on CUDA only; passes through otherwise
         self.buffer = PseudoMaskBuffer(self.run_dir / "pseudo_masks", capacity=int(rl.buffer.capacity),
                                        max_scene_points=int(rl.buffer.max_scene_points),
                                        merge_iou=float(rl.masks.merge_iou), containment=float(rl.masks.containment))
@@ -102,9 +111,9 @@ class RLTrainer:
                    "config": OmegaConf.to_container(self.cfg, resolve=True), "buffer_total": self.buffer.total}
         payload.update({k: m.state_dict() for k, m in self._modules().items()})
         if self.trainable:
-            payload["optimiser"] = self.optimiser.state_dict()
+            payload["optimiser"], payload["scaler"] = self.optimiser.state_dict(), self.scaler.state_dict()
         if self.joint is not None:
-            payload["seg_optimiser"] = self.joint.optimiser.state_dict()
+            payload["seg_optimiser"], payload["seg_scaler"] = self.joint.optimiser.state_dict(), self.joint.scaler.state_dict()
         save_checkpoint(self.ckpt, payload)
 
     def resume(self) -> bool:
@@ -120,8 +129,12 @@ class RLTrainer:
             load_weights(m, state[k], self.ckpt, k)
         if self.trainable:
             self.optimiser.load_state_dict(state["optimiser"])
+            if state.get("scaler"):                       # fp16's loss scale (empty when the scaler is off)
+                self.scaler.load_state_dict(state["scaler"])
         if self.joint is not None:
             self.joint.optimiser.load_state_dict(state["seg_optimiser"])
+            if state.get("seg_scaler"):
+                self.joint.scaler.load_state_dict(state["seg_scaler"])
         self.iteration = int(state["iteration"])
         self.base.restore_state(state["env"])
         self.rng.bit_generator.state = state["rng"]
@@ -132,7 +145,7 @@ class RLTrainer:
     # --- one iteration -------------------------------------------------------------------------
     def collect(self):
         """Reset to the next scene and roll out; returns the [A, T] rollout."""
-        return rollout_scene(self.env, self.actor, int(self.cfg.rl.max_steps))
+        return rollout_scene(self.env, self.actor, int(self.cfg.rl.max_steps), self.device, self.amp)
 
     def store_positives(self, rollout) -> tuple[int, int]:
         """Positive masks -> buffer; returns (positives, of which match a GT instance)."""
@@ -145,24 +158,29 @@ class RLTrainer:
         return len(found), matched
 
     def update(self, rollout) -> dict:
-        """PPO epochs over the rollout's kept transitions; returns mean losses."""
+        """PPO epochs over the rollout's kept transitions (GAE and minibatches on the device);
+        returns mean losses."""
         p = self.cfg.rl.ppo
-        with torch.no_grad():
-            self.gae(rollout)
-        keep = keep_transitions(rollout, float(p.drop_failed_fraction), self.rng, int(p.drop_failed_min))
-        flat = rollout[keep]
+        data = to_device(rollout, self.device)
+        with torch.no_grad(), autocast(self.device, self.amp):
+            self.gae(data)
+        keep = keep_transitions(rollout, float(p.drop_failed_fraction), self.rng, int(p.drop_failed_min))  # on the CPU
+        flat = data[to_device(keep, self.device)]
         n, mb = flat.shape[0], int(p.minibatch_size)
         sums: dict[str, float] = {}
         steps = 0
         for _ in range(int(p.epochs)):
-            order = torch.randperm(n)
+            order = to_device(torch.randperm(n), self.device)     # drawn on the CPU RNG
             for start in range(0, n, mb):
-                out = self.loss(flat[order[start:start + mb]])
+                with autocast(self.device, self.amp):
+                    out = self.loss(flat[order[start:start + mb]])
                 total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
                 self.optimiser.zero_grad()
-                total.backward()
+                self.scaler.scale(total).backward()
+                self.scaler.unscale_(self.optimiser)               # clip the true gradients
                 torch.nn.utils.clip_grad_norm_(self.loss.parameters(), float(p.grad_clip))
-                self.optimiser.step()
+                self.scaler.step(self.optimiser)
+                self.scaler.update()
                 for k in ("loss_objective", "loss_critic", "loss_entropy"):
                     sums[k] = sums.get(k, 0.0) + float(out[k].detach())
                 steps += 1

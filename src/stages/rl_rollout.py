@@ -2,6 +2,8 @@
 masks (as scene point indices), the failed-trajectory drop, and the ground-truth diagnostic.
 
 The diagnostic (`mask_matches_gt`) is only logged: nothing in training or selection reads it.
+Devices: the env and so the rollout stay on the CPU; `rollout_scene` runs the actor's networks on
+their device (`policies.DevicePolicy`).
 """
 from __future__ import annotations
 
@@ -12,6 +14,8 @@ import torch
 from tensordict import TensorDictBase
 
 from envs.container_geometry import expand_mask
+from policies.build import DevicePolicy
+from src.core.device import module_device, to_numpy
 
 
 @dataclass
@@ -27,11 +31,14 @@ class RolloutStats:
 
 
 @torch.no_grad()
-def rollout_scene(env, actor, max_steps: int) -> TensorDictBase:
+def rollout_scene(env, actor, max_steps: int, device: torch.device | None = None, amp: str = "off") -> TensorDictBase:
     """Reset `env` to its next scene and roll `actor` out for `max_steps` steps (agents that end
-    early restart in place) -> the [A, T] rollout."""
+    early restart in place) -> the [A, T] rollout, on the CPU with the env. The actor's networks
+    run on `device` (default: where its parameters are) under `autocast(device, amp)`; its
+    actions are drawn on the CPU and handed to the env there."""
+    policy = DevicePolicy(actor, module_device(actor) if device is None else device, amp)
     td = env.reset()
-    return env.rollout(int(max_steps), policy=actor, tensordict=td, auto_reset=False, break_when_any_done=False)
+    return env.rollout(int(max_steps), policy=policy, tensordict=td, auto_reset=False, break_when_any_done=False)
 
 
 def positive_flags(rollout: TensorDictBase) -> torch.Tensor:
@@ -58,11 +65,11 @@ def positive_masks(rollout: TensorDictBase, base_env) -> list[tuple[np.ndarray, 
     nxt = rollout["next"]
     xyz = base_env.scene.points
     for a, t in torch.nonzero(flags).tolist():
-        valid = nxt["valid"][a, t].numpy()
-        slots = nxt["point_index"][a, t].numpy()[valid]
-        cand = nxt["candidate"][a, t].numpy()[valid]
-        block = base_env.block_index[a][base_env.block_valid[a]].numpy()
-        indices = expand_mask(xyz, block, nxt["state"][a, t].numpy(), base_env.floor, base_env.max_height, slots, cand)
+        valid = to_numpy(nxt["valid"][a, t])
+        slots = to_numpy(nxt["point_index"][a, t])[valid]
+        cand = to_numpy(nxt["candidate"][a, t])[valid]
+        block = to_numpy(base_env.block_index[a][base_env.block_valid[a]])
+        indices = expand_mask(xyz, block, to_numpy(nxt["state"][a, t]), base_env.floor, base_env.max_height, slots, cand)
         if len(indices):
             out.append((indices, float(nxt["candidate_score"][a, t])))
     return out
@@ -79,10 +86,11 @@ def keep_transitions(rollout: TensorDictBase, drop_fraction: float, rng: np.rand
     """(A, T) bool: all transitions, minus `drop_fraction` of the failed trajectories (no positive
     verdict) when more than `min_failed` of them exist (the authors' option; 0 keeps everything)."""
     a, t = rollout.batch_size
-    keep = torch.ones(a, t, dtype=torch.bool)
+    done = rollout["next", "done"].squeeze(-1)
+    keep = torch.ones(a, t, dtype=torch.bool, device=done.device)
     if drop_fraction <= 0:
         return keep
-    ep = episode_ids(rollout["next", "done"].squeeze(-1))
+    ep = episode_ids(done)
     success = positive_flags(rollout)
     failed = [(i, e) for i in range(a) for e in torch.unique(ep[i]).tolist() if not success[i][ep[i] == e].any()]
     if len(failed) <= min_failed:

@@ -6,6 +6,10 @@ before every epoch, so training picks up masks added while RL is still running. 
 any mask are skipped. Checkpoints are written atomically every `seg.checkpoint_every` epochs
 and a run started again with the same `run.name` resumes from the last one. The final bundle
 is `checkpoints/seg.pt`; the test split is evaluated at the end (`seg_eval.{json,md}`).
+
+The network trains on `device` (cpu | cuda | cuda:N) with the forward and loss under `amp`
+(off | bf16 | fp16, CUDA only; fp16 with a loss scaler). Augmentation and subset draws stay on
+CPU generators, so a seed draws the same scenes and points on every device.
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ from tqdm import tqdm
 from segmentation.augment import augment_points
 from segmentation.model import SegmentationModel
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core.device import autocast, grad_scaler, precision, resolve_device, to_device
 from src.data.datasets import iter_scenes
 from src.data.scene import Scene
 from src.core.errors import GrabsError
@@ -74,10 +79,14 @@ class SegTrainer:
         if not self.scenes:
             raise GrabsError("no training scenes")
         self.store = PseudoMaskStore(pseudo_store_path(cfg)) if s.targets == "pseudo" else None
+        self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
+        autocast(self.device, self.amp)               # an unknown precision fails here, not after an epoch
         torch.manual_seed(derive_seed(int(cfg.seed), "seg-init"))
-        self.model = build_model(s, cfg.data)
+        # built (and initialised) on the CPU, then moved: the same initial weights on every device
+        self.model = to_device(build_model(s, cfg.data), self.device)
         self.criterion = build_criterion(s.loss)
         self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=float(s.lr), weight_decay=float(s.weight_decay))
+        self.scaler = grad_scaler(self.device, self.amp)  # fp16 on CUDA only; a pass-through otherwise
         self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
 
     def targets(self) -> dict[str, np.ndarray]:
@@ -101,15 +110,17 @@ class SegTrainer:
     def _save(self, epoch: int, step: int) -> None:
         save_checkpoint(self.ckpt_dir / "seg_last.pt", {
             "format": f"{SEG_FORMAT}-state", "epoch": epoch, "step": step, "model": self.model.state_dict(),
-            "optimiser": self.optimiser.state_dict()})
+            "optimiser": self.optimiser.state_dict(), "scaler": self.scaler.state_dict()})
 
     def _resume(self) -> tuple[int, int]:
         path = self.ckpt_dir / "seg_last.pt"
         if not path.exists():
             return 0, 0
         state = load_checkpoint(path, f"{SEG_FORMAT}-state")
-        load_weights(self.model, state["model"], path, "segmentation")
-        self.optimiser.load_state_dict(state["optimiser"])
+        load_weights(self.model, state["model"], path, "segmentation")  # CPU tensors copied to the model's device
+        self.optimiser.load_state_dict(state["optimiser"])              # its state follows the parameters' device
+        if self.scaler.is_enabled() and state.get("scaler"):
+            self.scaler.load_state_dict(state["scaler"])
         return int(state["epoch"]), int(state["step"])
 
     def train(self) -> dict:
@@ -136,15 +147,19 @@ class SegTrainer:
             t0, losses, n_seen = time.perf_counter(), [], 0
             for b in range(0, len(order), bs):
                 ids = order[b:b + bs]
-                points = [torch.from_numpy(augment_points(by_id[i].points, rng, s.augment)) for i in ids]
-                tgt = [torch.from_numpy(targets[i]) for i in ids]
+                points = to_device([torch.from_numpy(augment_points(by_id[i].points, rng, s.augment)) for i in ids],
+                                   self.device)
+                tgt = to_device([torch.from_numpy(targets[i]) for i in ids], self.device)
                 for group in self.optimiser.param_groups:
                     group["lr"] = float(s.lr) * lr_factor(str(s.schedule), step, total)
-                loss = self.criterion(self.model(points), tgt)
+                with autocast(self.device, self.amp):
+                    loss = self.criterion(self.model(points), tgt)
                 self.optimiser.zero_grad(set_to_none=True)
-                loss["loss"].backward()
+                self.scaler.scale(loss["loss"]).backward()
+                self.scaler.unscale_(self.optimiser)          # clip the true gradients
                 torch.nn.utils.clip_grad_norm_(self.model.parameters(), float(s.grad_clip))
-                self.optimiser.step()
+                self.scaler.step(self.optimiser)              # skipped by the scaler on inf/NaN fp16 gradients
+                self.scaler.update()
                 losses.append({k: v.item() for k, v in loss.items() if k in ("loss", "loss_ce", "loss_bce", "loss_dice")})
                 n_seen += len(ids)
                 step += 1

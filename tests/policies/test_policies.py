@@ -209,3 +209,27 @@ def test_shared_grad_pass_runs_the_backbone_once_per_update():
     opt.step()
     enc(torch.arange(10))
     assert len(calls) == 2
+
+
+@pytest.mark.parametrize("kind", ["transformer", "pointnet", "random"])
+def test_device_policy_on_the_cpu_is_the_actor(kind):
+    """DevicePolicy (networks on a device, draws on the CPU) computes exactly what the actor does
+    when that device is the CPU: same logits, same sampled actions for the same seed, same modes."""
+    from policies import DevicePolicy
+    from src.core.device import CPU
+
+    _, actor, _ = build(kind)
+    obs = make_obs(A)
+    policy = DevicePolicy(actor, CPU)
+    assert set(policy.in_keys) <= {"points", "valid", "point_index", "container"}
+    for deterministic in (False, True):
+        outs = []
+        for run in (actor, policy):
+            torch.manual_seed(7)
+            td = TensorDict(dict(obs), batch_size=[A])
+            with torch.no_grad():
+                outs.append(deterministic_actions(run, td) if deterministic else run(td))
+        ref, got = outs
+        for key in (*ACTION_KEYS, *LOG_PROB_KEYS, ("params", "move", "logits"), ("params", "size", "logits")):
+            assert torch.equal(ref[key], got[key]), key
+            assert got[key].device == CPU

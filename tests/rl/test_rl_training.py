@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from src.core.config import load_config
+from src.core.device import CPU
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
 from src.core.errors import GrabsError
@@ -119,3 +120,58 @@ def _cfg_args(tmp_path, cache):
 def test_a_real_prior_needs_its_checkpoint(cache, tmp_path):
     with pytest.raises(GrabsError, match="needs a trained prior"):
         RLTrainer(load_config(["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}"]), tmp_path / "x")
+
+
+def test_amp_changes_nothing_on_the_cpu(cache, tmp_path):
+    """device=cpu: networks, PPO and GAE on the CPU; `amp` (and its fp16 loss scaler) is a no-op
+    there, so a seed gives the same policy after an iteration with or without it."""
+    states = []
+    for amp in ("off", "fp16"):
+        cfg = _cfg(tmp_path / amp, cache, "rl.iterations=1", f"amp={amp}")
+        trainer = RLTrainer(cfg, tmp_path / amp / "r")
+        assert trainer.device == CPU and trainer.amp == amp and not trainer.scaler.is_enabled()
+        assert all(p.device == CPU for p in trainer.loss.parameters())
+        trainer.train()
+        states.append(trainer.actor.state_dict())
+    assert states[0].keys() == states[1].keys()
+    assert all(torch.equal(states[0][k], states[1][k]) for k in states[0])
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message of a machine without CUDA")
+def test_device_cuda_without_a_gpu_is_a_one_line_error(cache, tmp_path):
+    with pytest.raises(GrabsError, match="no CUDA GPU"):
+        RLTrainer(_cfg(tmp_path, cache, "device=cuda"), tmp_path / "r")
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+@pytest.mark.parametrize("amp", ["off", "bf16"])
+def test_one_iteration_on_cuda(amp, cache, tmp_path):
+    """device=cuda: the networks live on the GPU, the env stays on the CPU and receives the
+    policy's actions there; PPO updates the policy on the GPU."""
+    cfg = _cfg(tmp_path, cache, "device=cuda", "rl.iterations=1", f"amp={amp}")
+    trainer = RLTrainer(cfg, tmp_path / "r")
+    assert all(p.device.type == "cuda" for p in trainer.actor.parameters())
+    assert all(p.device.type == "cuda" for p in trainer.backbone.parameters())
+    seen = []
+    step = trainer.base._step
+
+    def recording_step(td):
+        seen.append((td["action", "move"].clone(), td["action", "size"].clone()))
+        return step(td)
+
+    trainer.base._step = recording_step
+    before = {k: v.clone() for k, v in trainer.actor.state_dict().items()}
+    rollout = trainer.collect()
+    assert len(seen) == int(cfg.rl.max_steps)
+    assert all(m.device == CPU and s.device == CPU for m, s in seen)
+    assert torch.equal(torch.stack([m for m, _ in seen], 1), rollout["action", "move"])
+    assert torch.equal(torch.stack([s for _, s in seen], 1), rollout["action", "size"])
+    assert rollout["next", "state"].device == CPU
+    assert trainer.encoder.scene.device.type == "cuda"
+    losses = trainer.update(rollout)
+    assert all(torch.isfinite(torch.tensor(v)) for k, v in losses.items() if k.startswith("loss"))
+    after = trainer.actor.state_dict()
+    assert all(v.device.type == "cuda" for v in after.values())
+    assert any(not torch.equal(before[k], after[k]) for k in before)
+    trainer.buffer.close()

@@ -123,14 +123,6 @@ def test_from_config():
     cfg = load_config([]).seg.backbone
     net = build_backbone(cfg, in_dim=4)
     assert net.widths == [32, 64, 128, 256, 256] and net.out_dim == 128 and net.voxel_size == 0.05
-    spconv_cfg = dict(cfg, backend="spconv")
-    try:
-        import spconv  # noqa: F401
-    except ImportError:
-        with pytest.raises(GrabsError, match="needs the spconv package"):
-            build_backbone(spconv_cfg, 4)
-    with pytest.raises(GrabsError, match="unknown seg.backbone.backend"):
-        build_backbone(dict(cfg, backend="minkowski"), 4)
     with pytest.raises(GrabsError, match="widths is missing"):
         build_backbone({"voxel_size": 0.05, "out_dim": 8}, 4)
 

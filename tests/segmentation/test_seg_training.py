@@ -8,8 +8,6 @@ import torch
 from segmentation.augment import augment_points
 from src.core.config import load_config
 from src.data.datasets import iter_scenes
-from src.data.generate import generate_rooms
-from src.data.rooms import synthetic_rooms_dir
 from src.core.errors import GrabsError
 from src.core.mask_buffer import PseudoMaskBuffer
 from src.evaluation.seg import load_seg_bundle
@@ -17,13 +15,8 @@ from src.stages.seg import SegTrainer, gt_instance_masks, train_seg
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    """Smoke-size synthetic rooms (3 train, 2 test) in a private cache."""
-    cache = str(tmp_path_factory.mktemp("cache"))
-    cfg = load_config(["experiment=smoke", f"data.cache_dir={cache}"])
-    for split in ("train", "test"):
-        generate_rooms(cfg.data, 0, split, int(cfg.data.scenes[split]), synthetic_rooms_dir(cfg.data, 0), progress=False)
-    return cache
+def cache(smoke_rooms_cache):
+    return smoke_rooms_cache  # tests/conftest.py
 
 
 def _cfg(tmp_path, cache, *extra):
