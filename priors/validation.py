@@ -6,6 +6,12 @@ The set is drawn once from the validation split (objects and rooms the prior nev
 random yaw. `measure` runs f_R and the objectness verdict on all of them and returns the numbers the
 Stage-1 targets are stated in (verdict AUC, accept rates, median yaw error), so training can log
 learning curves on the target itself rather than on the SDF loss.
+
+Beside them, f_G's SDF on the clean canonical surface of the same objects, against their exact SDF
+at the training queries: the near-surface L1 next to the L1 of predicting 0 everywhere (a field
+that only knows where the surface band is gets close to that), and the share of near-surface and
+uniform queries on the wrong side of the surface. A decoder that never predicts an inside has a
+near-surface sign error near the share of inside queries and draws surfaces where it pleases.
 """
 from __future__ import annotations
 
@@ -52,6 +58,19 @@ class VerdictValidation:
                 non.append((pts @ _yaw_matrix(rng.uniform(-math.pi, math.pi)).T).astype(np.float32))
                 self.kinds.append(kind)
         self.non_objects = np.stack(non)                                          # (K, N, 3)
+        rng = np.random.default_rng(derive_seed(seed, "prior-validation-sdf", split))  # its own stream
+        clean, queries, sdf = [], [], []
+        for category in data_cfg.categories:
+            for i in range(objects_per_class):
+                key = ObjectKey(str(category), split, i)
+                cloud, _ = sampler.input_cloud(key, rng, clutter=False)
+                q, d = sampler.queries(key, rng)
+                clean.append(cloud - cloud.mean(0))
+                queries.append(q - cloud.mean(0))
+                sdf.append(d)
+        self.clean = torch.from_numpy(np.stack(clean)).float()                    # (M, N, 3) canonical
+        self.queries, self.sdf = torch.from_numpy(np.stack(queries)).float(), torch.from_numpy(np.stack(sdf)).float()
+        self.n_near = int(round(self.sdf.shape[1] * float(prior_cfg.sdf_loss.near_fraction)))
 
     @torch.no_grad()
     def measure(self, orientation, shape_prior, diffusion=None, latent_reference=None) -> dict:
@@ -74,4 +93,17 @@ class VerdictValidation:
                "median_of_class_median_yaw_deg": float(np.median([np.median(yaw[classes == c])
                                                                    for c in dict.fromkeys(self.classes)]))}
         out.update({f"accept_{k}": float(non.positive[kinds == k].mean()) for k in NON_OBJECT_KINDS})
+        out.update(self.sdf_errors(shape_prior))
         return out
+
+    @torch.no_grad()
+    def sdf_errors(self, shape_prior) -> dict:
+        """f_G's SDF on the clean canonical objects against the exact one (see the module docstring)."""
+        device = module_device(shape_prior)
+        pred = shape_prior.sdf(shape_prior.latent(self.clean.to(device)), self.queries.to(device)).to(self.sdf.device)
+        near, far = slice(0, self.n_near), slice(self.n_near, None)
+        wrong = (pred < 0) != (self.sdf < 0)
+        return {"sdf_near_l1": float((pred[:, near] - self.sdf[:, near]).abs().mean()),
+                "sdf_near_l1_of_zero": float(self.sdf[:, near].abs().mean()),
+                "sdf_near_sign_error": float(wrong[:, near].float().mean()),
+                "sdf_uniform_sign_error": float(wrong[:, far].float().mean())}

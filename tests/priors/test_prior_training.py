@@ -157,8 +157,11 @@ def test_validation_curve_is_logged_and_survives_a_resume(tmp_path, cache):
     straight, split = rows("straight"), rows("split")
     assert [r["step"] for r in straight] == ["0", "2", "4"] and [r["step"] for r in split] == ["0", "2", "4"]
     for key in ("verdict_auc", "objects_accept_rate", "non_objects_accept_rate", "median_of_class_median_yaw_deg",
-                "accept_half_object"):
+                "accept_half_object", "sdf_near_l1", "sdf_near_sign_error", "sdf_uniform_sign_error"):
         assert [r[key] for r in straight] == [r[key] for r in split]
+    # the SDF diagnostics: the zero field's L1 is a property of the set, the errors are shares
+    assert len({r["sdf_near_l1_of_zero"] for r in straight}) == 1 and float(straight[0]["sdf_near_l1_of_zero"]) > 0
+    assert all(0.0 <= float(r[k]) <= 1.0 for r in straight for k in ("sdf_near_sign_error", "sdf_uniform_sign_error"))
     assert float(split[0]["train_seconds"]) == 0 < float(split[1]["train_seconds"]) <= float(split[2]["train_seconds"])  # the clock continues over starts
     from priors.curves import plot_curves
 
