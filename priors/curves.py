@@ -1,8 +1,9 @@
 """Learning curves on the Stage-1 target: the `validation.csv` of prior runs against training time.
 
 `python -m src.evaluate curves RUN [RUN ...] --out FILE.png` draws, per run, the verdict AUC and
-the accept rates of objects and non-objects on the validation set against training hours, and
-writes the same numbers as JSON beside the picture.
+the accept rates of objects and non-objects on the validation set against training hours (and
+f_G's near-surface SDF sign error where the runs logged it), and writes the same numbers as JSON
+beside the picture.
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from src.core.errors import GrabsError
 
 PANELS = (("verdict_auc", "verdict AUC"), ("objects_accept_rate", "objects accepted"),
           ("non_objects_accept_rate", "non-objects accepted"), ("median_of_class_median_yaw_deg", "median yaw error (°)"))
+OPTIONAL_PANELS = (("sdf_near_sign_error", "near-surface SDF sign error"),)  # drawn when a run logged them
 
 
 def read_curve(run: Path) -> list[dict]:
@@ -42,9 +44,12 @@ def plot_curves(runs: list[Path], out: Path, labels: list[str] | None = None, of
     if not len(labels) == len(offsets_hours) == len(runs):
         raise GrabsError("give one label and one offset per run")
     curves = {label: read_curve(r) for label, r in zip(labels, runs)}
-    fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 3.4))
-    for (key, title), ax in zip(PANELS, axes):
+    panels = PANELS + tuple(p for p in OPTIONAL_PANELS if any(p[0] in rows[0] for rows in curves.values()))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4))
+    for (key, title), ax in zip(panels, axes):
         for (label, rows), offset in zip(curves.items(), offsets_hours):
+            if key not in rows[0]:
+                continue
             ax.plot([offset + r["train_seconds"] / 3600 for r in rows], [r[key] for r in rows], marker=".", label=label)
         ax.set_title(title)
         ax.set_xlabel("training hours (wall)")
