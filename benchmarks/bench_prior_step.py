@@ -26,7 +26,7 @@ import torch  # noqa: E402
 from benchmarks.common import machine, write_results  # noqa: E402
 from priors.rotation import random_angles, rotate  # noqa: E402
 from src.core.config import load_config  # noqa: E402
-from src.core.device import CPU, autocast, grad_scaler, precision, resolve_device, to_device  # noqa: E402
+from src.core.device import CPU, autocast, grad_scaler, precision, resolve_device, scaled_step, to_device  # noqa: E402
 from src.stages.prior import PriorTrainer  # noqa: E402
 
 
@@ -60,11 +60,7 @@ def time_steps(cfg, stage: str, device: torch.device, amp: str, steps: int) -> d
             with autocast(device, amp):
                 loss, _ = trainer._loss(stage, batch, generator)  # .item() inside waits for the device
             optimiser.zero_grad(set_to_none=True)
-            scaler.scale(loss).backward()
-            scaler.unscale_(optimiser)
-            torch.nn.utils.clip_grad_norm_(model.parameters(), float(cfg.prior.grad_clip))
-            scaler.step(optimiser)
-            scaler.update()
+            scaled_step(loss, optimiser, scaler, model.parameters(), float(cfg.prior.grad_clip))
             float(next(model.parameters()).detach().sum())  # the step's update finished on the device
             if step:
                 seconds.append(time.perf_counter() - t0)

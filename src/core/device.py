@@ -79,6 +79,18 @@ def autocast(device: torch.device, amp="off"):
     return torch.autocast(device_type="cuda", dtype=dtype)
 
 
+def scaled_step(loss: torch.Tensor, optimiser: torch.optim.Optimizer, scaler: torch.amp.GradScaler,
+                parameters, max_norm: float) -> None:
+    """One optimiser step through `scaler`: backward of the scaled loss, unscale, clip the true
+    gradients to `max_norm`, step (skipped by an fp16 scaler on inf/NaN gradients), update the scale.
+    With a disabled scaler this is backward, clip, step. The caller zeroes the gradients."""
+    scaler.scale(loss).backward()
+    scaler.unscale_(optimiser)
+    torch.nn.utils.clip_grad_norm_(parameters, max_norm)
+    scaler.step(optimiser)
+    scaler.update()
+
+
 def grad_scaler(device: torch.device, amp="off") -> torch.amp.GradScaler:
     """A loss scaler for fp16 on CUDA (disabled otherwise: `scale` and `step` pass through)."""
     return torch.amp.GradScaler("cuda", enabled=device.type == "cuda" and precision(amp) == "fp16")

@@ -20,7 +20,7 @@ from omegaconf import DictConfig
 from segmentation.augment import augment_points
 from segmentation.backbone import SparseUNet
 from segmentation.build import build_criterion, build_model
-from src.core.device import autocast, grad_scaler, precision, resolve_device, to_device
+from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.data.scene import Scene
 from src.core.pseudo_masks import PseudoMaskStore
 
@@ -29,7 +29,6 @@ class JointSegmentation:
     def __init__(self, cfg: DictConfig, backbone: SparseUNet, store: PseudoMaskStore, rng: np.random.Generator):
         self.cfg, self.store, self.rng = cfg, store, rng
         self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
-        autocast(self.device, self.amp)               # an unknown precision fails here
         # the head is built on the CPU (its init draws are device independent), then backbone and
         # head go to the run's device together
         self.model = to_device(build_model(cfg.seg, cfg.data, backbone=backbone), self.device)
@@ -60,9 +59,5 @@ class JointSegmentation:
         with autocast(self.device, self.amp):
             loss = self.criterion(self.model(points), targets)
         self.optimiser.zero_grad(set_to_none=True)
-        self.scaler.scale(loss["loss"]).backward()
-        self.scaler.unscale_(self.optimiser)          # clip the true gradients
-        torch.nn.utils.clip_grad_norm_(self.model.parameters(), float(self.cfg.seg.grad_clip))
-        self.scaler.step(self.optimiser)              # skipped by the scaler on inf/NaN fp16 gradients
-        self.scaler.update()
+        scaled_step(loss["loss"], self.optimiser, self.scaler, self.model.parameters(), float(self.cfg.seg.grad_clip))
         return {"seg_loss": float(loss["loss"].detach())}

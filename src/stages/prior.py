@@ -21,7 +21,7 @@ from priors.shape_prior import kl_divergence, sdf_loss
 from priors.training_data import PriorBatchSampler
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.core.config import repo_path
-from src.core.device import autocast, grad_scaler, precision, resolve_device, to_device
+from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.core.errors import GrabsError
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed
@@ -189,11 +189,7 @@ class PriorTrainer:
             with autocast(self.device, self.amp):
                 loss, metrics = self._loss(stage, batch, generator, kl_factor)
             optimiser.zero_grad(set_to_none=True)
-            scaler.scale(loss).backward()
-            scaler.unscale_(optimiser)
-            torch.nn.utils.clip_grad_norm_(model.parameters(), float(self.cfg.prior.grad_clip))
-            scaler.step(optimiser)
-            scaler.update()
+            scaled_step(loss, optimiser, scaler, model.parameters(), float(self.cfg.prior.grad_clip))
             if (it + 1) % log_every == 0 or it + 1 == iterations:
                 self.logger.log(stage, it + 1, **metrics)
                 bar.set_postfix(loss=f"{metrics['loss']:.4f}")

@@ -34,7 +34,7 @@ from envs.build import build_reward_service, make_env
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
-from src.core.device import autocast, grad_scaler, precision, resolve_device, to_device
+from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.data.datasets import load_source, scene_sources
 from src.core.errors import GrabsError
 from src.core.mask_buffer import PseudoMaskBuffer
@@ -176,11 +176,7 @@ class RLTrainer:
                     out = self.loss(flat[order[start:start + mb]])
                 total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
                 self.optimiser.zero_grad()
-                self.scaler.scale(total).backward()
-                self.scaler.unscale_(self.optimiser)               # clip the true gradients
-                torch.nn.utils.clip_grad_norm_(self.loss.parameters(), float(p.grad_clip))
-                self.scaler.step(self.optimiser)
-                self.scaler.update()
+                scaled_step(total, self.optimiser, self.scaler, self.loss.parameters(), float(p.grad_clip))
                 for k in ("loss_objective", "loss_critic", "loss_entropy"):
                     sums[k] = sums.get(k, 0.0) + float(out[k].detach())
                 steps += 1

@@ -26,7 +26,7 @@ from tqdm import tqdm
 from segmentation.augment import augment_points
 from segmentation.model import SegmentationModel
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
-from src.core.device import autocast, grad_scaler, precision, resolve_device, to_device
+from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.data.datasets import iter_scenes
 from src.data.scene import Scene
 from src.core.errors import GrabsError
@@ -80,7 +80,6 @@ class SegTrainer:
             raise GrabsError("no training scenes")
         self.store = PseudoMaskStore(pseudo_store_path(cfg)) if s.targets == "pseudo" else None
         self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
-        autocast(self.device, self.amp)               # an unknown precision fails here, not after an epoch
         torch.manual_seed(derive_seed(int(cfg.seed), "seg-init"))
         # built (and initialised) on the CPU, then moved: the same initial weights on every device
         self.model = to_device(build_model(s, cfg.data), self.device)
@@ -155,11 +154,7 @@ class SegTrainer:
                 with autocast(self.device, self.amp):
                     loss = self.criterion(self.model(points), tgt)
                 self.optimiser.zero_grad(set_to_none=True)
-                self.scaler.scale(loss["loss"]).backward()
-                self.scaler.unscale_(self.optimiser)          # clip the true gradients
-                torch.nn.utils.clip_grad_norm_(self.model.parameters(), float(s.grad_clip))
-                self.scaler.step(self.optimiser)              # skipped by the scaler on inf/NaN fp16 gradients
-                self.scaler.update()
+                scaled_step(loss["loss"], self.optimiser, self.scaler, self.model.parameters(), float(s.grad_clip))
                 losses.append({k: v.item() for k, v in loss.items() if k in ("loss", "loss_ce", "loss_bce", "loss_dice")})
                 n_seen += len(ids)
                 step += 1
