@@ -18,7 +18,11 @@ mkdir -p "$OUT"
 "$PY" - "$DEVICE" > "$OUT/device.json" <<'PYEOF'
 import json, sys, torch
 from src.core.device import resolve_device
-device = resolve_device(sys.argv[1])   # a one-line error when CUDA is asked for and absent
+from src.core.errors import GrabsError
+try:
+    device = resolve_device(sys.argv[1])
+except GrabsError as exc:              # CUDA asked for and absent: one line, exit 2
+    sys.exit(f"gpu_check: {exc}")
 gpu = torch.cuda.get_device_name(device) if device.type == "cuda" else None
 print(json.dumps({"device": str(device), "gpu": gpu, "torch": torch.__version__, "cuda": torch.version.cuda}))
 PYEOF
