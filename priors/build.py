@@ -21,12 +21,15 @@ def build_orientation(prior_cfg) -> OrientationNet:
 
 def build_shape_prior(prior_cfg) -> ShapePrior:
     kind = "ae" if prior_cfg.kind == "ae" else "vae"  # the diffusion variant sits on a VAE
+    g = prior_cfg.decoder.grid
     return ShapePrior(build_encoder(prior_cfg.encoder), int(prior_cfg.latent_dim),
                       int(prior_cfg.decoder.width), int(prior_cfg.decoder.n_blocks), kind=kind,
                       fourier_frequencies=int(prior_cfg.decoder.fourier_frequencies),
                       latent_scale=float(prior_cfg.decoder.latent_scale),
                       logvar_init=None if prior_cfg.get("logvar_init") is None else float(prior_cfg.logvar_init),
-                      latent_norm=str(prior_cfg.get("latent_norm", "none")))
+                      latent_norm=str(prior_cfg.get("latent_norm", "none")),
+                      decoder_kind=str(prior_cfg.decoder.kind),
+                      grid={"resolution": int(g.resolution), "channels": int(g.channels), "extent": float(g.extent)})
 
 
 def build_diffusion(prior_cfg) -> LatentDiffusion:

@@ -5,6 +5,7 @@ import torch
 from torch import nn
 
 from priors.encoder import PointEncoder
+from priors.grid_decoder import GridSDFDecoder
 from priors.per_shape_linear import PerShapeLinear
 from priors.sdf_decoder import SDFDecoder
 
@@ -14,16 +15,20 @@ class ShapePrior(nn.Module):
 
     def __init__(self, encoder: PointEncoder, latent_dim: int, width: int, n_blocks: int, kind: str = "vae",
                  fourier_frequencies: int = 0, latent_scale: float = 1.0, logvar_init: float | None = None,
-                 latent_norm: str = "none"):
+                 latent_norm: str = "none", decoder_kind: str = "mlp", grid: dict | None = None):
         super().__init__()
         if kind not in ("vae", "ae"):
             raise ValueError(f"ShapePrior kind must be vae or ae, got {kind!r}")
         if latent_norm not in ("none", "batch"):
             raise ValueError(f"ShapePrior latent_norm must be none or batch, got {latent_norm!r}")
+        if decoder_kind not in ("mlp", "grid"):
+            raise ValueError(f"prior.decoder.kind must be mlp or grid, got {decoder_kind!r}")
         self.kind, self.latent_dim = kind, latent_dim
         self.encoder = encoder
         self.to_latent = PerShapeLinear(encoder.out_dim, 2 * latent_dim if kind == "vae" else latent_dim)
-        self.decoder = SDFDecoder(latent_dim, width, n_blocks, fourier_frequencies, latent_scale)
+        # "mlp" is the paper's decoder; "grid" our option (priors/grid_decoder.py)
+        self.decoder = (SDFDecoder(latent_dim, width, n_blocks, fourier_frequencies, latent_scale) if decoder_kind == "mlp"
+                        else GridSDFDecoder(latent_dim, width, n_blocks, fourier_frequencies, latent_scale, **(grid or {})))
         # our option ("none" = the paper): standardise mu over the batch (running statistics at
         # evaluation). Measured here, the pooled encoder feature starts nearly the same for every
         # shape (spread across a batch ~0.001 of its size), so the decoder fits the mean shape and
@@ -81,11 +86,12 @@ class ShapePrior(nn.Module):
         return self.decoder(z, queries)
 
     def sdf_condition(self, z: torch.Tensor) -> torch.Tensor:
-        """z (B, L) -> the decoder's per-shape condition (B, width), for many queries per shape."""
+        """z (B, L) -> the decoder's per-shape condition (B, width; the grid decoder's (B, F, R, R, R)),
+        for many queries per shape."""
         return self.decoder.condition(z)
 
     def sdf_from_condition(self, c: torch.Tensor, queries: torch.Tensor) -> torch.Tensor:
-        """c (B, width) from `sdf_condition`, queries (B, Q, 3) -> (B, Q): the same as `sdf`."""
+        """c from `sdf_condition` ((B, width), or (B, F, R, R, R) for the grid decoder), queries (B, Q, 3) -> (B, Q): the same as `sdf`."""
         return self.decoder.from_condition(c, queries)
 
 

@@ -20,8 +20,14 @@ orientation:               # f_R: yaw + small pitch/roll
   iterations: 100000       # our choice: the paper reports 8 GPU hours, not a step count
 latent_dim: 128
 decoder:                   # EFEM DecoderCat: pre-activation residual MLP over concat(z, xyz)
-  width: 256
+  kind: mlp                 # mlp (paper) | grid, our option: z -> 3D feature grid, a narrow MLP per query
+                            # on its interpolated feature and xyz (priors/grid_decoder.py)
+  width: 256                # the MLP's units (grid: the query MLP's)
   n_blocks: 5
+  grid:                     # decoder.kind=grid only
+    resolution: 16          # feature-grid nodes per axis (4 * 2^k)
+    channels: 16            # features per node
+    extent: 0.8             # the grid spans [-extent, extent]^3 of the centred canonical frame
   fourier_frequencies: 0    # our option: > 0 encodes xyz with sin/cos of 2^k pi xyz (0 = paper)
   latent_scale: 1.0         # our option: z is multiplied by this before the decoder (1 = paper)
 sdf_loss:
