@@ -6,6 +6,7 @@ from priors.encoder import PointEncoder
 from priors.orientation import OrientationNet
 from priors.shape_prior import ShapePrior
 from priors.verdict_settings import VerdictSettings
+from priors.voxel_encoder import VoxelEncoder
 
 
 def build_encoder(encoder_cfg) -> PointEncoder:
@@ -15,6 +16,17 @@ def build_encoder(encoder_cfg) -> PointEncoder:
                         [int(w) for w in c.sa_widths], int(c.attention_heads), int(c.out_dim))
 
 
+def build_shape_encoder(encoder_cfg) -> PointEncoder | VoxelEncoder:
+    """f_G's encoder: PointNet++ (the paper's, `shape_kind: pointnet2`) or our occupancy CNN (`voxel`)."""
+    kind = str(encoder_cfg.get("shape_kind", "pointnet2"))
+    if kind == "pointnet2":
+        return build_encoder(encoder_cfg)
+    if kind == "voxel":
+        v = encoder_cfg.voxel
+        return VoxelEncoder(int(encoder_cfg.out_dim), int(v.resolution), float(v.extent), int(v.width))
+    raise ValueError(f"prior.encoder.shape_kind must be pointnet2 or voxel, got {kind!r}")
+
+
 def build_orientation(prior_cfg) -> OrientationNet:
     return OrientationNet(build_encoder(prior_cfg.encoder), hidden=int(prior_cfg.orientation.hidden))
 
@@ -22,7 +34,7 @@ def build_orientation(prior_cfg) -> OrientationNet:
 def build_shape_prior(prior_cfg) -> ShapePrior:
     kind = "ae" if prior_cfg.kind == "ae" else "vae"  # the diffusion variant sits on a VAE
     g = prior_cfg.decoder.grid
-    return ShapePrior(build_encoder(prior_cfg.encoder), int(prior_cfg.latent_dim),
+    return ShapePrior(build_shape_encoder(prior_cfg.encoder), int(prior_cfg.latent_dim),
                       int(prior_cfg.decoder.width), int(prior_cfg.decoder.n_blocks), kind=kind,
                       fourier_frequencies=int(prior_cfg.decoder.fourier_frequencies),
                       latent_scale=float(prior_cfg.decoder.latent_scale),

@@ -8,6 +8,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from segmentation.matcher import hungarian_match
+from src.core.distributed import SINGLE, Distributed
 from src.core.errors import GrabsError
 
 OBJECT, NO_OBJECT = 0, 1
@@ -20,13 +21,18 @@ def dice_loss(mask_logits: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
 
 
 def stage_losses(class_logits: torch.Tensor, mask_logits: Sequence[torch.Tensor],
-                 targets: Sequence[torch.Tensor], no_object_weight: float, match_kwargs: dict) -> dict:
+                 targets: Sequence[torch.Tensor], no_object_weight: float, match_kwargs: dict,
+                 ranks: Distributed = SINGLE, share: float = 1.0) -> dict:
     """Losses of one decoder stage.
 
     class_logits (B, Q, 2), mask_logits B x (Q, N_i), targets B x (T_i, N_i) bool ->
     {"loss_ce", "loss_bce", "loss_dice"} scalars. CE is the class-weighted mean over all B*Q
     queries (matched = object, others = no-object); BCE (mean over points) and dice are means over
     all matched pairs of the batch, and exactly 0 (still in the graph) when nothing is matched.
+    Under data parallelism (`ranks`) the B scenes are this rank's share of the global batch: each
+    mean is world x (this rank's sum) / (the global count), so the gradients DDP averages over
+    ranks are those of the global batch's means. `share` 0 marks a rank without scenes in this
+    batch (it runs a stand-in scene that counts nothing).
     """
     b, q, _ = class_logits.shape
     labels = torch.full((b, q), NO_OBJECT, dtype=torch.long, device=class_logits.device)
@@ -38,16 +44,19 @@ def stage_losses(class_logits: torch.Tensor, mask_logits: Sequence[torch.Tensor]
         tgt_masks.append(tgt[ti].to(logits.dtype))
     weight = class_logits.new_ones(2)
     weight[NO_OBJECT] = no_object_weight
-    loss_ce = F.cross_entropy(class_logits.reshape(b * q, 2), labels.reshape(-1), weight=weight)
-    n_pairs = sum(len(m) for m in pred_masks)
-    if n_pairs == 0:
+    ce_sum = F.cross_entropy(class_logits.reshape(b * q, 2), labels.reshape(-1), weight=weight, reduction="sum")
+    ce_count = ranks.global_count(share * weight[labels].sum().detach())
+    loss_ce = ranks.world * share * ce_sum / ce_count.clamp_min(1e-12)
+    n_pairs = ranks.global_count(class_logits.new_tensor(share * sum(len(m) for m in pred_masks)))
+    if float(n_pairs) == 0 or not any(len(p) for p in pred_masks):
         zero = sum(m.sum() for m in mask_logits) * 0.0  # keeps every output in the graph
         return {"loss_ce": loss_ce, "loss_bce": zero, "loss_dice": zero}
     # scenes differ in N_i, so the per-pair losses are computed per scene and pooled
     bce = torch.cat([F.binary_cross_entropy_with_logits(p, t, reduction="none").mean(1)
                      for p, t in zip(pred_masks, tgt_masks) if len(p)])
     dice = torch.cat([dice_loss(p, t) for p, t in zip(pred_masks, tgt_masks) if len(p)])
-    return {"loss_ce": loss_ce, "loss_bce": bce.mean(), "loss_dice": dice.mean()}
+    scale = ranks.world * share / n_pairs
+    return {"loss_ce": loss_ce, "loss_bce": scale * bce.sum(), "loss_dice": scale * dice.sum()}
 
 
 class SetCriterion(nn.Module):
@@ -67,7 +76,9 @@ class SetCriterion(nn.Module):
         self.match_kwargs = {"class_w": class_weight, "bce_w": bce_weight, "dice_w": dice_weight,
                              "num_points": match_points}
 
-    def forward(self, outputs: dict, targets: Sequence[torch.Tensor]) -> dict:
+    def forward(self, outputs: dict, targets: Sequence[torch.Tensor], ranks: Distributed = SINGLE,
+                share: float = 1.0) -> dict:
+        """`ranks`, `share`: data-parallel training (see `stage_losses`); the defaults are one process."""
         masks = outputs["mask_logits"]
         if len(targets) != len(masks):
             raise GrabsError(f"got {len(targets)} target sets for {len(masks)} scenes")
@@ -78,7 +89,7 @@ class SetCriterion(nn.Module):
         losses, total = {}, 0.0
         for suffix, out in stages:
             part = stage_losses(out["class_logits"], out["mask_logits"], targets, self.no_object_weight,
-                                self.match_kwargs)
+                                self.match_kwargs, ranks, share)
             total = total + (self.class_weight * part["loss_ce"] + self.bce_weight * part["loss_bce"]
                              + self.dice_weight * part["loss_dice"])
             losses.update({k + suffix: v for k, v in part.items()})

@@ -11,17 +11,23 @@
 
 Each run gets a run directory under `run.root` with the resolved `config.yaml`, CSV logs and
 checkpoints. Stages are added here as they are built.
+
+  torchrun --nproc-per-node 2 -m src.train seg ...          # data-parallel training (seg, prior)
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 
+from src.core import distributed
 from src.core.config import config_to_yaml, load_config
 from src.core.errors import GrabsError, run_cli
 from src.core.run_dir import create_run_dir
 from src.core.seeding import seed_everything
 
+
+# stages that train data-parallel under torchrun (the others run in one process)
+DATA_PARALLEL = ("seg",)
 
 # stage -> (module, function(cfg, run_dir) -> summary); imported only when the stage runs
 STAGES = {
@@ -51,13 +57,24 @@ def main(argv: list[str] | None = None) -> int:
     if args.print_config:
         print(config_to_yaml(cfg), end="")
         return 0
-    seed_everything(int(cfg.seed))
-    run_dir = create_run_dir(cfg, args.stage)
-    print(f"run directory: {run_dir}")
-    module, function = STAGES[args.stage]
-    result = getattr(importlib.import_module(module), function)(cfg, run_dir)
-    for key, value in (result or {}).items():
-        print(f"  {key}: {value:.4g}" if isinstance(value, float) else f"  {key}: {value}")
+    if distributed.world_size() > 1 and args.stage not in DATA_PARALLEL:
+        raise GrabsError(f"stage '{args.stage}' runs in one process; under torchrun: {', '.join(DATA_PARALLEL)}")
+    ranks, device = distributed.init_distributed(cfg.device)
+    try:
+        if device != cfg.device:                               # cuda -> cuda:LOCAL_RANK under torchrun
+            cfg = load_config([*args.overrides, f"device={device}"])
+        seed_everything(int(cfg.seed))
+        # rank 0 makes the run directory (its name may hold the time) and tells the others
+        run_dir = ranks.broadcast(create_run_dir(cfg, args.stage) if ranks.is_main else None)
+        if ranks.is_main:
+            print(f"run directory: {run_dir}")
+        module, function = STAGES[args.stage]
+        result = getattr(importlib.import_module(module), function)(cfg, run_dir)
+        if ranks.is_main:
+            for key, value in (result or {}).items():
+                print(f"  {key}: {value:.4g}" if isinstance(value, float) else f"  {key}: {value}")
+    finally:
+        distributed.shutdown()
     return 0
 
 

@@ -7,6 +7,10 @@ any mask are skipped. Checkpoints are written atomically every `seg.checkpoint_e
 and a run started again with the same `run.name` resumes from the last one. The final bundle
 is `checkpoints/seg.pt`; the test split is evaluated at the end (`seg_eval.{json,md}`).
 
+Under `torchrun --nproc-per-node N` the global batch `seg.batch_size` is drawn and augmented as in
+one process, each rank trains on its share of it and DistributedDataParallel averages the
+gradients (src/core/distributed.py); only rank 0 writes logs, checkpoints and the evaluation.
+
 The network trains on `device` (cpu | cuda | cuda:N) with the forward and loss under `amp`
 (off | bf16 | fp16, CUDA only; fp16 with a loss scaler). Augmentation and subset draws stay on
 CPU generators, so a seed draws the same scenes and points on every device.
@@ -26,6 +30,7 @@ from tqdm import tqdm
 from segmentation.augment import augment_points
 from segmentation.model import SegmentationModel
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core import distributed
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.data.datasets import iter_scenes
 from src.data.scene import Scene
@@ -80,13 +85,14 @@ class SegTrainer:
             raise GrabsError("no training scenes")
         self.store = PseudoMaskStore(pseudo_store_path(cfg)) if s.targets == "pseudo" else None
         self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
+        self.ranks = distributed.current()
         torch.manual_seed(derive_seed(int(cfg.seed), "seg-init"))
         # built (and initialised) on the CPU, then moved: the same initial weights on every device
         self.model = to_device(build_model(s, cfg.data), self.device)
         self.criterion = build_criterion(s.loss)
         self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=float(s.lr), weight_decay=float(s.weight_decay))
         self.scaler = grad_scaler(self.device, self.amp)  # fp16 on CUDA only; a pass-through otherwise
-        self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
+        self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb) if self.ranks.is_main else None
 
     def targets(self) -> dict[str, np.ndarray]:
         """scene_id -> target masks (T, N) bool for every scene that has any (re-read each epoch)."""
@@ -128,6 +134,7 @@ class SegTrainer:
         steps_per_epoch = math.ceil(len(self.scenes) / bs)  # an upper bound when some scenes lack masks
         total = epochs * steps_per_epoch
         start_epoch, step = self._resume()
+        net = self.ranks.wrap(self.model)  # after loading: DDP starts every rank from rank 0's weights
         by_id = {sc.scene_id: sc for sc in self.scenes}
         metrics: dict = {}
         t_start = time.perf_counter()
@@ -146,26 +153,32 @@ class SegTrainer:
             t0, losses, n_seen = time.perf_counter(), [], 0
             for b in range(0, len(order), bs):
                 ids = order[b:b + bs]
-                points = to_device([torch.from_numpy(augment_points(by_id[i].points, rng, s.augment)) for i in ids],
-                                   self.device)
-                tgt = to_device([torch.from_numpy(targets[i]) for i in ids], self.device)
+                # the whole global batch is augmented on every rank (one random stream), then shared
+                augmented = dict(zip(ids, (augment_points(by_id[i].points, rng, s.augment) for i in ids)))
+                mine = self.ranks.shard(ids)
+                share = 1.0 if mine else 0.0   # a batch smaller than the world leaves a rank a stand-in scene
+                mine = mine or ids[:1]
+                points = to_device([torch.from_numpy(augmented[i]) for i in mine], self.device)
+                tgt = to_device([torch.from_numpy(targets[i]) for i in mine], self.device)
                 for group in self.optimiser.param_groups:
                     group["lr"] = float(s.lr) * lr_factor(str(s.schedule), step, total)
                 with autocast(self.device, self.amp):
-                    loss = self.criterion(self.model(points), tgt)
+                    loss = self.criterion(net(points), tgt, self.ranks, share)
                 self.optimiser.zero_grad(set_to_none=True)
                 scaled_step(loss["loss"], self.optimiser, self.scaler, self.model.parameters(), float(s.grad_clip))
                 losses.append({k: v.item() for k, v in loss.items() if k in ("loss", "loss_ce", "loss_bce", "loss_dice")})
                 n_seen += len(ids)
                 step += 1
             seconds = time.perf_counter() - t0
-            metrics = {k: float(np.mean([l[k] for l in losses])) for k in losses[0]}
+            # each rank's loss is its share of the global mean: their average is the global loss
+            metrics = self.ranks.mean_over_ranks({k: float(np.mean([l[k] for l in losses])) for k in losses[0]})
             metrics.update(scenes=len(targets), masks=int(sum(len(m) for m in targets.values())),
                            scenes_per_second=n_seen / seconds, lr=self.optimiser.param_groups[0]["lr"])
-            self.logger.log("seg", epoch + 1, **metrics)
             bar.set_postfix(loss=f"{metrics['loss']:.3f}")
-            if (epoch + 1) % int(s.checkpoint_every) == 0 or epoch + 1 == epochs:
-                self._save(epoch + 1, step)
+            if self.ranks.is_main:
+                self.logger.log("seg", epoch + 1, **metrics)
+                if (epoch + 1) % int(s.checkpoint_every) == 0 or epoch + 1 == epochs:
+                    self._save(epoch + 1, step)
         if start_epoch >= epochs:
             metrics["resumed_finished"] = 1
         return {"epochs": epochs, "resumed_from_epoch": start_epoch, "train_seconds": time.perf_counter() - t_start,
@@ -185,9 +198,11 @@ def write_seg_bundle(path: Path, cfg: DictConfig, model: SegmentationModel, targ
 
 
 def train_seg(cfg: DictConfig, run_dir: Path) -> dict:
-    """Train, write the bundle, evaluate on `seg.evaluation.split`."""
+    """Train, write the bundle, evaluate on `seg.evaluation.split` (rank 0 only under torchrun)."""
     trainer = SegTrainer(cfg, run_dir)
     summary = trainer.train()
+    if not trainer.ranks.is_main:
+        return summary
     summary["checkpoint"] = str(trainer.bundle())
     result = evaluate_model(trainer.model, cfg.data, str(cfg.seg.evaluation.split), int(cfg.seed),
                             int(cfg.seg.evaluation.min_points), progress=bool(cfg.run.progress),

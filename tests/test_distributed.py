@@ -1,0 +1,63 @@
+"""Data-parallel training under torchrun (gloo, 2 processes on this host): the global batch is
+kept, so 2 ranks end with the weights of 1 process; a run resumes; only rank 0 writes."""
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from src.core.config import load_config
+from src.core.distributed import SINGLE
+from src.stages.seg import train_seg
+
+
+def _seg_args(cache, root, name, epochs):
+    # no random attention subsets: each rank would draw its scenes' subsets from its own stream
+    return ["experiment=smoke", "seg.targets=gt", "seg.head.max_attention_points=null", "seg.batch_size=2",
+            f"seg.epochs={epochs}", f"data.cache_dir={cache}", f"run.root={root}", f"run.name={name}"]
+
+
+def _torchrun(args, nproc=2):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", str(nproc),
+                           "--standalone", "-m", "src.train", *args], capture_output=True, text=True, env=env,
+                          timeout=300)
+
+
+def _weights(run_dir):
+    return torch.load(run_dir / "checkpoints" / "seg_last.pt", weights_only=False)["model"]
+
+
+def test_seg_on_two_ranks_matches_one_process_and_resumes(smoke_rooms_cache, tmp_path):
+    # 3 training rooms in batches of 2: the last batch leaves rank 1 without a scene
+    train_seg(load_config(_seg_args(smoke_rooms_cache, tmp_path, "one", 2)), tmp_path / "one")
+    first = _torchrun(["seg", *_seg_args(smoke_rooms_cache, tmp_path, "two", 1)])
+    assert first.returncode == 0, first.stderr[-2000:]
+    second = _torchrun(["seg", *_seg_args(smoke_rooms_cache, tmp_path, "two", 2)])
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "resumed_from_epoch: 1" in second.stdout and second.stdout.count("run directory:") == 1  # rank 0 prints
+    one, two = _weights(tmp_path / "one"), _weights(tmp_path / "two")
+    for key in one:
+        torch.testing.assert_close(two[key], one[key], rtol=1e-3, atol=1e-4)
+    # one row per epoch: rank 1 wrote nothing, the resumed run appended
+    rows = (tmp_path / "two" / "seg.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows] == ["step", "1", "2"]
+    losses = [(tmp_path / d / "seg.csv").read_text().splitlines()[2] for d in ("one", "two")]
+    header = [(tmp_path / d / "seg.csv").read_text().splitlines()[0].split(",") for d in ("one", "two")]
+    loss = [float(line.split(",")[h.index("loss")]) for line, h in zip(losses, header)]
+    assert loss[1] == pytest.approx(loss[0], rel=1e-5)   # the logged loss is the global batch's
+
+
+def test_stages_without_data_parallelism_refuse_torchrun(tmp_path):
+    env = {**os.environ, "WORLD_SIZE": "2", "RANK": "0"}
+    out = subprocess.run([sys.executable, "-m", "src.train", "rl", "experiment=smoke", f"run.root={tmp_path}"],
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode != 0 and "runs in one process" in out.stderr
+    assert len(out.stderr.strip().splitlines()) <= 2
+
+
+def test_one_process_is_the_identity():
+    assert not SINGLE.enabled and SINGLE.is_main and SINGLE.shard([1, 2, 3]) == [1, 2, 3]
+    count = torch.tensor(3.0)
+    assert SINGLE.global_count(count) is count and SINGLE.mean_over_ranks({"a": 1.0}) == {"a": 1.0}
