@@ -152,7 +152,7 @@ def sdf_volume_dense(sdf_fn: SDFFn, z: torch.Tensor | None, resolution: int, ext
 @torch.no_grad()
 def sdf_volume_coarse_to_fine(sdf_fn: SDFFn, z: torch.Tensor | None, resolution: int, extent: float,
                               coarse_resolution: int = 9, coarse_step: int | None = None, lipschitz: float = 1.0,
-                              level: float = 0.0, chunk: int | None = None, packing: str = "ragged"
+                              level: float = 0.0, chunk: int | None = None, packing: str = "auto"
                               ) -> tuple[np.ndarray, dict]:
     """SDF volumes of B shapes on `grid_points(resolution, extent)`, evaluated coarse to fine.
 
@@ -162,8 +162,10 @@ def sdf_volume_coarse_to_fine(sdf_fn: SDFFn, z: torch.Tensor | None, resolution:
     Lipschitz bound of the SDF (see the module docstring); level: the iso-level marching cubes
     will use. chunk: queries per network call, per shape with "pad" (default 4096) and in all
     with "ragged" (default `ROWS_PER_CALL`); larger calls spill the caches. packing: "ragged"
-    (default: each query its own row, z gathered per query, no padding) or "pad" ((B, Q, 3)
-    calls padded to the longest list of the batch), see `_evaluate`.
+    (each query its own row, z gathered per query, no padding), "pad" ((B, Q, 3) calls padded
+    to the longest list of the batch), see `_evaluate`, or "auto" (the default): ragged for
+    per-shape vectors z (B, L), pad for larger per-shape conditions (the grid decoder's feature
+    grids, which ragged calls would copy once per query).
 
     Returns (volumes (B, R, R, R) float32, stats) with stats: "evaluated" (B,) nodes evaluated
     per shape, "dense" R^3, "fraction" mean evaluated / dense, "queries_sent" (with padding),
@@ -176,8 +178,10 @@ def sdf_volume_coarse_to_fine(sdf_fn: SDFFn, z: torch.Tensor | None, resolution:
     step = coarse_step if coarse_step is not None else _auto_step(R, coarse_resolution)
     if step < 1 or step & (step - 1):
         raise ValueError(f"coarse_step must be a power of two, got {step}")
+    if packing == "auto":
+        packing = "ragged" if z is None or z.dim() == 2 else "pad"
     if packing not in ("pad", "ragged"):
-        raise ValueError(f"packing must be pad or ragged, got {packing!r}")
+        raise ValueError(f"packing must be auto, pad or ragged, got {packing!r}")
     chunk = int(chunk) if chunk is not None else (ROWS_PER_CALL if packing == "ragged" else 4096)
     if not lipschitz >= 0:  # 0 = refine on sign changes only (unsafe for thin parts); inf = dense
         raise ValueError(f"lipschitz must be >= 0, got {lipschitz}")
