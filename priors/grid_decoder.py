@@ -50,16 +50,18 @@ class GridSDFDecoder(nn.Module):
         self.out = nn.Linear(width, 1)
 
     def _grid(self, z: torch.Tensor) -> torch.Tensor:
-        """z (1, L) -> features (1, F, R, R, R)."""
+        """z (B, L) -> features (B, F, R, R, R)."""
         h = linear_per_row(self.latent_scale * z, self.to_grid.weight, self.to_grid.bias)
-        h = h.view(1, self.base_channels, BASE_RESOLUTION, BASE_RESOLUTION, BASE_RESOLUTION)
+        h = h.view(len(z), self.base_channels, BASE_RESOLUTION, BASE_RESOLUTION, BASE_RESOLUTION)
         for up in self.upsample:
             h = up(torch.relu(h))
         return h
 
     def condition(self, z: torch.Tensor) -> torch.Tensor:
-        """z (B, L) -> feature grids (B, F, R, R, R), one shape at a time: a shape's grid never
-        depends on its batch-mates (`priors/per_shape_linear.py`)."""
+        """z (B, L) -> feature grids (B, F, R, R, R). In evaluation one shape at a time, so a shape's
+        grid never depends on its batch-mates (`priors/per_shape_linear.py`); batched in training."""
+        if self.training:
+            return self._grid(z)
         return torch.cat([self._grid(row) for row in z.split(1)])
 
     def from_condition(self, c: torch.Tensor, queries: torch.Tensor) -> torch.Tensor:
