@@ -27,7 +27,7 @@ from src.core.seeding import seed_everything
 
 
 # stages that train data-parallel under torchrun (the others run in one process)
-DATA_PARALLEL = ("seg",)
+DATA_PARALLEL = ("seg", "prior")
 
 # stage -> (module, function(cfg, run_dir) -> summary); imported only when the stage runs
 STAGES = {

@@ -9,6 +9,7 @@ import torch
 
 from src.core.config import load_config
 from src.core.distributed import SINGLE
+from src.stages.prior import train_prior
 from src.stages.seg import train_seg
 
 
@@ -47,6 +48,32 @@ def test_seg_on_two_ranks_matches_one_process_and_resumes(smoke_rooms_cache, tmp
     header = [(tmp_path / d / "seg.csv").read_text().splitlines()[0].split(",") for d in ("one", "two")]
     loss = [float(line.split(",")[h.index("loss")]) for line, h in zip(losses, header)]
     assert loss[1] == pytest.approx(loss[0], rel=1e-5)   # the logged loss is the global batch's
+
+
+def _prior_args(cache, root, name, iterations):
+    return ["experiment=smoke", "prior=vae", "prior.orientation.iterations=4", f"prior.iterations={iterations}",
+            f"data.cache_dir={cache}", f"run.root={root}", f"run.name={name}"]
+
+
+def test_prior_on_two_ranks_matches_one_process_and_resumes(tmp_path):
+    cache = tmp_path / "cache"
+    train_prior(load_config(_prior_args(cache, tmp_path, "one", 4)), tmp_path / "one")
+    for iterations in (2, 4):                     # the second start resumes f_G from step 2
+        out = _torchrun(["prior", *_prior_args(cache, tmp_path, "two", iterations)])
+        assert out.returncode == 0, out.stderr[-2000:]
+    assert "generative_resumed_from: 2" in out.stdout
+    for stage in ("orientation", "generative"):
+        one, two = (torch.load(tmp_path / d / "checkpoints" / f"{stage}.pt", weights_only=False)["model"] for d in ("one", "two"))
+        for key in one:
+            torch.testing.assert_close(two[key], one[key], rtol=1e-3, atol=1e-4)
+    rows = (tmp_path / "two" / "generative.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows] == ["step", "1", "2", "3", "4"]
+    assert (tmp_path / "two" / "checkpoints" / "prior.pt").exists()
+
+
+def test_an_uneven_prior_batch_is_refused(tmp_path):
+    out = _torchrun(["prior", *_prior_args(tmp_path / "cache", tmp_path, "odd", 2), "prior.orientation.batch_size=3"])
+    assert out.returncode != 0 and "must be a multiple of the 2 processes" in out.stderr + out.stdout
 
 
 def test_stages_without_data_parallelism_refuse_torchrun(tmp_path):

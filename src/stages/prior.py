@@ -3,6 +3,11 @@
 Each stage checkpoints atomically every `prior.checkpoint_every` iterations into the run
 directory and resumes from there when the same run (`run.name=`) is started again. The final
 bundle `checkpoints/prior.pt` holds every trained network and the config that built them.
+
+Under `torchrun --nproc-per-node N` each step's batch of `prior.batch_size` (a multiple of N) is
+drawn as in one process, rank r trains on rows r, r + N, ... and DistributedDataParallel averages
+the gradients, so the step is the one-process step (src/core/distributed.py). The VAE's posterior
+noise is drawn for the whole batch and shared out the same way. Only rank 0 validates and writes.
 """
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
+from torch import nn
 from tqdm import tqdm
 
 from priors.build import build_diffusion, build_orientation, build_shape_prior, build_verdict_settings
@@ -19,6 +25,7 @@ from priors.orientation import angles_from_sin_cos, orientation_loss
 from priors.rotation import canonicalise, euler_to_matrix, wrap_angle
 from priors.shape_prior import kl_divergence, sdf_loss
 from priors.training_data import PriorBatchSampler
+from src.core import distributed
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.core.config import repo_path
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
@@ -54,6 +61,17 @@ def _to_frame_of(queries: torch.Tensor, true_angles: torch.Tensor, pred_angles: 
     return queries @ (r_pred.transpose(-1, -2) @ r_true).transpose(-1, -2)
 
 
+class _StageLoss(nn.Module):
+    """One stage's training loss as a module over the trained network, so that DDP can wrap it."""
+
+    def __init__(self, trainer: "PriorTrainer", stage: str):
+        super().__init__()
+        self.model, self.stage, self._trainer = trainer.model_of(stage), stage, trainer
+
+    def forward(self, batch: dict, generator: torch.Generator, kl_factor: float):
+        return self._trainer._loss(self.stage, batch, generator, kl_factor)
+
+
 class PriorTrainer:
     """Owns the networks, the sampler and the stage loops of one run directory."""
 
@@ -71,7 +89,8 @@ class PriorTrainer:
         for network in (self.orientation, self.shape_prior, self.diffusion):
             if network is not None:
                 network.to(self.device)
-        self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
+        self.ranks = distributed.current()
+        self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb) if self.ranks.is_main else None
         self._validation = None  # built on first use: VerdictValidation of prior.validation
 
     def _init_from(self, path: Path) -> None:
@@ -132,7 +151,12 @@ class PriorTrainer:
             inputs = canonicalise(batch["observed"], pred_angles)
         if stage == "generative":
             mu, logvar = self.shape_prior.encode(inputs)
-            z = mu if logvar is None else mu + torch.randn(mu.shape, generator=generator).to(mu.device) * (0.5 * logvar).exp()
+            if logvar is None:
+                z = mu
+            else:  # the whole batch's noise, this rank's rows (all of it in one process)
+                r = self.ranks
+                noise = torch.randn((len(mu) * r.world, mu.shape[1]), generator=generator)[r.rank::r.world]
+                z = mu + noise.to(mu.device) * (0.5 * logvar).exp()
             queries = _to_frame_of(batch["queries"], batch["angles"], pred_angles)
             l_sdf = sdf_loss(self.shape_prior.sdf(z, queries), batch["sdf"], float(p.sdf_loss.far_error), float(p.sdf_loss.far_weight),
                              bool(p.sdf_loss.balance_sign))
@@ -150,6 +174,8 @@ class PriorTrainer:
             raise GrabsError("the diffusion stage needs prior=diffusion")
         model = self.model_of(stage)
         iterations, lr, batch_size = _stage_settings(self.cfg, stage)
+        if batch_size % self.ranks.world:
+            raise GrabsError(f"the {stage} batch ({batch_size}) must be a multiple of the {self.ranks.world} processes")
         optimiser = torch.optim.Adam(model.parameters(), lr=lr)
         scaler = grad_scaler(self.device, self.amp)  # fp16 on CUDA only; otherwise it passes through
         rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "prior", stage))
@@ -168,6 +194,7 @@ class PriorTrainer:
             if self.model_of(other) is not None:
                 self.model_of(other).eval().requires_grad_(False)
         model.train().requires_grad_(True)
+        step_loss = self.ranks.wrap(_StageLoss(self, stage))  # after resuming: DDP starts from rank 0's weights
         every, log_every = int(self.cfg.prior.checkpoint_every), int(self.cfg.prior.log_every)
         metrics: dict = {}
         t0 = time.perf_counter()
@@ -176,7 +203,7 @@ class PriorTrainer:
         p = self.cfg.prior
         clutter_warmup = int(p.get("clutter_warmup", 0) or 0) if stage == "generative" else 0
         kl_warmup = int(p.get("kl_warmup", 0) or 0) if stage == "generative" else 0
-        validate_every = int(p.validation.every) if stage in ("generative", "diffusion") else 0
+        validate_every = int(p.validation.every) if stage in ("generative", "diffusion") and self.ranks.is_main else 0
         if validate_every and start == 0:
             self.validate(stage, 0, 0.0)  # where the curve starts
             model.train()
@@ -185,13 +212,17 @@ class PriorTrainer:
             # our options (0 = the paper's constant schedule): clutter and KL weight ramp in
             self.sampler.clutter_strength = warmup_factor(it, clutter_warmup)
             kl_factor = warmup_factor(it, kl_warmup)
-            batch = to_device(self.sampler.batch(batch_size, rng, generator, with_sdf=stage == "generative"), self.device)
+            batch = self.sampler.batch(batch_size, rng, generator, with_sdf=stage == "generative")
+            if self.ranks.enabled:  # every rank drew the same batch: its share of the rows
+                batch = {k: v[self.ranks.rank::self.ranks.world] for k, v in batch.items()}
             with autocast(self.device, self.amp):
-                loss, metrics = self._loss(stage, batch, generator, kl_factor)
+                loss, metrics = step_loss(to_device(batch, self.device), generator, kl_factor)
             optimiser.zero_grad(set_to_none=True)
             scaled_step(loss, optimiser, scaler, model.parameters(), float(self.cfg.prior.grad_clip))
             if (it + 1) % log_every == 0 or it + 1 == iterations:
-                self.logger.log(stage, it + 1, **metrics)
+                metrics = self.ranks.mean_over_ranks(metrics)
+                if self.ranks.is_main:
+                    self.logger.log(stage, it + 1, **metrics)
                 bar.set_postfix(loss=f"{metrics['loss']:.4f}")
             if validate_every and ((it + 1) % validate_every == 0 or it + 1 == iterations):
                 now = time.perf_counter()
@@ -199,7 +230,7 @@ class PriorTrainer:
                 self.validate(stage, it + 1, clock)
                 model.train()
                 tick = time.perf_counter()  # validation time is not training time
-            if (it + 1) % every == 0 or it + 1 == iterations:
+            if self.ranks.is_main and ((it + 1) % every == 0 or it + 1 == iterations):
                 now = time.perf_counter()
                 clock, tick = clock + now - tick, now
                 save_checkpoint(path, {"format": f"{PRIOR_FORMAT}-stage", "stage": stage, "iteration": it + 1,
@@ -295,6 +326,8 @@ def train_prior(cfg: DictConfig, run_dir: Path) -> dict:
             raise GrabsError(f"unknown prior stage '{stage}'; valid: {', '.join(STAGES)}")
         result = trainer.train_stage(stage)
         summary.update({f"{stage}_{k}": v for k, v in result.items()})
+    if not trainer.ranks.is_main:
+        return summary
     summary["checkpoint"] = str(trainer.bundle_if_changed())
     trainer.logger.close()
     return summary
