@@ -9,6 +9,8 @@ first steps. f_R keeps PointNet++.
 """
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -17,19 +19,21 @@ class VoxelEncoder(nn.Module):
     """Points (B, N, 3) (valid (B, N) bool or None) -> feature (B, out_dim).
 
     Occupancy on `resolution`^3 cells over [-extent, extent]^3 (points outside land in the border
-    cells), then three stride-2 convolutions (`width`, 2 `width`, 4 `width` channels) and a linear
-    layer on the flattened (resolution / 8)^3 cells, which keeps where each part is."""
+    cells), then stride-2 convolutions down to 4^3 cells (`width`, 2 `width`, then 4 `width`
+    channels) and a linear layer on the flattened 4^3 cells, which keeps where each part is."""
 
     def __init__(self, out_dim: int, resolution: int = 32, extent: float = 0.8, width: int = 16):
         super().__init__()
-        if resolution < 8 or resolution % 8:
-            raise ValueError(f"prior.encoder.voxel.resolution must be a multiple of 8, got {resolution}")
+        levels = math.log2(resolution / 4)
+        if resolution < 8 or levels != int(levels):
+            raise ValueError(f"prior.encoder.voxel.resolution must be 4 * 2^k (>= 8), got {resolution}")
         self.resolution, self.extent, self.out_dim = int(resolution), float(extent), int(out_dim)
-        w = int(width)
-        self.convs = nn.Sequential(nn.Conv3d(1, w, 3, 2, 1), nn.ReLU(inplace=True),
-                                   nn.Conv3d(w, 2 * w, 3, 2, 1), nn.ReLU(inplace=True),
-                                   nn.Conv3d(2 * w, 4 * w, 3, 2, 1), nn.ReLU(inplace=True), nn.Flatten())
-        self.head = nn.Linear(4 * w * (self.resolution // 8) ** 3, self.out_dim)
+        widths = [1] + [int(width) * min(4, 2 ** i) for i in range(int(levels))]
+        layers: list[nn.Module] = []
+        for a, b in zip(widths[:-1], widths[1:]):
+            layers += [nn.Conv3d(a, b, 3, 2, 1), nn.ReLU(inplace=True)]
+        self.convs = nn.Sequential(*layers, nn.Flatten())
+        self.head = nn.Linear(widths[-1] * 4 ** 3, self.out_dim)
 
     def occupancy(self, xyz: torch.Tensor, valid: torch.Tensor | None = None) -> torch.Tensor:
         """(B, N, 3) -> (B, 1, R, R, R) float, 1 where a valid point falls (axes x, y, z)."""

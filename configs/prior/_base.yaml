@@ -13,9 +13,9 @@ encoder:                   # PointNet++ set abstraction + self-attention after e
   shape_kind: pointnet2    # f_G's encoder: pointnet2 (paper) | voxel, our option: a 3D CNN on the occupancy of
                            # the canonical points (priors/voxel_encoder.py); f_R always uses PointNet++
   voxel:                   # shape_kind=voxel only
-    resolution: 32         # occupancy cells per axis (a multiple of 8)
+    resolution: 32         # occupancy cells per axis (4 * 2^k: stride-2 convolutions down to 4^3)
     extent: 0.8            # over [-extent, extent]^3 of the centred canonical frame
-    width: 16              # channels of the first of three stride-2 convolutions (then 2x, 4x)
+    width: 16              # channels of the first stride-2 convolution (then 2x, then 4x)
 orientation:               # f_R: yaw + small pitch/roll
   max_tilt_deg: 15.0
   canonical_points_loss: true   # authors' extra term: mean L2 of canonicalised points

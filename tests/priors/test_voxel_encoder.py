@@ -20,7 +20,7 @@ def test_the_paper_keeps_pointnet2_and_f_r_always_does():
 
 
 @pytest.mark.parametrize("overrides", [["prior.encoder.shape_kind=voxels"],
-                                       ["prior.encoder.shape_kind=voxel", "prior.encoder.voxel.resolution=12"]])
+                                       ["prior.encoder.shape_kind=voxel", "prior.encoder.voxel.resolution=24"]])
 def test_bad_encoder_settings_are_named(overrides):
     with pytest.raises(ValueError, match="prior.encoder"):
         build_shape_prior(load_config(["experiment=smoke", *overrides]).prior)
