@@ -113,6 +113,26 @@ def verdict_auc(object_chamfers, non_object_chamfers) -> float:
     return float(roc_auc_score(labels, scores))
 
 
+SWEEP_THRESHOLDS = (0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.10, 0.12)
+
+
+def threshold_sweep(per_class: dict, non_objects: dict, thresholds=SWEEP_THRESHOLDS) -> list[dict]:
+    """The paper's Chamfer test at other δ_c, from the verdict Chamfers already measured: per
+    threshold, objects accepted (mean over classes), non-objects accepted (mean over kinds) and the
+    worst kind. For choosing δ_c on the validation split (`--split val`), never on test."""
+    def rate(values, t):
+        return float(np.mean(np.asarray(values, float) < t))
+
+    rows = []
+    for t in thresholds:
+        kinds = {k: rate(v["verdict_chamfers"], t) for k, v in non_objects.items()}
+        rows.append({"chamfer_threshold": float(t),
+                     "objects_accept_rate": float(np.mean([rate(v["verdict_chamfers"], t) for v in per_class.values()])),
+                     "non_objects_accept_rate": float(np.mean(list(kinds.values()))),
+                     "worst_kind": max(kinds, key=kinds.get), "worst_kind_accept_rate": max(kinds.values())})
+    return rows
+
+
 def _percentile(values, q):
     """Percentile of the finite values (a reconstruction with no zero crossing counts as inf)."""
     finite = [v for v in values if np.isfinite(v)]
@@ -219,7 +239,8 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
                "median_of_class_median_yaw_deg": float(np.median(all_yaw)),
                "median_of_class_median_yaw_symmetric_deg": float(np.median(
                    [v["median_yaw_error_symmetric_deg"] for v in per_class.values()])),
-               "chamfer_threshold": float(data_cfg.chamfer_threshold)}
+               "chamfer_threshold": float(data_cfg.chamfer_threshold),
+               "threshold_sweep": threshold_sweep(per_class, non)}
     out_dir = Path(out_dir)
     write_json(out_dir / "prior_eval.json", summary)
     write_text(out_dir / "prior_eval.md", format_prior_table(summary) + "\n")
@@ -260,4 +281,10 @@ def format_prior_table(summary: dict) -> str:
                      f"of objects and {100 * summary['non_objects_accept_rate_chamfer_only']:.0f}% of non-objects")
     lines.append(f"\nObjects accepted: {100 * summary['objects_accept_rate']:.0f}%; non-objects accepted: "
                  f"{100 * summary['non_objects_accept_rate']:.0f}%")
+    if summary.get("threshold_sweep"):
+        lines += ["", "The Chamfer test at other δ_c (`data.chamfer_threshold`; choose it on `--split val`):", "",
+                  "| δ_c | objects accepted | non-objects accepted | worst non-object kind |", "|---|---|---|---|"]
+        lines += [f"| {r['chamfer_threshold']:.2f} | {100 * r['objects_accept_rate']:.0f}% | "
+                  f"{100 * r['non_objects_accept_rate']:.0f}% | {r['worst_kind']} {100 * r['worst_kind_accept_rate']:.0f}% |"
+                  for r in summary["threshold_sweep"]]
     return "\n".join(lines)

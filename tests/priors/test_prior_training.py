@@ -85,6 +85,8 @@ def test_evaluate_cli_writes_table(tmp_path, cache):
         assert len(cds) == entry["n"]
         assert np.mean(cds < summary["chamfer_threshold"]) == pytest.approx(entry["accept_rate"])
     assert "verdict CD" in res.stdout and 0.0 <= summary["verdict_auc"] <= 1.0
+    swept = {r["chamfer_threshold"]: r for r in summary["threshold_sweep"]}
+    assert swept[0.10]["objects_accept_rate"] == pytest.approx(summary["objects_accept_rate_chamfer_only"])
     assert summary["split"] == "test" and "test split" in res.stdout
     val = subprocess.run([sys.executable, "-m", "src.evaluate", "prior", str(tmp_path / "r"), "--no-progress",
                           "--cache-dir", cache, "--split", "val", "--objects-per-class", "1", "--non-objects-per-kind", "1"],
@@ -124,6 +126,18 @@ def test_verdict_auc_ranks_objects_below_non_objects():
     assert verdict_auc([0.2, float("inf")], [0.02, 0.05]) == 0.0
     assert verdict_auc([0.05, 0.1], [0.05, 0.1]) == 0.5                 # no better than chance
     assert np.isnan(verdict_auc([], [0.1]))
+
+
+def test_threshold_sweep_counts_the_chamfer_test_at_each_threshold():
+    from priors.evaluation import threshold_sweep
+
+    per_class = {"chair": {"verdict_chamfers": [0.02, 0.05, 0.2, float("inf")]}, "sofa": {"verdict_chamfers": [0.03, 0.03]}}
+    non = {"floor_or_wall": {"verdict_chamfers": [0.09, 0.2]}, "half_object": {"verdict_chamfers": [0.035, 0.045]}}
+    rows = {r["chamfer_threshold"]: r for r in threshold_sweep(per_class, non, (0.04, 0.1))}
+    assert rows[0.04]["objects_accept_rate"] == pytest.approx((1 / 4 + 1) / 2)
+    assert rows[0.04]["non_objects_accept_rate"] == pytest.approx(0.25)
+    assert rows[0.04]["worst_kind"] == "half_object" and rows[0.04]["worst_kind_accept_rate"] == 0.5
+    assert rows[0.1]["objects_accept_rate"] == pytest.approx((2 / 4 + 1) / 2) and rows[0.1]["worst_kind_accept_rate"] == 1.0
 
 
 def test_a_finished_run_started_again_keeps_its_bundle(tmp_path, cache):
