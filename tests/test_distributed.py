@@ -1,5 +1,5 @@
 """Data-parallel training under torchrun (gloo, 2 processes on this host): the global batch is
-kept, so 2 ranks end with the weights of 1 process; a run resumes; only rank 0 writes."""
+kept, so 2 ranks end with the weights of 1 process; a distributed run resumes; only rank 0 writes."""
 import os
 import subprocess
 import sys
@@ -30,24 +30,19 @@ def _weights(run_dir):
     return torch.load(run_dir / "checkpoints" / "seg_last.pt", weights_only=False)["model"]
 
 
-def test_seg_on_two_ranks_matches_one_process_and_resumes(smoke_rooms_cache, tmp_path):
+def test_seg_on_two_ranks_matches_one_process(smoke_rooms_cache, tmp_path):
     # 3 training rooms in batches of 2: the last batch leaves rank 1 without a scene
     train_seg(load_config(_seg_args(smoke_rooms_cache, tmp_path, "one", 2)), tmp_path / "one")
-    first = _torchrun(["seg", *_seg_args(smoke_rooms_cache, tmp_path, "two", 1)])
-    assert first.returncode == 0, first.stderr[-2000:]
-    second = _torchrun(["seg", *_seg_args(smoke_rooms_cache, tmp_path, "two", 2)])
-    assert second.returncode == 0, second.stderr[-2000:]
-    assert "resumed_from_epoch: 1" in second.stdout and second.stdout.count("run directory:") == 1  # rank 0 prints
+    out = _torchrun(["seg", *_seg_args(smoke_rooms_cache, tmp_path, "two", 2)])
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.count("run directory:") == 1                      # rank 0 alone prints and writes
     one, two = _weights(tmp_path / "one"), _weights(tmp_path / "two")
     for key in one:
         torch.testing.assert_close(two[key], one[key], rtol=1e-3, atol=1e-4)
-    # one row per epoch: rank 1 wrote nothing, the resumed run appended
-    rows = (tmp_path / "two" / "seg.csv").read_text().splitlines()
-    assert [r.split(",")[0] for r in rows] == ["step", "1", "2"]
-    losses = [(tmp_path / d / "seg.csv").read_text().splitlines()[2] for d in ("one", "two")]
-    header = [(tmp_path / d / "seg.csv").read_text().splitlines()[0].split(",") for d in ("one", "two")]
-    loss = [float(line.split(",")[h.index("loss")]) for line, h in zip(losses, header)]
-    assert loss[1] == pytest.approx(loss[0], rel=1e-5)   # the logged loss is the global batch's
+    logs = [(tmp_path / d / "seg.csv").read_text().splitlines() for d in ("one", "two")]
+    assert [r.split(",")[0] for r in logs[1]] == ["step", "1", "2"]   # one row per epoch
+    loss = [float(log[2].split(",")[log[0].split(",").index("loss")]) for log in logs]
+    assert loss[1] == pytest.approx(loss[0], rel=1e-5)                 # the logged loss is the global batch's
 
 
 def _prior_args(cache, root, name, iterations):
@@ -71,9 +66,15 @@ def test_prior_on_two_ranks_matches_one_process_and_resumes(tmp_path):
     assert (tmp_path / "two" / "checkpoints" / "prior.pt").exists()
 
 
-def test_an_uneven_prior_batch_is_refused(tmp_path):
-    out = _torchrun(["prior", *_prior_args(tmp_path / "cache", tmp_path, "odd", 2), "prior.orientation.batch_size=3"])
-    assert out.returncode != 0 and "must be a multiple of the 2 processes" in out.stderr + out.stdout
+def test_an_uneven_prior_batch_is_refused(tmp_path, monkeypatch):
+    from src.core import distributed
+    from src.core.errors import GrabsError
+    from src.stages.prior import PriorTrainer
+
+    cfg = load_config(_prior_args(tmp_path / "cache", tmp_path, "odd", 2) + ["prior.orientation.batch_size=3"])
+    monkeypatch.setattr(distributed, "_current", distributed.Distributed(rank=0, world=2))
+    with pytest.raises(GrabsError, match="must be a multiple of the 2 processes"):
+        PriorTrainer(cfg, tmp_path / "odd").train_stage("orientation")   # refused before any collective
 
 
 def test_stages_without_data_parallelism_refuse_torchrun(tmp_path):
