@@ -57,6 +57,8 @@ init_from: null            # our option: a prior bundle whose networks (init_net
                            # a stage that resumes from its own checkpoint takes that instead
 init_networks: [orientation, generative]   # which of the bundle's networks init_from loads (f_R, f_G)
 logvar_init: null          # our option: initial log sigma^2 of the VAE posterior (null = PyTorch init, paper)
+ema_decay: 0.0            # our option (0 = paper): validation and the bundle use an exponential moving average
+                          # of the weights with this decay (e.g. 0.999), kept in the stage checkpoints
 lr: 1.0e-4
 grad_clip: 4.0
 batch_size: 32

@@ -32,6 +32,7 @@ from src.core.device import autocast, grad_scaler, precision, resolve_device, sc
 from src.core.errors import GrabsError
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed
+from src.core.weight_average import copy_average_into, make_average, weights_of
 
 PRIOR_FORMAT = "grabs-prior"
 STAGES = ("orientation", "generative", "diffusion")
@@ -181,7 +182,7 @@ class PriorTrainer:
         rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "prior", stage))
         generator = torch.Generator().manual_seed(derive_seed(int(self.cfg.seed), "prior-torch", stage))
         path = self.ckpt_dir / f"{stage}.pt"
-        start, clock = 0, 0.0  # clock: training wall seconds of this stage over every start
+        start, clock, state = 0, 0.0, {}  # clock: training wall seconds of this stage over every start
         if path.exists():  # resume
             state = load_checkpoint(path, f"{PRIOR_FORMAT}-stage")
             load_weights(model, state["model"], path, stage)
@@ -194,6 +195,11 @@ class PriorTrainer:
             if self.model_of(other) is not None:
                 self.model_of(other).eval().requires_grad_(False)
         model.train().requires_grad_(True)
+        # our option (0 = the paper): an EMA of the weights, which validation and the bundle use; a
+        # checkpoint written without one starts it from the weights it resumes with
+        average = make_average(model, float(self.cfg.prior.get("ema_decay", 0.0)))
+        if average is not None and "ema" in state:
+            average.load_state_dict(state["ema"])
         step_loss = self.ranks.wrap(_StageLoss(self, stage))  # after resuming: DDP starts from rank 0's weights
         every, log_every = int(self.cfg.prior.checkpoint_every), int(self.cfg.prior.log_every)
         metrics: dict = {}
@@ -219,6 +225,8 @@ class PriorTrainer:
                 loss, metrics = step_loss(to_device(batch, self.device), generator, kl_factor)
             optimiser.zero_grad(set_to_none=True)
             scaled_step(loss, optimiser, scaler, model.parameters(), float(self.cfg.prior.grad_clip))
+            if average is not None:
+                average.update_parameters(model)
             if (it + 1) % log_every == 0 or it + 1 == iterations:
                 metrics = self.ranks.mean_over_ranks(metrics)
                 if self.ranks.is_main:
@@ -227,7 +235,8 @@ class PriorTrainer:
             if validate_every and ((it + 1) % validate_every == 0 or it + 1 == iterations):
                 now = time.perf_counter()
                 clock, tick = clock + now - tick, now
-                self.validate(stage, it + 1, clock)
+                with weights_of(model, average):
+                    self.validate(stage, it + 1, clock)
                 model.train()
                 tick = time.perf_counter()  # validation time is not training time
             if self.ranks.is_main and ((it + 1) % every == 0 or it + 1 == iterations):
@@ -236,10 +245,13 @@ class PriorTrainer:
                 save_checkpoint(path, {"format": f"{PRIOR_FORMAT}-stage", "stage": stage, "iteration": it + 1,
                                        "model": model.state_dict(), "optimiser": optimiser.state_dict(),
                                        "numpy_rng": rng.bit_generator.state, "torch_rng": generator.get_state(),
-                                       "train_seconds": clock})
+                                       "train_seconds": clock,
+                                       **({} if average is None else {"ema": average.state_dict()})})
         self.sampler.clutter_strength = 1.0
         if start >= iterations and path.exists():
             load_weights(model, load_checkpoint(path, f"{PRIOR_FORMAT}-stage")["model"], path, stage)
+        if average is not None:  # the stage's result (and the bundle's weights) is the average
+            copy_average_into(model, average)
         if stage == "generative":
             metrics["latent_norm_batches"] = self.calibrate_latent_norm()
         model.eval()
