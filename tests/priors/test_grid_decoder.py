@@ -1,17 +1,14 @@
 """The grid decoder option (`prior.decoder.kind=grid`): off in the paper's config, row-independent,
-exact under the coarse-to-fine grid, able to fit SDFs, and trainable end to end into a bundle."""
+exact under the coarse-to-fine grid and able to fit SDFs (trained into a bundle: test_voxel_encoder.py)."""
 import numpy as np
 import pytest
 import torch
 
-from priors.build import build_shape_prior, bundle_verdict_settings
+from priors.build import build_shape_prior
 from priors.coarse_to_fine import sdf_volume_coarse_to_fine, sdf_volume_dense
-from priors.evaluation import load_prior_bundle
 from priors.grid_decoder import GridSDFDecoder
-from priors.objectness import ObjectnessJudge
 from priors.sdf_decoder import SDFDecoder
 from src.core.config import load_config
-from src.stages.prior import train_prior
 
 
 def test_the_paper_keeps_the_mlp_decoder():
@@ -108,14 +105,3 @@ def test_grid_decoder_fits_two_shapes():
     assert _fit(dec, z, q, target, 200) < 0.1 * float(target.abs().mean())
     with torch.no_grad():
         assert ((dec(z, q) < 0) == (target < 0)).float().mean() > 0.95
-
-
-def test_smoke_training_with_the_grid_decoder_gives_a_bundle_that_scores(tmp_path):
-    cfg = load_config(["experiment=smoke", "prior=ae", "prior.decoder.kind=grid", "prior.decoder.grid.resolution=8",
-                       f"data.cache_dir={tmp_path / 'cache'}", f"run.root={tmp_path}", "run.name=r"])
-    train_prior(cfg, tmp_path / "r")
-    bundle = load_prior_bundle(tmp_path / "r")
-    assert isinstance(bundle["shape_prior"].decoder, GridSDFDecoder)
-    judge = ObjectnessJudge(bundle["orientation"], bundle["shape_prior"], bundle_verdict_settings(bundle))
-    verdict = judge(np.random.default_rng(0).uniform(-0.4, 0.4, (128, 3)))
-    assert verdict.mask.shape == (128,) and isinstance(verdict.positive, bool)

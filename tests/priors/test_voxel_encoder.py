@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from priors.build import build_orientation, build_shape_prior
+from priors.build import build_orientation, build_shape_prior, bundle_verdict_settings
 from priors.encoder import PointEncoder
 from priors.evaluation import load_prior_bundle
+from priors.grid_decoder import GridSDFDecoder
+from priors.objectness import ObjectnessJudge
 from priors.voxel_encoder import VoxelEncoder
 from src.core.config import load_config
 from src.stages.prior import train_prior
@@ -48,12 +50,16 @@ def test_each_shape_gets_its_batch_of_one_bits_and_shapes_differ():
     assert (out[3] - out[0]).abs().max() > 1e-3
 
 
-def test_smoke_training_with_both_options_gives_a_bundle(tmp_path):
+def test_smoke_training_with_both_options_gives_a_bundle_that_scores(tmp_path):
     cfg = load_config(["experiment=smoke", "prior=ae", "prior.encoder.shape_kind=voxel", "prior.encoder.voxel.resolution=16",
                        "prior.decoder.kind=grid", "prior.decoder.grid.resolution=8",
                        f"data.cache_dir={tmp_path / 'cache'}", f"run.root={tmp_path}", "run.name=r"])
     train_prior(cfg, tmp_path / "r")
-    f_g = load_prior_bundle(tmp_path / "r")["shape_prior"]
-    assert isinstance(f_g.encoder, VoxelEncoder)
-    z = f_g.latent(torch.from_numpy(np.random.default_rng(0).uniform(-0.4, 0.4, (1, 128, 3))).float())
+    bundle = load_prior_bundle(tmp_path / "r")
+    f_g = bundle["shape_prior"]
+    assert isinstance(f_g.encoder, VoxelEncoder) and isinstance(f_g.decoder, GridSDFDecoder)
+    points = np.random.default_rng(0).uniform(-0.4, 0.4, (128, 3))
+    z = f_g.latent(torch.from_numpy(points[None]).float())
     assert z.shape == (1, 16) and torch.isfinite(z).all()
+    verdict = ObjectnessJudge(bundle["orientation"], f_g, bundle_verdict_settings(bundle))(points)
+    assert verdict.mask.shape == (128,) and isinstance(verdict.positive, bool)
