@@ -1,8 +1,9 @@
 """Learning curves on the Stage-1 target: the `validation.csv` of prior runs against training time.
 
 `python -m src.evaluate curves RUN [RUN ...] --out FILE.png` draws, per run, the verdict AUC and
-the accept rates of objects and non-objects on the validation set against training hours (and
-f_G's near-surface SDF sign error where the runs logged it), and writes the same numbers as JSON
+the accept rates of objects and non-objects on the validation set against training hours (and,
+where the runs logged them, the yaw error up to symmetry and f_G's near-surface SDF sign error;
+each stage on its own clock), and writes the same numbers as JSON
 beside the picture.
 """
 from __future__ import annotations
@@ -15,7 +16,16 @@ from src.core.errors import GrabsError
 
 PANELS = (("verdict_auc", "verdict AUC"), ("objects_accept_rate", "objects accepted"),
           ("non_objects_accept_rate", "non-objects accepted"), ("median_of_class_median_yaw_deg", "median yaw error (°)"))
-OPTIONAL_PANELS = (("sdf_near_sign_error", "near-surface SDF sign error"),)  # drawn when a run logged them
+OPTIONAL_PANELS = (("median_of_class_median_yaw_symmetric_deg", "median yaw error up to symmetry (°)"),
+                   ("sdf_near_sign_error", "near-surface SDF sign error"))  # drawn when a run logged them
+
+
+def _by_stage(rows: list[dict]) -> dict[str, list[dict]]:
+    """Rows grouped by stage, in order: each stage has its own training clock."""
+    out: dict[str, list[dict]] = {}
+    for r in rows:
+        out.setdefault(str(r.get("stage", "")), []).append(r)
+    return out
 
 
 def read_curve(run: Path) -> list[dict]:
@@ -24,7 +34,9 @@ def read_curve(run: Path) -> list[dict]:
     if not path.exists():
         raise GrabsError(f"{path} does not exist: train with prior.validation.every > 0 to log the curve")
     with open(path, newline="") as fh:
-        rows = [{k: (v if k == "stage" else float(v)) for k, v in r.items()} for r in csv.DictReader(fh)]
+        # an empty cell: a number that row's stage (or an older version of the code) did not log
+        rows = [{k: (v if k == "stage" else float(v)) for k, v in r.items() if v not in ("", None)}
+                for r in csv.DictReader(fh)]
     if not rows:
         raise GrabsError(f"{path} holds no row yet")
     return rows
@@ -44,17 +56,22 @@ def plot_curves(runs: list[Path], out: Path, labels: list[str] | None = None, of
     if not len(labels) == len(offsets_hours) == len(runs):
         raise GrabsError("give one label and one offset per run")
     curves = {label: read_curve(r) for label, r in zip(labels, runs)}
-    panels = PANELS + tuple(p for p in OPTIONAL_PANELS if any(p[0] in rows[0] for rows in curves.values()))
+    panels = PANELS + tuple(p for p in OPTIONAL_PANELS if any(p[0] in r for rows in curves.values() for r in rows))
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4))
     for (key, title), ax in zip(panels, axes):
         for (label, rows), offset in zip(curves.items(), offsets_hours):
-            if key not in rows[0]:
-                continue
-            ax.plot([offset + r["train_seconds"] / 3600 for r in rows], [r[key] for r in rows], marker=".", label=label)
+            stages = _by_stage(rows)
+            for stage, part in stages.items():
+                part = [r for r in part if key in r]
+                if part:
+                    ax.plot([offset + r["train_seconds"] / 3600 for r in part], [r[key] for r in part], marker=".",
+                            label=label if len(stages) == 1 else f"{label} ({stage})")
         ax.set_title(title)
         ax.set_xlabel("training hours (wall)")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    for ax in axes:
+        if ax.lines:
+            ax.legend(fontsize=7)
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -21,6 +21,7 @@ from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
 from priors.reconstruction import chamfer_distance, reconstruct_surface
 from priors.rotation import random_angles, rotate, wrap_angle
+from priors.symmetry import symmetric_yaw_error, yaw_matrix, yaw_symmetries
 from priors.training_data import PriorBatchSampler
 from src.core.atomic import write_json, write_text
 from src.core.checkpoint import load_checkpoint, load_weights
@@ -70,34 +71,6 @@ def without_cut(data_cfg):
     """`data_cfg` with the cut augmentation off: a cut object is the "half object" non-object of the
     evaluation sets, so test and validation objects are always whole."""
     return OmegaConf.merge(data_cfg, {"objects": {"clutter": {"p_cut": 0.0}}})
-
-
-def _yaw_matrix(angle: float) -> np.ndarray:
-    """(3, 3) rotation by `angle` (radians) about the vertical axis."""
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def yaw_symmetries(surface: np.ndarray, tolerance: float = 0.01) -> list[float]:
-    """Turns about the vertical axis (multiples of 90°, in radians, 0 included) that map an object's
-    surface samples (M, 3) onto themselves. The samples are split in two halves A, B; a turn counts
-    when Chamfer(A, turned B) (about the xy centroid) exceeds the sampling noise Chamfer(A, B) by
-    less than `tolerance` (object units). A box-like cabinet or a flat phone has a 180° twin, so
-    f_R cannot tell those turns apart."""
-    centred = surface - np.array([*surface[:, :2].mean(0), 0.0])
-    a_half, b_half = centred[0::2], centred[1::2]
-    noise = chamfer_distance(a_half, b_half)
-    turns = [0.0]
-    for k in (1, 2, 3):
-        a = k * math.pi / 2
-        if chamfer_distance(a_half, b_half @ _yaw_matrix(a).T) < noise + tolerance:
-            turns.append(a)
-    return turns
-
-
-def symmetric_yaw_error(error: float, turns: list[float]) -> float:
-    """|yaw error| (radians) up to the object's own symmetric turns."""
-    return min(abs(math.remainder(error - t, 2 * math.pi)) for t in turns)
 
 
 def verdict_auc(object_chamfers, non_object_chamfers) -> float:
@@ -214,7 +187,7 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
         verdicts, verdict_cd, typ = [], [], []
         for i in range(n_non):
             pts = non_object(kind, sampler.store, data_cfg, keys, rng, n_points, i, split)
-            verdict = judge(pts @ _yaw_matrix(rng.uniform(-math.pi, math.pi)).T, seed=i)
+            verdict = judge(pts @ yaw_matrix(rng.uniform(-math.pi, math.pi)).T, seed=i)
             verdicts.append(verdict.positive)
             verdict_cd.append(float(verdict.chamfer))
             typ.append(float(verdict.typicality))

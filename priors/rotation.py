@@ -22,6 +22,15 @@ def euler_to_matrix(angles: torch.Tensor) -> torch.Tensor:
     return rz @ ry @ rx
 
 
+def matrix_to_euler(m: torch.Tensor) -> torch.Tensor:
+    """rotation matrices (..., 3, 3) -> angles (..., 3) with euler_to_matrix(angles) == m (pitch in
+    [-90°, 90°])."""
+    yaw = torch.atan2(m[..., 1, 0], m[..., 0, 0])
+    pitch = torch.asin((-m[..., 2, 0]).clamp(-1.0, 1.0))
+    roll = torch.atan2(m[..., 2, 1], m[..., 2, 2])
+    return torch.stack([yaw, pitch, roll], -1)
+
+
 def rotate(points: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
     """points (B, N, 3) rotated by angles (B, 3): x -> R x."""
     return points @ euler_to_matrix(angles).transpose(-1, -2)

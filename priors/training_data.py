@@ -15,6 +15,7 @@ from src.data.clutter import add_clutter, structure_cloud
 from src.data.object_store import ObjectKey, ObjectSamples, ObjectStore
 from src.data.partial_views import ViewRenderer, partial_point_cloud
 from priors.rotation import random_angles, rotate
+from priors.symmetry import turn_flags, yaw_symmetries
 
 
 class PriorBatchSampler:
@@ -28,6 +29,7 @@ class PriorBatchSampler:
         self.keys = [ObjectKey(c, split, i) for c in data_cfg.categories for i in range(n)]
         self._samples: dict[ObjectKey, ObjectSamples] = {}
         self._renderers: dict[ObjectKey, ViewRenderer] = {}
+        self._turns: dict[ObjectKey, np.ndarray] = {}
         # multiplies the clutter probabilities (p_fragments, p_plane, p_holes, p_cut); the training loop
         # lowers it early on under `prior.clutter_warmup` (1 = the configured clutter, the paper's)
         self.clutter_strength = 1.0
@@ -44,6 +46,14 @@ class PriorBatchSampler:
         if key not in self._samples:
             self._samples[key] = self.store.samples(key)
         return self._samples[key]
+
+    def yaw_turns(self, key: ObjectKey) -> np.ndarray:
+        """(4,) bool: the quarter turns that map the object onto itself (`priors.symmetry`, on up to
+        5000 of its surface samples, as the evaluation measures them)."""
+        if key not in self._turns:
+            surface = self.samples(key).surface
+            self._turns[key] = turn_flags(yaw_symmetries(surface[:: max(1, len(surface) // 5000)]))
+        return self._turns[key]
 
     def input_cloud(self, key: ObjectKey, rng: np.random.Generator, clutter: bool = True):
         """One canonical input cloud (N, 3) and its is-object mask (N,)."""
@@ -74,12 +84,13 @@ class PriorBatchSampler:
     def batch(self, b: int, rng: np.random.Generator, generator: torch.Generator, with_sdf: bool = True,
               negatives: bool | None = None) -> dict:
         """A batch dict: observed (B, N, 3), canonical (B, N, 3), angles (B, 3), is_object (B, N),
-        and with `with_sdf` queries (B, Q, 3), sdf (B, Q), both centred like the inputs.
+        with `with_sdf` queries (B, Q, 3), sdf (B, Q), both centred like the inputs, and under
+        `prior.orientation.symmetric_loss` yaw_turns (B, 4) (room structure: turn 0 only).
         `negatives` (default: `with_sdf`, i.e. f_G's batches, not f_R's) admits `prior.negatives`."""
         keys = [self.keys[int(i)] for i in rng.choice(len(self.keys), b)]
         neg = self.prior_cfg.negatives
         p_negative = float(neg.p) if (with_sdf if negatives is None else negatives) else 0.0
-        clouds, masks, queries, sdfs = [], [], [], []
+        clouds, masks, queries, sdfs, turns = [], [], [], [], []
         for key in keys:
             # our option (p 0 = the paper, and no draw): a sample of room structure only, whose
             # target is "no surface anywhere" (every query at +empty_sdf), so a floor or a wall
@@ -92,6 +103,7 @@ class PriorBatchSampler:
             else:
                 cloud, is_object = self.input_cloud(key, rng)
             centre = cloud.mean(axis=0)
+            turns.append(np.array([True, False, False, False]) if negative else self.yaw_turns(key))
             clouds.append(cloud - centre)
             masks.append(is_object)
             if with_sdf:
@@ -102,6 +114,8 @@ class PriorBatchSampler:
         angles = random_angles(b, generator, float(self.prior_cfg.orientation.max_tilt_deg))
         out = {"observed": rotate(canonical, angles), "canonical": canonical, "angles": angles,
                "is_object": torch.from_numpy(np.stack(masks))}
+        if bool(self.prior_cfg.orientation.get("symmetric_loss", False)):
+            out["yaw_turns"] = torch.from_numpy(np.stack(turns))
         if with_sdf:
             out["queries"] = torch.from_numpy(np.stack(queries)).float()
             out["sdf"] = torch.from_numpy(np.stack(sdfs)).float()

@@ -4,7 +4,7 @@ The set is drawn once from the validation split (objects and rooms the prior nev
 `objects_per_class` cluttered object clouds per class, each rotated by known random angles, and
 `non_objects_per_kind` sets of every non-object kind (`priors/non_objects.py`), each turned by a
 random yaw. `measure` runs f_R and the objectness verdict on all of them and returns the numbers the
-Stage-1 targets are stated in (verdict AUC, accept rates, median yaw error), so training can log
+Stage-1 targets are stated in (verdict AUC, accept rates, median yaw error, plain and up to symmetry), so training can log
 learning curves on the target itself rather than on the SDF loss.
 
 Beside them, f_G's SDF on the clean canonical surface of the same objects, against their exact SDF
@@ -21,7 +21,8 @@ import numpy as np
 import torch
 
 from priors.build import build_verdict_settings
-from priors.evaluation import _yaw_matrix, verdict_auc, without_cut
+from priors.evaluation import verdict_auc, without_cut
+from priors.symmetry import symmetric_yaw_error, yaw_matrix, yaw_symmetries
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
 from priors.rotation import random_angles, rotate, wrap_angle
@@ -55,17 +56,20 @@ class VerdictValidation:
         for kind in NON_OBJECT_KINDS:
             for i in range(non_objects_per_kind):
                 pts = non_object(kind, sampler.store, data_cfg, sampler.keys, rng, n_points, i, split)
-                non.append((pts @ _yaw_matrix(rng.uniform(-math.pi, math.pi)).T).astype(np.float32))
+                non.append((pts @ yaw_matrix(rng.uniform(-math.pi, math.pi)).T).astype(np.float32))
                 self.kinds.append(kind)
         self.non_objects = np.stack(non)                                          # (K, N, 3)
         rng = np.random.default_rng(derive_seed(seed, "prior-validation-sdf", split))  # its own stream
         clean, queries, sdf = [], [], []
+        self.turns: list[list[float]] = []     # per object: the yaw turns that map it onto itself
         for category in data_cfg.categories:
             for i in range(objects_per_class):
                 key = ObjectKey(str(category), split, i)
                 cloud, _ = sampler.input_cloud(key, rng, clutter=False)
                 q, d = sampler.queries(key, rng)
                 clean.append(cloud - cloud.mean(0))
+                surface = sampler.samples(key).surface
+                self.turns.append(yaw_symmetries(surface[:: max(1, len(surface) // 5000)]))
                 queries.append(q - cloud.mean(0))
                 sdf.append(d)
         self.clean = torch.from_numpy(np.stack(clean)).float()                    # (M, N, 3) canonical
@@ -78,8 +82,6 @@ class VerdictValidation:
         the median yaw error, for the given networks (put in eval mode and left there)."""
         orientation.eval()
         shape_prior.eval()
-        pred = to_numpy(orientation(self.observed.to(module_device(orientation))))
-        yaw = np.degrees(np.abs(to_numpy(wrap_angle(torch.from_numpy(pred[:, 0]) - self.angles[:, 0]))))
         judge = ObjectnessJudge(orientation, shape_prior, build_verdict_settings(self.prior_cfg, self.chamfer_threshold),
                                 diffusion, latent_reference)
         judge.service.seed = 0
@@ -90,11 +92,25 @@ class VerdictValidation:
         out = {"verdict_auc": verdict_auc(obj.chamfer.tolist(), non.chamfer.tolist()),
                "objects_accept_rate": float(np.mean([obj.positive[classes == c].mean() for c in dict.fromkeys(self.classes)])),
                "non_objects_accept_rate": float(np.mean([non.positive[kinds == k].mean() for k in NON_OBJECT_KINDS])),
-               "median_of_class_median_yaw_deg": float(np.median([np.median(yaw[classes == c])
-                                                                   for c in dict.fromkeys(self.classes)]))}
+               **self.measure_orientation(orientation)}
         out.update({f"accept_{k}": float(non.positive[kinds == k].mean()) for k in NON_OBJECT_KINDS})
         out.update(self.sdf_errors(shape_prior))
         return out
+
+    @torch.no_grad()
+    def measure_orientation(self, orientation) -> dict:
+        """f_R alone (put in eval mode and left there): the median over classes of the median yaw
+        error, plain and up to each object's symmetric turns, and the worst class's symmetric one."""
+        orientation.eval()
+        pred = to_numpy(orientation(self.observed.to(module_device(orientation))))
+        error = to_numpy(wrap_angle(torch.from_numpy(pred[:, 0]) - self.angles[:, 0]))
+        yaw = np.degrees(np.abs(error))
+        sym = np.degrees([symmetric_yaw_error(float(e), t) for e, t in zip(error, self.turns)])
+        classes = np.array(self.classes)
+        per_class = [(np.median(yaw[classes == c]), np.median(sym[classes == c])) for c in dict.fromkeys(self.classes)]
+        return {"median_of_class_median_yaw_deg": float(np.median([p[0] for p in per_class])),
+                "median_of_class_median_yaw_symmetric_deg": float(np.median([p[1] for p in per_class])),
+                "max_class_median_yaw_symmetric_deg": float(max(p[1] for p in per_class))}
 
     @torch.no_grad()
     def sdf_errors(self, shape_prior) -> dict:

@@ -65,12 +65,14 @@ def test_run_dir_and_csv_logger(tmp_path):
     log = RunLogger(run_dir, cfg, mode="disabled")
     log.log("train", 0, loss=1.5, acc=0.1)
     log.log("train", 1, loss=1.0, acc=0.2)
-    with pytest.raises(ValueError):
-        log.log("train", 2, other=1)
     # a resumed run appends under the existing header
     RunLogger(run_dir, cfg).log("train", 2, loss=0.5, acc=0.3)
     rows = (run_dir / "train.csv").read_text().splitlines()
     assert rows == ["step,loss,acc", "0,1.5,0.1", "1,1.0,0.2", "2,0.5,0.3"]
+    # one whose code logs a new key widens the header and keeps every earlier row
+    RunLogger(run_dir, cfg).log("train", 3, loss=0.4, yaw=7.5)
+    rows = (run_dir / "train.csv").read_text().splitlines()
+    assert rows == ["step,loss,acc,yaw", "0,1.5,0.1,", "1,1.0,0.2,", "2,0.5,0.3,", "3,0.4,,7.5"]
 
 
 def test_cli_print_config_and_errors():

@@ -20,6 +20,8 @@ orientation:               # f_R: yaw + small pitch/roll
   max_tilt_deg: 15.0
   canonical_points_loss: true   # authors' extra term: mean L2 of canonicalised points
   l1_weight: 0.1           # weight of the wrapped-angle L1 beside the (sin, cos) error (see priors/orientation.py)
+  symmetric_loss: false    # our option: each object's loss against the nearest of its symmetric turns
+                           # (quarter turns that map it onto itself, priors/symmetry.py)
   hidden: 128
   lr: 1.0e-4
   batch_size: 32
@@ -93,8 +95,8 @@ evaluation:
   objects_per_class: 20    # held-out test objects per class
   non_objects_per_kind: 20
 validation:                # learning curves on the target: the verdict on a fixed, seeded set of
-  every: 0                 # the validation split, logged to validation.csv every this many f_G /
-  split: val               # diffusion iterations (0 = off), against training wall time
+  every: 0                 # the validation split, logged to validation.csv every this many iterations
+  split: val               # of every stage (0 = off), against training wall time; f_R's stage logs its yaw errors
   objects_per_class: 8
   non_objects_per_kind: 10
 service:                   # the priors service that scores containers for the RL reward (priors/service.py)

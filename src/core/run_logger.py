@@ -8,11 +8,14 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from src.core.atomic import atomic_path
+
 
 class RunLogger:
     """`log("train", step, loss=0.3)` appends a row to `<run_dir>/train.csv`.
 
-    The first row of a stream fixes its columns. wandb (`run.wandb`: offline | online |
+    The first row of a stream fixes its columns; a later row with new keys widens the file's header
+    (a resumed run whose code logs more). wandb (`run.wandb`: offline | online |
     disabled) is imported only when enabled and writes under the run directory.
     """
 
@@ -49,13 +52,25 @@ class RunLogger:
             with open(path, "a", newline="") as fh:
                 if new_file:
                     csv.writer(fh).writerow(columns)
-        unknown = set(row) - set(columns)
-        if unknown:
-            raise ValueError(f"stream {stream!r} was started with columns {columns}; new keys {sorted(unknown)}")
+        unknown = [k for k in row if k not in columns]
+        if unknown:  # a newer version logs more: widen the header, earlier rows leave those cells empty
+            self._widen(path, columns, unknown)
         with open(path, "a", newline="") as fh:
             csv.DictWriter(fh, fieldnames=columns).writerow(row)
         if self._wandb is not None:
             self._wandb.log({f"{stream}/{k}": v for k, v in row.items() if k != "step"}, step=int(step))
+
+    @staticmethod
+    def _widen(path: Path, columns: list[str], extra: list[str]) -> None:
+        """Rewrite `path` (atomically) with `columns + extra` as its header; `columns` is extended."""
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        columns += extra
+        with atomic_path(path, suffix=".csv") as tmp:
+            with open(tmp, "w", newline="") as fh:
+                writer = csv.DictWriter(fh, fieldnames=columns)
+                writer.writeheader()
+                writer.writerows(rows)
 
     def close(self) -> None:
         if self._wandb is not None:

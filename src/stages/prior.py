@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from priors.build import build_diffusion, build_orientation, build_shape_prior, build_verdict_settings
 from priors.orientation import angles_from_sin_cos, orientation_loss
+from priors.symmetry import symmetric_targets
 from priors.rotation import canonicalise, euler_to_matrix, wrap_angle
 from priors.shape_prior import kl_divergence, sdf_loss
 from priors.training_data import PriorBatchSampler
@@ -122,7 +123,8 @@ class PriorTrainer:
         return self._validation
 
     def validate(self, stage: str, iteration: int, train_seconds: float) -> dict:
-        """Log the verdict on the validation set (stream `validation`) against training wall time.
+        """Log the verdict on the validation set (stream `validation`) against training wall time; in
+        the orientation stage, f_R's yaw errors only.
         The latent BatchNorm is re-measured first, from a stream seeded by the iteration, so a
         resumed run logs the same numbers; training never reads those statistics."""
         validation = self.validation()
@@ -130,7 +132,10 @@ class PriorTrainer:
             strength, self.sampler.clutter_strength = self.sampler.clutter_strength, 1.0
             self.calibrate_latent_norm(iteration)
             self.sampler.clutter_strength = strength
-        metrics = validation.measure(self.orientation, self.shape_prior, self.diffusion if stage == "diffusion" else None)
+        if stage == "orientation":  # f_G is not trained yet: f_R's yaw error alone
+            metrics = validation.measure_orientation(self.orientation)
+        else:
+            metrics = validation.measure(self.orientation, self.shape_prior, self.diffusion if stage == "diffusion" else None)
         self.logger.log("validation", iteration, stage=stage, train_seconds=round(train_seconds, 3), **metrics)
         return metrics
 
@@ -143,10 +148,15 @@ class PriorTrainer:
         if stage == "orientation":
             sc = self.orientation.sin_cos(batch["observed"])
             pred = angles_from_sin_cos(sc)
+            turns = batch.get("yaw_turns")  # our option prior.orientation.symmetric_loss (None: the paper's loss)
             loss = orientation_loss(sc, batch["angles"], batch["observed"] if p.orientation.canonical_points_loss else None,
-                                    float(p.orientation.l1_weight))
-            yaw = wrap_angle(pred[:, 0] - batch["angles"][:, 0]).abs().rad2deg().median()
-            return loss, {"loss": loss.item(), "median_yaw_error_deg": yaw.item()}
+                                    float(p.orientation.l1_weight), turns)
+            error = wrap_angle(pred[:, 0] - batch["angles"][:, 0]).abs().rad2deg()
+            logged = {"loss": loss.item(), "median_yaw_error_deg": error.median().item()}
+            if turns is not None:  # up to each object's own turns, as the evaluation measures it
+                turn_error = wrap_angle(pred[:, :1] - symmetric_targets(batch["angles"])[..., 0]).abs().rad2deg()
+                logged["median_yaw_error_symmetric_deg"] = turn_error.masked_fill(~turns, 360.0).min(1).values.median().item()
+            return loss, logged
         with torch.no_grad():
             pred_angles = self.orientation(batch["observed"])
             inputs = canonicalise(batch["observed"], pred_angles)
@@ -209,7 +219,7 @@ class PriorTrainer:
         p = self.cfg.prior
         clutter_warmup = int(p.get("clutter_warmup", 0) or 0) if stage == "generative" else 0
         kl_warmup = int(p.get("kl_warmup", 0) or 0) if stage == "generative" else 0
-        validate_every = int(p.validation.every) if stage in ("generative", "diffusion") and self.ranks.is_main else 0
+        validate_every = int(p.validation.every) if self.ranks.is_main else 0
         if validate_every and start == 0:
             self.validate(stage, 0, 0.0)  # where the curve starts
             model.train()

@@ -54,6 +54,32 @@ def test_ae_is_deterministic(smoke_cfg):
     assert kl_divergence(mu, logvar) == 0 and cfg.prior.kl_weight == 0.0
 
 
+def test_symmetric_orientation_loss_accepts_a_twins_answer_only():
+    """Under `symmetric_loss`, a prediction turned by 180° costs nothing for an object with a 180° twin
+    (the observed cloud is the same), and the full loss for an object without one; the equivalent
+    targets are exact rotations: R(target_q) == R(target) Rz(q), tilts included."""
+    from priors.rotation import euler_to_matrix, matrix_to_euler, rotate
+    from priors.symmetry import symmetric_targets
+
+    g = torch.Generator().manual_seed(0)
+    target = (torch.rand(2, 3, generator=g) - 0.5) * torch.tensor([6.0, 0.5, 0.5])
+    assert torch.allclose(matrix_to_euler(euler_to_matrix(target)), target, atol=1e-5)
+    twins = symmetric_targets(target)                                        # (2, 4, 3)
+    half = euler_to_matrix(torch.tensor([math.pi, 0.0, 0.0]))                  # yaw pi, no tilt
+    assert torch.allclose(euler_to_matrix(twins[:, 2]), euler_to_matrix(target) @ half, atol=1e-5)
+    box = torch.tensor([[x, y, z] for x in (-0.4, 0.4) for y in (-0.2, 0.2) for z in (0.0, 0.5)])[None].expand(2, -1, -1)
+    gap = torch.cdist(rotate(box, twins[:, 2]), rotate(box, target)).min(-1).values
+    assert gap.max() < 1e-5                                                   # a box's 180° twin looks the same
+    answer = twins[:, 2]
+    sc = torch.stack([answer.sin(), answer.cos()], -1)
+    points = rotate(box, target)
+    flags = torch.tensor([[True, False, True, False], [True, False, False, False]])   # a box; an object with no twin
+    assert orientation_loss(sc[:1], target[:1], points[:1], 0.1, flags[:1]).item() == pytest.approx(0.0, abs=1e-5)
+    plain = orientation_loss(sc[1:], target[1:], points[1:], 0.1)
+    assert plain.item() > 0.5
+    assert orientation_loss(sc[1:], target[1:], points[1:], 0.1, flags[1:]).item() == pytest.approx(plain.item())
+
+
 def test_losses_are_zero_when_perfect():
     t = torch.rand(4, 10)
     assert sdf_loss(t, t) == 0

@@ -32,6 +32,30 @@ def test_smoke_training_of_every_prior_kind(kind, tmp_path, cache):
     assert (tmp_path / "r" / "orientation.csv").exists() and (tmp_path / "r" / "generative.csv").exists()
 
 
+def test_symmetric_loss_option_feeds_each_objects_turns(tmp_path, cache):
+    """prior.orientation.symmetric_loss: f_R's batches carry each object's quarter turns (turn 0 always,
+    the same turns as the evaluation finds), f_R trains on them and logs its error up to them."""
+    from priors.symmetry import turn_flags, yaw_symmetries
+
+    args = ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r", "prior.stages=[orientation]",
+            "prior.orientation.symmetric_loss=true"]
+    cfg = load_config(args)
+    trainer = PriorTrainer(cfg, tmp_path / "r")
+    batch = trainer.sampler.batch(6, np.random.default_rng(0), torch.Generator().manual_seed(0), with_sdf=False)
+    assert batch["yaw_turns"].shape == (6, 4) and batch["yaw_turns"][:, 0].all()
+    key = trainer.sampler.keys[0]
+    surface = trainer.sampler.samples(key).surface
+    assert (trainer.sampler.yaw_turns(key) == turn_flags(yaw_symmetries(surface[:: max(1, len(surface) // 5000)]))).all()
+    assert "yaw_turns" not in PriorTrainer(load_config(args[:-1]), tmp_path / "p").sampler.batch(
+        2, np.random.default_rng(0), torch.Generator().manual_seed(0), with_sdf=False)      # the paper's batches
+    train_prior(cfg, tmp_path / "r")
+    row = (tmp_path / "r" / "orientation.csv").read_text().splitlines()
+    assert "median_yaw_error_symmetric_deg" in row[0]
+    header, last = row[0].split(","), row[-1].split(",")
+    sym, plain = (float(last[header.index(k)]) for k in ("median_yaw_error_symmetric_deg", "median_yaw_error_deg"))
+    assert 0.0 <= sym <= plain + 1e-6
+
+
 def test_resume_continues_from_the_checkpoint(tmp_path, cache):
     base = ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r", "prior.stages=[orientation]"]
     train_prior(load_config(base), tmp_path / "r")
@@ -99,7 +123,7 @@ def test_evaluate_cli_writes_table(tmp_path, cache):
 def test_yaw_symmetries_of_a_box_a_square_and_a_chair():
     import math
 
-    from priors.evaluation import symmetric_yaw_error, yaw_symmetries
+    from priors.symmetry import symmetric_yaw_error, yaw_symmetries
 
     rng = np.random.default_rng(0)
 
@@ -164,14 +188,24 @@ def test_validation_curve_is_logged_and_survives_a_resume(tmp_path, cache):
     train_prior(load_config(args + ["run.name=split"]), tmp_path / "split")
     import csv
 
-    def rows(run):
+    def rows(run, stage):
         with open(tmp_path / run / "validation.csv") as fh:
-            return list(csv.DictReader(fh))
+            return [r for r in csv.DictReader(fh) if r["stage"] == stage]
 
-    straight, split = rows("straight"), rows("split")
+    # f_R's stage logs its yaw errors (plain, up to symmetry, worst class), on the same clock rules
+    fr_straight, fr_split = rows("straight", "orientation"), rows("split", "orientation")
+    assert [r["step"] for r in fr_straight] == ["0", "2"] == [r["step"] for r in fr_split]  # smoke: 2 f_R iterations
+    for key in ("median_of_class_median_yaw_deg", "median_of_class_median_yaw_symmetric_deg", "max_class_median_yaw_symmetric_deg"):
+        assert [r[key] for r in fr_straight] == [r[key] for r in fr_split]
+        assert all(0.0 <= float(r[key]) <= 180.0 for r in fr_straight)
+    assert all(float(r["median_of_class_median_yaw_symmetric_deg"]) <= float(r["median_of_class_median_yaw_deg"]) + 1e-9
+               for r in fr_straight)
+    assert fr_straight[0]["verdict_auc"] == ""                      # no verdict before f_G is trained
+    straight, split = rows("straight", "generative"), rows("split", "generative")
     assert [r["step"] for r in straight] == ["0", "2", "4"] and [r["step"] for r in split] == ["0", "2", "4"]
     for key in ("verdict_auc", "objects_accept_rate", "non_objects_accept_rate", "median_of_class_median_yaw_deg",
-                "accept_half_object", "sdf_near_l1", "sdf_near_sign_error", "sdf_uniform_sign_error"):
+                "median_of_class_median_yaw_symmetric_deg", "accept_half_object", "sdf_near_l1", "sdf_near_sign_error",
+                "sdf_uniform_sign_error"):
         assert [r[key] for r in straight] == [r[key] for r in split]
     # the SDF diagnostics: the zero field's L1 is a property of the set, the errors are shares
     assert len({r["sdf_near_l1_of_zero"] for r in straight}) == 1 and float(straight[0]["sdf_near_l1_of_zero"]) > 0
@@ -182,6 +216,6 @@ def test_validation_curve_is_logged_and_survives_a_resume(tmp_path, cache):
     png = plot_curves([tmp_path / "straight", tmp_path / "split"], tmp_path / "curves.png", offsets_hours=[0.0, 1.0])
     assert png.stat().st_size > 0
     saved = json.loads((tmp_path / "curves.json").read_text())["runs"]
-    assert [r["verdict_auc"] for r in saved["split"]["rows"]] == [float(r["verdict_auc"]) for r in split]
+    assert [r["verdict_auc"] for r in saved["split"]["rows"] if "verdict_auc" in r] == [float(r["verdict_auc"]) for r in split]
     with pytest.raises(GrabsError, match="validation.csv does not exist"):
         plot_curves([tmp_path / "none"], tmp_path / "x.png")

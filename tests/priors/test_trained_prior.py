@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from priors.evaluation import _yaw_matrix, load_prior_bundle
+from priors.evaluation import load_prior_bundle
+from priors.symmetry import yaw_matrix
 from priors.non_objects import floor_or_wall
 from priors.service import PriorService
 from src.core.config import load_config
@@ -39,7 +40,7 @@ def _objects(store, rng):
     for category in ("sofa", "telephone"):
         for i in range(3):
             surface = store.samples(ObjectKey(category, "test", i)).surface
-            p = surface[rng.choice(len(surface), K, replace=False)] @ _yaw_matrix(rng.uniform(-np.pi, np.pi)).T
+            p = surface[rng.choice(len(surface), K, replace=False)] @ yaw_matrix(rng.uniform(-np.pi, np.pi)).T
             out.append(p - [0.0, 0.0, p[:, 2].min()] + [2.0, 1.0, 0.0])
     return np.stack(out).astype(np.float32)
 
