@@ -2,8 +2,7 @@
 # docs/measurements/stage1.md, session of 2026-12-18 (2nd)): f_G is the AE of `prior=ae` with our
 # occupancy-CNN encoder and feature-grid decoder; f_R is the quick 3x prior's (tests/fixtures/quick_prior.pt).
 # Inputs carry the quick clutter and, half of the time, a vertical cut (the target stays whole);
-# a fifth of the samples are room structure alone, whose target is no surface. The run
-# vg-cut05-neg trained its first 2500 steps without the weight average (ema_decay 0).
+# a fifth of the samples are room structure alone, whose target is no surface.
 #   python -m src.train prior experiment=prior_grid run.name=vg-cut05-neg
 extends: quick
 data:
@@ -22,6 +21,7 @@ prior:
   negatives: {p: 0.2}
   sdf_loss: {balance_sign: true}
   ema_decay: 0.999                 # validation and the bundle use the weights' moving average
+  lr_milestones: [10000]           # lr 1e-3, then 1e-4 (the run vg-cut05-neg took this from step 6000 on)
   mesh: {grid_resolution: 48, grid_extent: 0.75}
   iterations: 30000
   checkpoint_every: 500

@@ -62,6 +62,8 @@ logvar_init: null          # our option: initial log sigma^2 of the VAE posterio
 ema_decay: 0.0            # our option (0 = paper): validation and the bundle use an exponential moving average
                           # of the weights with this decay (e.g. 0.999), kept in the stage checkpoints
 lr: 1.0e-4
+lr_milestones: []          # our option ([] = paper: constant): f_G's lr is multiplied by lr_decay at each of
+lr_decay: 0.1              # these iterations (set from the iteration, so a resumed run follows the same schedule)
 grad_clip: 4.0
 batch_size: 32
 iterations: 200000         # our choice: the paper reports 21 GPU hours for f_G, not a step count

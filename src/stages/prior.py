@@ -219,6 +219,7 @@ class PriorTrainer:
         p = self.cfg.prior
         clutter_warmup = int(p.get("clutter_warmup", 0) or 0) if stage == "generative" else 0
         kl_warmup = int(p.get("kl_warmup", 0) or 0) if stage == "generative" else 0
+        milestones = [int(m) for m in p.get("lr_milestones", [])] if stage == "generative" else []
         validate_every = int(p.validation.every) if self.ranks.is_main else 0
         if validate_every and start == 0:
             self.validate(stage, 0, 0.0)  # where the curve starts
@@ -228,6 +229,9 @@ class PriorTrainer:
             # our options (0 = the paper's constant schedule): clutter and KL weight ramp in
             self.sampler.clutter_strength = warmup_factor(it, clutter_warmup)
             kl_factor = warmup_factor(it, kl_warmup)
+            if milestones:  # our option: step decay of f_G's lr
+                for group in optimiser.param_groups:
+                    group["lr"] = lr * float(p.lr_decay) ** sum(it >= m for m in milestones)
             batch = self.sampler.batch(batch_size, rng, generator, with_sdf=stage == "generative")
             if self.ranks.enabled:  # every rank drew the same batch: its share of the rows
                 batch = {k: v[self.ranks.rank::self.ranks.world] for k, v in batch.items()}
@@ -239,6 +243,8 @@ class PriorTrainer:
                 average.update_parameters(model)
             if (it + 1) % log_every == 0 or it + 1 == iterations:
                 metrics = self.ranks.mean_over_ranks(metrics)
+                if milestones:
+                    metrics["lr"] = optimiser.param_groups[0]["lr"]
                 if self.ranks.is_main:
                     self.logger.log(stage, it + 1, **metrics)
                 bar.set_postfix(loss=f"{metrics['loss']:.4f}")

@@ -56,6 +56,23 @@ def test_symmetric_loss_option_feeds_each_objects_turns(tmp_path, cache):
     assert 0.0 <= sym <= plain + 1e-6
 
 
+def test_lr_milestones_decay_f_gs_rate_and_a_resume_keeps_the_schedule(tmp_path, cache):
+    """prior.lr_milestones: f_G's lr is multiplied by lr_decay from each milestone on, also in a run
+    stopped before the milestone and started again."""
+    args = ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "prior.lr_milestones=[2]",
+            "prior.lr_decay=0.5", "prior.log_every=1", "prior.iterations=3", "prior.checkpoint_every=1"]
+    train_prior(load_config(args + ["run.name=r", "prior.iterations=1"]), tmp_path / "r")
+    cfg = load_config(args + ["run.name=r"])
+    train_prior(cfg, tmp_path / "r")
+    import csv
+
+    with open(tmp_path / "r" / "generative.csv") as fh:
+        lrs = [float(r["lr"]) for r in csv.DictReader(fh)]
+    base = float(cfg.prior.lr)
+    assert lrs == pytest.approx([base, base, base * 0.5])
+    assert "lr" not in (tmp_path / "r" / "orientation.csv").read_text().splitlines()[0].split(",")   # f_G's option only
+
+
 def test_resume_continues_from_the_checkpoint(tmp_path, cache):
     base = ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r", "prior.stages=[orientation]"]
     train_prior(load_config(base), tmp_path / "r")
