@@ -90,6 +90,7 @@ class PriorBatchSampler:
         keys = [self.keys[int(i)] for i in rng.choice(len(self.keys), b)]
         neg = self.prior_cfg.negatives
         p_negative = float(neg.p) if (with_sdf if negatives is None else negatives) else 0.0
+        symmetric = bool(self.prior_cfg.orientation.get("symmetric_loss", False))
         clouds, masks, queries, sdfs, turns = [], [], [], [], []
         for key in keys:
             # our option (p 0 = the paper, and no draw): a sample of room structure only, whose
@@ -103,7 +104,8 @@ class PriorBatchSampler:
             else:
                 cloud, is_object = self.input_cloud(key, rng)
             centre = cloud.mean(axis=0)
-            turns.append(np.array([True, False, False, False]) if negative else self.yaw_turns(key))
+            if symmetric:                      # measured once per object, only when the loss reads them
+                turns.append(np.array([True, False, False, False]) if negative else self.yaw_turns(key))
             clouds.append(cloud - centre)
             masks.append(is_object)
             if with_sdf:
@@ -114,7 +116,7 @@ class PriorBatchSampler:
         angles = random_angles(b, generator, float(self.prior_cfg.orientation.max_tilt_deg))
         out = {"observed": rotate(canonical, angles), "canonical": canonical, "angles": angles,
                "is_object": torch.from_numpy(np.stack(masks))}
-        if bool(self.prior_cfg.orientation.get("symmetric_loss", False)):
+        if symmetric:
             out["yaw_turns"] = torch.from_numpy(np.stack(turns))
         if with_sdf:
             out["queries"] = torch.from_numpy(np.stack(queries)).float()
