@@ -8,7 +8,7 @@ from typing import Callable, Sequence
 
 from torchrl.envs import Compose, StepCounter, TransformedEnv
 
-from envs.container_env import ContainerEnv
+from envs.container_env import ContainerEnv, VisitPlan
 from envs.prior_reward import PriorReward
 from envs.structure import StructurePlanes
 from priors.build import build_verdict_settings, bundle_verdict_settings
@@ -35,18 +35,26 @@ def build_structure_planes(cfg) -> StructurePlanes | None:
                            min_extent=float(cfg.min_extent), max_planes=int(cfg.max_planes))
 
 
-def make_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], service, seed: int | None = None) -> TransformedEnv:
-    """The env of `python -m src.train rl`: batch [rl.n_agents], reward from `service`, at most
-    `rl.max_steps` steps per episode."""
+def make_container_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], seed: int | None = None,
+                       visits: VisitPlan | None = None) -> ContainerEnv:
+    """The base env alone (no reward): batch [rl.n_agents], the config's containers and blocks."""
     rl, c = cfg.rl, cfg.rl.container
-    base = ContainerEnv(scenes, n_agents=int(rl.n_agents), n_points=int(cfg.policy.n_points),
+    return ContainerEnv(scenes, n_agents=int(rl.n_agents), n_points=int(cfg.policy.n_points),
                         block_radius=float(rl.block_radius), init_radius=float(c.init_radius),
                         min_radius=float(c.min_radius), max_radius=float(c.max_radius),
                         max_height=container_max_height(cfg), min_points=int(c.min_points),
                         move_step=float(rl.move_step), resize_ratio=float(rl.resize_ratio),
                         seed=int(cfg.seed if seed is None else seed),
                         floor_margin=None if c.floor_margin is None else float(c.floor_margin),
-                        structure=build_structure_planes(c.get("structure")))
+                        structure=build_structure_planes(c.get("structure")), visits=visits)
+
+
+def make_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], service, seed: int | None = None,
+             visits: VisitPlan | None = None) -> TransformedEnv:
+    """The env of `python -m src.train rl`: batch [rl.n_agents], reward from `service`, at most
+    `rl.max_steps` steps per episode; `visits` as `ContainerEnv`'s (None: every visit in turn)."""
+    rl = cfg.rl
+    base = make_container_env(cfg, scenes, seed, visits)
     reward = PriorReward(service, positive=float(rl.reward.positive), negative=float(rl.reward.negative),
                          superpoint_vote=bool(rl.reward.superpoint_vote))
     return TransformedEnv(base, Compose(reward, StepCounter(max_steps=int(rl.max_steps))))

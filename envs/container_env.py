@@ -10,6 +10,9 @@ Observation (per agent):
     point_index  (A, K)    int64    slot -> scene point index (0 at padding)
     container    (A, 3)    float32  (C_x - anchor_x, C_y - anchor_y, C_d)
     state        (A, 3)    float32  (C_x, C_y, C_d) in scene coordinates (reward cache, mask expansion)
+    visit        (A,)      int64    the current scene's visit number (full resets since the run began)
+    scene_index  (A,)      int64    the current scene's index into `scenes`
+    full_resets  (A,)      int64    full resets of this env so far (a visit may be shown twice, see `VisitPlan`)
 Action: ("action", "move") in {pause, +x, -x, +y, -y} by Δs, ("action", "size") in {keep, reduce,
 enlarge} by ×ratio / ÷ratio, radius clamped to [min_radius, max_radius]. An action whose centre
 leaves the block or whose container would hold <= `min_points` points is rejected (the container
@@ -19,9 +22,15 @@ Reward is 0 here: the `PriorReward` transform writes it and `terminated`; `StepC
 writes `truncated`.
 The env and its scene data live on the CPU whatever `device` the networks use: the policy takes
 its observations to its own device and hands its actions back here on the CPU.
+
+Visits: by default the full resets show visits 0, 1, 2, ... and the container slots are drawn from
+one stream over the run. With a `VisitPlan` (the collector workers of `src/stages/rl_collection.py`)
+an env shows every `stride`-th visit from `first`, and each visit's draws are seeded by the visit,
+so a visit's rollout does not depend on which process ran it or where a run was resumed.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
@@ -39,6 +48,22 @@ from src.core.seeding import derive_seed
 MOVES = torch.tensor([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
 
+@dataclass(frozen=True)
+class VisitPlan:
+    """The visits one env shows: first, first + stride, ... (each visit's draws seeded by it).
+
+    `lead_in` full resets show the first visit again before the plan advances: a torchrl
+    collector resets its env once when it is built and again at the start of every batch
+    (`reset_at_each_iter`), so its first batch is the env's second full reset."""
+    first: int = 0
+    stride: int = 1
+    lead_in: int = 0
+
+    def visit(self, reset: int) -> int:
+        """The visit shown by the `reset`-th full reset (0-based)."""
+        return self.first + self.stride * max(0, reset - self.lead_in)
+
+
 class ContainerEnv(EnvBase):
     """`scenes`: a sequence of `Scene` (or of zero-argument callables returning one, for lazy loading)."""
 
@@ -46,7 +71,8 @@ class ContainerEnv(EnvBase):
                  block_radius: float = 2.0, init_radius: float = 1.5, min_radius: float = 0.15,
                  max_radius: float = 1.5, max_height: float | None = 1.8, min_points: int = 50,
                  move_step: float = 0.3, resize_ratio: float = 0.75, seed: int = 0,
-                 floor_margin: float | None = None, structure: StructurePlanes | None = None):
+                 floor_margin: float | None = None, structure: StructurePlanes | None = None,
+                 visits: VisitPlan | None = None):
         super().__init__(batch_size=torch.Size([n_agents]))
         if len(scenes) == 0:
             raise GrabsError("ContainerEnv needs at least one scene")
@@ -61,7 +87,9 @@ class ContainerEnv(EnvBase):
         self._structure_masks: dict[str, np.ndarray] = {}  # scene id -> (N,) bool, ~N bytes a scene
         self.min_points, self.move_step, self.ratio = int(min_points), float(move_step), float(resize_ratio)
         self.scene: Scene | None = None
-        self.scenes_started = 0            # scenes visited so far (the cursor of the seeded order)
+        self.scenes_started = 0            # full resets so far (without a plan: the cursor of the seeded order)
+        self.visits = visits
+        self.visit, self.scene_index = -1, -1
         self._listeners: list[Callable[[Scene], None]] = []
         self._set_seed(seed)
         self._make_specs()
@@ -75,6 +103,9 @@ class ContainerEnv(EnvBase):
             point_index=Unbounded((a, k), dtype=torch.int64),
             container=Unbounded((a, 3), dtype=torch.float32),
             state=Unbounded((a, 3), dtype=torch.float32),
+            visit=Unbounded((a,), dtype=torch.int64),
+            scene_index=Unbounded((a,), dtype=torch.int64),
+            full_resets=Unbounded((a,), dtype=torch.int64),
             shape=(a,))
         self.action_spec = Composite(
             action=Composite(move=Categorical(5, shape=(a,)), size=Categorical(3, shape=(a,)), shape=(a,)),
@@ -99,10 +130,21 @@ class ContainerEnv(EnvBase):
         perm = np.random.default_rng(derive_seed(self.seed, "scene-order", visit // n)).permutation(n)
         return int(perm[visit % n])
 
-    def _load_scene(self) -> None:
-        item = self.scenes[self.scene_order_index(self.scenes_started)]
+    def load_visit(self, visit: int) -> Scene:
+        """Show the scene of global visit `visit` (its blocks and listeners too), without agents'
+        state: how the trainer reads a rollout that a collector worker made."""
+        self._load_scene(int(visit))
+        return self.scene
+
+    def _load_scene(self, visit: int | None = None) -> None:
+        if visit is None:
+            visit = self.scenes_started if self.visits is None else self.visits.visit(self.scenes_started)
+            self.scenes_started += 1
+            if self.visits is not None:   # this visit's own stream, whichever process shows it
+                self._gen.manual_seed(derive_seed(self.seed, "container-env", visit))
+        self.visit, self.scene_index = int(visit), self.scene_order_index(int(visit))
+        item = self.scenes[self.scene_index]
         scene = item() if callable(item) else item
-        self.scenes_started += 1
         self.xyz = torch.from_numpy(scene.points)
         self.floor = float(self.xyz[:, 2].min())
         # the points a container can hold: blocks (and so containers, and the masks expanded over
@@ -145,6 +187,9 @@ class ContainerEnv(EnvBase):
         container = torch.cat([self.cur_state[:, :2] - self.anchors, self.cur_state[:, 2:]], dim=1)
         out = {k: v.clone() for k, v in self._obs.items()}
         out.update(container=container, state=self.cur_state.clone(),
+                   visit=torch.full((a,), self.visit, dtype=torch.int64),
+                   scene_index=torch.full((a,), self.scene_index, dtype=torch.int64),
+                   full_resets=torch.full((a,), self.scenes_started, dtype=torch.int64),
                    done=torch.zeros(a, 1, dtype=torch.bool), terminated=torch.zeros(a, 1, dtype=torch.bool),
                    truncated=torch.zeros(a, 1, dtype=torch.bool))
         if reward is not None:

@@ -42,6 +42,8 @@ masks:
   containment: 0.8
 prior_checkpoint: null     # the frozen prior: runs/<prior run>/checkpoints/prior.pt (not needed for prior=oracle)
 checkpoint_every: 1        # iterations between (buffer flush + atomic checkpoint); joint training reads flushed masks
+collector:                 # our option: collection across processes (src/stages/rl_collection.py, torchrl's MultiSyncCollector)
+  workers: 1               # envs in as many worker processes, each with its own priors service; 1 = one process
 joint: false               # true: a segmentation step on the buffer's masks after every PPO update (shared backbone)
 buffer:                    # the pseudo-mask replay buffer (src/core/mask_buffer.py)
   capacity: 100000         # stream entries (then the oldest are overwritten; the merged store keeps all)

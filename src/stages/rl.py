@@ -30,7 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 from segmentation.build import build_backbone
 from tqdm import tqdm
 
-from envs.build import build_reward_service, make_env
+from envs.build import build_reward_service, make_container_env, make_env
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
@@ -61,9 +61,18 @@ class RLTrainer:
         self.ckpt = self.run_dir / "checkpoints" / "rl_last.pt"
         self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
         torch.manual_seed(derive_seed(int(cfg.seed), "rl-init"))
-        self.service = service if service is not None else build_reward_service(cfg, rl.prior_checkpoint)
-        self.env = make_env(cfg, scenes if scenes is not None else training_scenes(cfg), self.service)
-        self.base = self.env.base_env
+        self.scenes = scenes if scenes is not None else training_scenes(cfg)
+        self.workers = int(rl.collector.workers)
+        if self.workers < 1:
+            raise GrabsError(f"rl.collector.workers must be >= 1, got {self.workers}")
+        if self.workers == 1:
+            self.service = service if service is not None else build_reward_service(cfg, rl.prior_checkpoint)
+            self.env = make_env(cfg, self.scenes, self.service)
+            self.base = self.env.base_env
+        else:     # the workers hold the envs and services; this one shows each rollout's scene to the trainer
+            self.service, self.env = None, None
+            self.base = make_container_env(cfg, self.scenes)
+        self.collection = None
         self.backbone = to_device(build_backbone(cfg.seg.backbone), self.device)   # initialised on the CPU RNG, then moved
         self.encoder = SceneEncoder(self.backbone, share_grad_pass=True)   # actor + critic: one backbone pass per minibatch
         self.base.add_scene_listener(lambda s: self.encoder.set_scene(torch.from_numpy(s.points)))
@@ -147,6 +156,22 @@ class RLTrainer:
         """Reset to the next scene and roll out; returns the [A, T] rollout."""
         return rollout_scene(self.env, self.actor, int(self.cfg.rl.max_steps), self.device, self.amp)
 
+    def make_collection(self, first_visit: int, workers: int):
+        """The collector workers (`src/stages/rl_collection.py`) from global visit `first_visit`."""
+        from src.stages.rl_collection import SceneCollection
+
+        return SceneCollection(self.cfg, self.actor, self.encoder if self.trainable else None, self.scenes,
+                               workers, first_visit)
+
+    def collect_batch(self) -> list:
+        """The next rollouts as [(visit or None, rollout [A, T])]: one from the env here, or one per
+        collector worker (the trainer's env then shows each visit's scene before it is read)."""
+        if self.workers == 1:
+            return [(None, self.collect())]
+        if self.collection is None:
+            self.collection = self.make_collection(self.iteration, self.workers)
+        return self.collection.next_batch()
+
     def store_positives(self, rollout) -> tuple[int, int]:
         """Positive masks -> buffer; returns (positives, of which match a GT instance)."""
         scene = self.base.scene
@@ -191,25 +216,39 @@ class RLTrainer:
         bar = tqdm(total=total, initial=self.iteration, desc="rl", disable=not self.cfg.run.progress)
         t0, positives, matched = time.time(), 0, 0
         last = {}
-        while self.iteration < total:
-            rollout = self.collect()
-            stats = rollout_stats(rollout)
-            found, ok = self.store_positives(rollout)
-            positives, matched = positives + found, matched + ok
-            losses = self.update(rollout) if self.trainable else {}
-            if self.joint is not None:
-                losses |= self.joint.step()
-            self.iteration += 1
-            last = dict(mean_reward=stats.mean_reward, success_rate=stats.success_rate,
-                        episode_length=stats.mean_episode_length, positives=found,
-                        gt_precision=ok / found if found else float("nan"), buffer_masks=self.buffer.n_masks(),
-                        buffer_entries=len(self.buffer), scene=self.base.scene.scene_id, seconds=time.time() - t0, **losses)
-            self.logger.log("rl", self.iteration, **last)
-            bar.update(1)
-            bar.set_postfix(reward=f"{stats.mean_reward:.2f}", success=f"{stats.success_rate:.2f}",
-                            masks=last["buffer_masks"])
-            if self.iteration % int(rl.checkpoint_every) == 0 or self.iteration == total:
-                self.save()
+        try:
+            while self.iteration < total:
+                due = False
+                for visit, rollout in self.collect_batch():     # checkpoints fall between batches
+                    if self.iteration >= total:
+                        break
+                    if visit is not None:
+                        self.base.load_visit(visit)
+                    stats = rollout_stats(rollout)
+                    found, ok = self.store_positives(rollout)
+                    positives, matched = positives + found, matched + ok
+                    losses = self.update(rollout) if self.trainable else {}
+                    if self.joint is not None:
+                        losses |= self.joint.step()
+                    self.iteration += 1
+                    last = dict(mean_reward=stats.mean_reward, success_rate=stats.success_rate,
+                                episode_length=stats.mean_episode_length, positives=found,
+                                gt_precision=ok / found if found else float("nan"), buffer_masks=self.buffer.n_masks(),
+                                buffer_entries=len(self.buffer), scene=self.base.scene.scene_id,
+                                seconds=time.time() - t0, **losses)
+                    self.logger.log("rl", self.iteration, **last)
+                    bar.update(1)
+                    bar.set_postfix(reward=f"{stats.mean_reward:.2f}", success=f"{stats.success_rate:.2f}",
+                                    masks=last["buffer_masks"])
+                    due |= self.iteration % int(rl.checkpoint_every) == 0 or self.iteration == total
+                if self.collection is not None and self.trainable:
+                    self.collection.sync_weights()
+                if due:
+                    self.save()
+        finally:
+            if self.collection is not None:
+                self.collection.close()
+                self.collection = None
         bar.close()
         self.buffer.close()          # flushed, and the folder released for the next writer
         self.logger.close()

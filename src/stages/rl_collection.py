@@ -1,0 +1,86 @@
+"""RL collection across worker processes (`rl.collector.workers` > 1), on torchrl's collectors.
+
+Each of the N workers is a process of torchrl's `MultiSyncCollector` holding its own
+`ContainerEnv` over the training scenes, its own in-process priors service (the frozen prior, or
+the oracle) and its copy of the actor (`policies.ScenePolicy`). Worker w shows the global visits
+first + w, first + w + N, ... (`envs.VisitPlan`), so one batch is N consecutive visits, each a
+[A, T] rollout exactly like the single-process `rollout_scene`. The trainer reads the rollouts in
+visit order, writes their positives into its one pseudo-mask buffer, updates PPO on each, then
+sends the new weights to the workers with torchrl's `update_policy_weights_`.
+
+Every visit's draws (container slots, actions) are seeded by the visit, so with a fixed policy a
+visit's rollout is the same whichever worker ran it, with N = 2 as with N = 1 (`workers=1` here is
+torchrl's in-process `Collector`, used by the tests as the single-process reference), and a run
+resumed at a batch boundary continues exactly.
+"""
+from __future__ import annotations
+
+from functools import partial
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDict, TensorDictBase
+
+from envs.build import build_reward_service, make_env
+from envs.container_env import VisitPlan
+from policies.build import DevicePolicy
+from policies.scene_policy import ScenePolicy
+from src.core.device import CPU, precision, resolve_device
+from src.core.errors import GrabsError
+
+
+def worker_env(cfg: dict, worker: int, workers: int, first_visit: int):
+    """Worker `worker` of `workers`: the training env over all training scenes, showing the visits
+    first_visit + worker + k * workers, with its own priors service (built in the worker process)."""
+    from src.stages.rl import training_scenes          # the stage module imports this one
+
+    cfg = OmegaConf.create(cfg)
+    torch.set_num_threads(1)
+    plan = VisitPlan(first=first_visit + worker, stride=workers, lead_in=1)
+    return make_env(cfg, training_scenes(cfg), build_reward_service(cfg, cfg.rl.prior_checkpoint, log=lambda _: None),
+                    visits=plan)
+
+
+class SceneCollection:
+    """Batches of `workers` consecutive visits from `first_visit` on: `next_batch()` ->
+    [(visit, rollout [A, T])], in visit order; `sync_weights()` after each update; `close()`."""
+
+    def __init__(self, cfg: DictConfig, actor, encoder, scenes, workers: int, first_visit: int) -> None:
+        from torchrl.collectors import Collector, MultiSyncCollector
+
+        self.workers, self.first = int(workers), int(first_visit)
+        a, t = int(cfg.rl.n_agents), int(cfg.rl.max_steps)
+        device, amp = resolve_device(cfg.device), precision(cfg.amp)
+        self.policy = ScenePolicy(DevicePolicy(actor, device, amp), encoder, scenes, int(cfg.seed))
+        plain = OmegaConf.to_container(cfg, resolve=True)
+        envs = [partial(worker_env, plain, w, self.workers, self.first) for w in range(self.workers)]
+        common = dict(frames_per_batch=self.workers * a * t, total_frames=-1, reset_at_each_iter=True,
+                      env_device=CPU, storing_device=CPU)
+        if self.workers == 1:
+            self.collector = Collector(envs[0], self.policy, **common)
+        else:
+            self.collector = MultiSyncCollector(envs, self.policy, cat_results="stack", **common)
+        self._batches = iter(self.collector)
+        self.batches_done = 0
+
+    def next_batch(self) -> list[tuple[int, TensorDictBase]]:
+        data = next(self._batches)
+        if self.workers == 1:
+            data = data.unsqueeze(0)                   # [1, A, T]
+        start = self.first + self.batches_done * self.workers
+        self.batches_done += 1
+        out = []
+        for w in range(self.workers):
+            rollout = data[w].exclude("collector").clone()
+            visit = int(rollout["visit"][0, 0])
+            if visit != start + w:                      # the plan and the collector's resets disagree
+                raise GrabsError(f"collector worker {w} showed visit {visit}, expected {start + w}")
+            out.append((visit, rollout))
+        return out
+
+    def sync_weights(self) -> None:
+        """Send the trainer's current actor weights to every worker (torchrl's weight update)."""
+        self.collector.update_policy_weights_(TensorDict.from_module(self.policy).data)
+
+    def close(self) -> None:
+        self.collector.shutdown()

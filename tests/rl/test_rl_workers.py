@@ -1,0 +1,100 @@
+"""RL collection across 2 worker processes (`rl.collector.workers=2`, torchrl's MultiSyncCollector):
+the same masks as one process, weights reaching the workers, and an exact resume."""
+import numpy as np
+import pytest
+import torch
+
+from src.core.config import load_config
+from src.core.pseudo_masks import PseudoMaskStore
+from src.data.generate import generate_rooms
+from src.data.rooms import synthetic_rooms_dir
+from policies.build import OBS_KEYS
+from src.stages.rl import RLTrainer
+
+ORACLE = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0"]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    cache = str(tmp_path_factory.mktemp("cache"))
+    cfg = load_config(["experiment=smoke", f"data.cache_dir={cache}"])
+    generate_rooms(cfg.data, 0, "train", int(cfg.data.scenes.train), synthetic_rooms_dir(cfg.data, 0), progress=False)
+    return cache
+
+
+def _trainer(tmp_path, cache, name, *extra, in_process=False):
+    cfg = load_config(["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", f"run.name={name}",
+                       *ORACLE, "rl.collector.workers=2", *extra])
+    trainer = RLTrainer(cfg, tmp_path / name)
+    if in_process:    # the single-process reference: the same visits from torchrl's in-process Collector
+        trainer.make_collection = lambda first, workers: RLTrainer.make_collection(trainer, first, 1)
+    return trainer
+
+
+def _masks(run_dir):
+    store = PseudoMaskStore(run_dir / "pseudo_masks")
+    return {s: store.load(s) for s in store.scene_ids()}
+
+
+def _rows(run_dir, *keys):
+    lines = (run_dir / "rl.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    return [[row.split(",")[head.index(k)] for k in keys] for row in lines[1:]]
+
+
+def test_two_workers_write_the_masks_of_one_process(cache, tmp_path):
+    # 4 visits of 3 rooms: worker 0 shows visits 0 and 2, worker 1 visits 1 and 3
+    runs = {}
+    for name, in_process in (("two", False), ("one", True)):
+        trainer = _trainer(tmp_path, cache, name, "policy=random", "rl.iterations=4", in_process=in_process)
+        summary = trainer.train()
+        assert summary["iterations"] == 4
+        runs[name] = tmp_path / name
+    keys = ("step", "scene", "mean_reward", "positives", "buffer_masks")
+    assert _rows(runs["two"], *keys) == _rows(runs["one"], *keys)
+    two, one = _masks(runs["two"]), _masks(runs["one"])
+    assert sorted(two) == sorted(one) and sum(len(m[1]) for m in two.values()) > 0
+    for scene in one:                      # none lost, none duplicated, merged alike
+        np.testing.assert_array_equal(two[scene][0], one[scene][0])
+        np.testing.assert_array_equal(two[scene][1], one[scene][1])
+
+
+def _logits(trainer, visit, rollout):
+    """The trainer's own actor on a rollout's observations (its scene shown first) -> move logits."""
+    trainer.base.load_visit(visit)
+    with torch.no_grad():
+        return trainer.actor.get_dist_params(rollout.select(*OBS_KEYS).clone())["params", "move", "logits"]
+
+
+def test_the_workers_act_with_the_trainers_latest_weights(cache, tmp_path):
+    trainer = _trainer(tmp_path, cache, "sync", "policy=pointnet")
+    collection = trainer.make_collection(0, 2)
+    try:
+        first = collection.next_batch()
+        assert [v for v, _ in first] == [0, 1]
+        torch.manual_seed(0)
+        with torch.no_grad():                     # as if PPO had moved every weight
+            for p in trainer.actor.parameters():
+                p.add_(0.5 * torch.randn_like(p))
+        collection.sync_weights()
+        second = collection.next_batch()
+    finally:
+        collection.close()
+    assert [v for v, _ in second] == [2, 3]
+    for visit, rollout in second:                 # the workers drew from the new weights ...
+        torch.testing.assert_close(rollout["params", "move", "logits"], _logits(trainer, visit, rollout))
+    for visit, rollout in first:                  # ... which the first batch had not seen
+        assert not torch.allclose(rollout["params", "move", "logits"], _logits(trainer, visit, rollout))
+    trainer.buffer.close()
+
+
+def test_a_run_with_workers_resumes_exactly(cache, tmp_path):
+    args = ("policy=pointnet", "rl.checkpoint_every=2")
+    whole = _trainer(tmp_path, cache, "whole", *args, "rl.iterations=4", in_process=True)
+    whole.train()
+    _trainer(tmp_path, cache, "split", *args, "rl.iterations=2", in_process=True).train()
+    resumed = _trainer(tmp_path, cache, "split", *args, "rl.iterations=4", in_process=True)
+    resumed.train()
+    for key, value in whole.actor.state_dict().items():
+        torch.testing.assert_close(resumed.actor.state_dict()[key], value, rtol=0, atol=0)
+    assert _rows(tmp_path / "split", "mean_reward") == _rows(tmp_path / "whole", "mean_reward")
