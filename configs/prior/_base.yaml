@@ -101,6 +101,8 @@ validation:                # learning curves on the target: the verdict on a fix
   split: val               # of every stage (0 = off), against training wall time; f_R's stage logs its yaw errors
   objects_per_class: 8
   non_objects_per_kind: 10
+  select: last             # our option (last = the paper): best = a stage ends with the weights of its best
+                           # validation (verdict AUC; f_R: median yaw error), kept in checkpoints/<stage>_best.pt
 service:                   # the priors service that scores containers for the RL reward (priors/service.py)
   coarse_to_fine: true     # SDF volume evaluated near the level set only (same mesh as the dense grid)
   lipschitz: 2.0           # refinement margin's slope bound: measured max gradient of a fitted decoder 1.5

@@ -34,6 +34,7 @@ from src.core.errors import GrabsError
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed
 from src.core.weight_average import copy_average_into, make_average, weights_of
+from src.stages.prior_selection import BestValidated
 
 PRIOR_FORMAT = "grabs-prior"
 STAGES = ("orientation", "generative", "diffusion")
@@ -221,6 +222,12 @@ class PriorTrainer:
         kl_warmup = int(p.get("kl_warmup", 0) or 0) if stage == "generative" else 0
         milestones = [int(m) for m in p.get("lr_milestones", [])] if stage == "generative" else []
         validate_every = int(p.validation.every) if self.ranks.is_main else 0
+        select = str(p.validation.get("select", "last"))
+        if select not in ("last", "best"):
+            raise GrabsError(f"prior.validation.select must be last or best, got {select}")
+        if select == "best" and not int(p.validation.every):
+            raise GrabsError("prior.validation.select=best needs validation: set prior.validation.every > 0")
+        best = BestValidated(self.ckpt_dir, stage) if select == "best" and self.ranks.is_main else None
         if validate_every and start == 0:
             self.validate(stage, 0, 0.0)  # where the curve starts
             model.train()
@@ -252,7 +259,9 @@ class PriorTrainer:
                 now = time.perf_counter()
                 clock, tick = clock + now - tick, now
                 with weights_of(model, average):
-                    self.validate(stage, it + 1, clock)
+                    measured = self.validate(stage, it + 1, clock)
+                    if best is not None:
+                        best.offer(it + 1, measured, model)
                 model.train()
                 tick = time.perf_counter()  # validation time is not training time
             if self.ranks.is_main and ((it + 1) % every == 0 or it + 1 == iterations):
@@ -268,10 +277,12 @@ class PriorTrainer:
             load_weights(model, load_checkpoint(path, f"{PRIOR_FORMAT}-stage")["model"], path, stage)
         if average is not None:  # the stage's result (and the bundle's weights) is the average
             copy_average_into(model, average)
+        selected = None if best is None else best.load_into(model)   # our option: the best validated weights
         if stage == "generative":
             metrics["latent_norm_batches"] = self.calibrate_latent_norm()
         model.eval()
-        return {"iterations": iterations, "resumed_from": start, "seconds": time.perf_counter() - t0, **metrics}
+        return {"iterations": iterations, "resumed_from": start, "seconds": time.perf_counter() - t0,
+                **({} if selected is None else {"selected_iteration": selected}), **metrics}
 
     def calibrate_latent_norm(self, iteration: int | None = None) -> int:
         """`prior.latent_norm=batch`: the latent BatchNorm statistics of the final f_G, measured on

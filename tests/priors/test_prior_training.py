@@ -73,6 +73,32 @@ def test_lr_milestones_decay_f_gs_rate_and_a_resume_keeps_the_schedule(tmp_path,
     assert "lr" not in (tmp_path / "r" / "orientation.csv").read_text().splitlines()[0].split(",")   # f_G's option only
 
 
+def test_select_best_ends_the_stage_with_its_best_validated_weights(tmp_path, cache, monkeypatch):
+    """prior.validation.select=best: the bundle's f_G is the one of the best validation AUC (step 2
+    of 3 here), also when that best was found in an earlier start of the run."""
+    aucs = {1: 0.6, 2: 0.9, 3: 0.7, 4: 0.8}
+    seen = {}
+
+    def validate(self, stage, iteration, train_seconds):
+        if stage == "generative":
+            seen[iteration] = {k: v.clone() for k, v in self.shape_prior.state_dict().items()}
+        return {"verdict_auc": aucs.get(iteration, 0.0), "median_of_class_median_yaw_symmetric_deg": 1.0}
+
+    monkeypatch.setattr(PriorTrainer, "validate", validate)
+    args = ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r",
+            "prior.validation.every=1", "prior.validation.select=best", "prior.checkpoint_every=1"]
+    train_prior(load_config(args + ["prior.iterations=3"]), tmp_path / "r")
+    summary = train_prior(load_config(args + ["prior.iterations=4"]), tmp_path / "r")   # resumed: 0.8 < 0.9
+    assert summary["generative_selected_iteration"] == 2
+    bundled = load_prior_bundle(tmp_path / "r")["shape_prior"].state_dict()
+    for key, value in seen[2].items():
+        if "latent_norm" not in key and "mu_norm" not in key:     # re-measured on the chosen f_G
+            torch.testing.assert_close(bundled[key], value)
+    assert not all(torch.equal(bundled[k], seen[4][k]) for k in seen[4])
+    with pytest.raises(GrabsError, match="select must be last or best"):
+        train_prior(load_config(args + ["prior.validation.select=top", "run.name=q"]), tmp_path / "q")
+
+
 def test_resume_continues_from_the_checkpoint(tmp_path, cache):
     base = ["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r", "prior.stages=[orientation]"]
     train_prior(load_config(base), tmp_path / "r")
