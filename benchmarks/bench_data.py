@@ -8,7 +8,6 @@ process; each row's count is in the table so the rate can be checked.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path

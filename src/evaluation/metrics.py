@@ -130,7 +130,6 @@ class InstanceEvaluator:
         if self.class_ids is not None:
             is_class &= np.isin(inst_sem, self.class_ids)
         counted = is_class & (gt_size >= self.min_points)
-        small = is_class & ~counted
         self.num_gt += int(counted.sum())
 
         # inter[k, 0] = pred k's points on void; inter[k, j] = overlap with instance j (one pass, sparse).

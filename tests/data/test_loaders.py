@@ -186,7 +186,7 @@ def test_scenes_from_config(scannet_root, tmp_path):
     assert scene.scene_id == "scene0000_00" and (scene.semantic == 5).sum() == 10
     (root / "scannetv2_val.txt").write_text("scene0707_00\n")
     assert list(iter_scenes(cfg.data, "val")) == []
-    s3dis = _write_s3dis(tmp_path / "s3dis", ["chair", "floor"])
+    _write_s3dis(tmp_path / "s3dis", ["chair", "floor"])
     cfg = load_config(["data=s3dis", f"data.root={tmp_path / 's3dis'}", "data.areas=[1]"])
     assert [s.scene_id for s in iter_scenes(cfg.data, "test")] == ["Area_1_office_1"]
     with pytest.raises(GrabsError, match="data.root is None: set it to your local scannet copy"):

@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-import torch
 
 from envs.build import build_structure_planes
 from envs.container_env import ContainerEnv

@@ -5,7 +5,7 @@ import torch
 
 from priors.latent_reference import LatentReference
 from src.core.errors import GrabsError
-from tests.priors.test_service import SpherePrior, UprightOrientation, _batch, _plane, _service, _sphere  # noqa: F401
+from tests.priors.test_service import _batch, _plane, _service, _sphere
 
 
 def test_fit_threshold_is_the_leave_one_out_quantile():
