@@ -47,6 +47,7 @@ class SceneCollection:
 
     def __init__(self, cfg: DictConfig, actor, encoder, scenes, workers: int, first_visit: int) -> None:
         from torchrl.collectors import Collector, MultiSyncCollector
+        from torchrl.weight_update import SharedMemWeightSyncScheme
 
         self.workers, self.first = int(workers), int(first_visit)
         a, t = int(cfg.rl.n_agents), int(cfg.rl.max_steps)
@@ -56,10 +57,15 @@ class SceneCollection:
         envs = [partial(worker_env, plain, w, self.workers, self.first) for w in range(self.workers)]
         common = dict(frames_per_batch=self.workers * a * t, total_frames=-1, reset_at_each_iter=True,
                       env_device=CPU, storing_device=CPU)
+        self.sync_scheme = None
         if self.workers == 1:
             self.collector = Collector(envs[0], self.policy, **common)
         else:
-            self.collector = MultiSyncCollector(envs, self.policy, cat_results="stack", **common)
+            # the collector's default scheme, held here so that `close` shuts it down: left to the
+            # garbage collector, its shutdown starts a queue thread inside __del__ and can hang
+            self.sync_scheme = SharedMemWeightSyncScheme()
+            self.collector = MultiSyncCollector(envs, self.policy, cat_results="stack",
+                                                weight_sync_schemes={"policy": self.sync_scheme}, **common)
         self._batches = iter(self.collector)
         self.batches_done = 0
 
@@ -84,3 +90,5 @@ class SceneCollection:
 
     def close(self) -> None:
         self.collector.shutdown()
+        if self.sync_scheme is not None:
+            self.sync_scheme.shutdown()

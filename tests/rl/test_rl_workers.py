@@ -1,25 +1,14 @@
 """RL collection across 2 worker processes (`rl.collector.workers=2`, torchrl's MultiSyncCollector):
 the same masks as one process, weights reaching the workers, and an exact resume."""
 import numpy as np
-import pytest
 import torch
 
 from src.core.config import load_config
 from src.core.pseudo_masks import PseudoMaskStore
-from src.data.generate import generate_rooms
-from src.data.rooms import synthetic_rooms_dir
 from policies.build import OBS_KEYS
 from src.stages.rl import RLTrainer
 
 ORACLE = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0"]
-
-
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    cache = str(tmp_path_factory.mktemp("cache"))
-    cfg = load_config(["experiment=smoke", f"data.cache_dir={cache}"])
-    generate_rooms(cfg.data, 0, "train", int(cfg.data.scenes.train), synthetic_rooms_dir(cfg.data, 0), progress=False)
-    return cache
 
 
 def _trainer(tmp_path, cache, name, *extra, in_process=False):
@@ -42,11 +31,11 @@ def _rows(run_dir, *keys):
     return [[row.split(",")[head.index(k)] for k in keys] for row in lines[1:]]
 
 
-def test_two_workers_write_the_masks_of_one_process(cache, tmp_path):
+def test_two_workers_write_the_masks_of_one_process(smoke_rooms_cache, tmp_path):
     # 4 visits of 3 rooms: worker 0 shows visits 0 and 2, worker 1 visits 1 and 3
     runs = {}
     for name, in_process in (("two", False), ("one", True)):
-        trainer = _trainer(tmp_path, cache, name, "policy=random", "rl.iterations=4", in_process=in_process)
+        trainer = _trainer(tmp_path, smoke_rooms_cache, name, "policy=random", "rl.iterations=4", in_process=in_process)
         summary = trainer.train()
         assert summary["iterations"] == 4
         runs[name] = tmp_path / name
@@ -66,8 +55,8 @@ def _logits(trainer, visit, rollout):
         return trainer.actor.get_dist_params(rollout.select(*OBS_KEYS).clone())["params", "move", "logits"]
 
 
-def test_the_workers_act_with_the_trainers_latest_weights(cache, tmp_path):
-    trainer = _trainer(tmp_path, cache, "sync", "policy=pointnet")
+def test_the_workers_act_with_the_trainers_latest_weights(smoke_rooms_cache, tmp_path):
+    trainer = _trainer(tmp_path, smoke_rooms_cache, "sync", "policy=pointnet")
     collection = trainer.make_collection(0, 2)
     try:
         first = collection.next_batch()
@@ -88,12 +77,12 @@ def test_the_workers_act_with_the_trainers_latest_weights(cache, tmp_path):
     trainer.buffer.close()
 
 
-def test_a_run_with_workers_resumes_exactly(cache, tmp_path):
+def test_a_run_with_workers_resumes_exactly(smoke_rooms_cache, tmp_path):
     args = ("policy=pointnet", "rl.checkpoint_every=2")
-    whole = _trainer(tmp_path, cache, "whole", *args, "rl.iterations=4", in_process=True)
+    whole = _trainer(tmp_path, smoke_rooms_cache, "whole", *args, "rl.iterations=4", in_process=True)
     whole.train()
-    _trainer(tmp_path, cache, "split", *args, "rl.iterations=2", in_process=True).train()
-    resumed = _trainer(tmp_path, cache, "split", *args, "rl.iterations=4", in_process=True)
+    _trainer(tmp_path, smoke_rooms_cache, "split", *args, "rl.iterations=2", in_process=True).train()
+    resumed = _trainer(tmp_path, smoke_rooms_cache, "split", *args, "rl.iterations=4", in_process=True)
     resumed.train()
     for key, value in whole.actor.state_dict().items():
         torch.testing.assert_close(resumed.actor.state_dict()[key], value, rtol=0, atol=0)
