@@ -12,6 +12,7 @@ data:
 # prior.pretrained=null the prior below is trained too, for 200 iterations per network.
 prior:
   pretrained: weights/prior_synthetic.pt   # the pipeline evaluates the shipped prior (weights/README.md); null trains one
+  mesh: {grid_resolution: 48, grid_extent: 0.75}   # the verdict's marching-cubes grid, as the shipped prior was evaluated
   evaluation: {objects_per_class: 10, non_objects_per_kind: 10}   # a quick look; weights/README.md has the full table
   encoder: {n_points: 512, sa_npoints: [128, 32], sa_radii: [0.1, 0.2], sa_nsample: [16, 16], sa_widths: [64, 128], out_dim: 128}
   orientation: {iterations: 200}

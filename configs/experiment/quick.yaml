@@ -15,6 +15,7 @@ data:
   scenes: {train: 200, val: 20, test: 50}
 prior:
   pretrained: weights/prior_synthetic.pt   # the pipeline evaluates the shipped prior (weights/README.md); null trains one
+  mesh: {grid_resolution: 48, grid_extent: 0.75}   # the verdict's marching-cubes grid, as the shipped prior was evaluated
   encoder: {n_points: 512, sa_npoints: [128, 32], sa_radii: [0.1, 0.2], sa_nsample: [16, 16], sa_widths: [64, 128], out_dim: 128}
   orientation: {iterations: 2500}
   decoder: {width: 128, n_blocks: 3, fourier_frequencies: 4, latent_scale: 0.1}
