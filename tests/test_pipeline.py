@@ -88,6 +88,6 @@ def test_pretrained_prior_is_evaluated_not_trained(tmp_path):
     assert not (tmp_path / "p" / "prior" / "checkpoints" / "generative.pt").exists()  # nothing was trained
     with pytest.raises(GrabsError, match="does not exist"):
         pipe._evaluate_pretrained(tmp_path / "none.pt", tmp_path / "q")
-    other = Pipeline(load_config(base + ["prior=ae", f"prior.pretrained={fixture}"]), tmp_path / "a")
-    with pytest.raises(GrabsError, match="is a vae prior but prior=ae"):
+    other = Pipeline(load_config(base + ["prior=diffusion", f"prior.pretrained={fixture}"]), tmp_path / "a")
+    with pytest.raises(GrabsError, match="is a vae prior but prior=diffusion"):
         other._evaluate_pretrained(fixture, tmp_path / "a")

@@ -1,5 +1,6 @@
 seed: 0
 device: cpu
+amp: 'off'
 run:
   root: runs
   name: demo
@@ -116,18 +117,29 @@ prior:
     - 128
     attention_heads: 4
     out_dim: 128
+    shape_kind: pointnet2
+    voxel:
+      resolution: 32
+      extent: 0.8
+      width: 16
   orientation:
     max_tilt_deg: 15.0
     canonical_points_loss: true
     l1_weight: 0.1
+    symmetric_loss: false
     hidden: 128
     lr: 0.0001
     batch_size: 32
     iterations: 200
   latent_dim: 128
   decoder:
+    kind: mlp
     width: 128
     n_blocks: 3
+    grid:
+      resolution: 16
+      channels: 16
+      extent: 0.8
     fourier_frequencies: 4
     latent_scale: 1.0
   sdf_loss:
@@ -149,8 +161,14 @@ prior:
     - 1.6
     wall_height: 1.2
   init_from: null
+  init_networks:
+  - orientation
+  - generative
   logvar_init: -9.0
+  ema_decay: 0.0
   lr: 0.001
+  lr_milestones: []
+  lr_decay: 0.1
   grad_clip: 4.0
   batch_size: 32
   iterations: 200
@@ -163,7 +181,6 @@ prior:
     timesteps: 1000
     beta_start: 0.0001
     beta_end: 0.02
-    predict: x0
     denoiser_width: 256
     denoiser_layers: 3
     time_embedding_dim: 128
@@ -171,8 +188,8 @@ prior:
     lr: 0.0001
     iterations: 200
   mesh:
-    grid_resolution: 32
-    grid_extent: 1.0
+    grid_resolution: 48
+    grid_extent: 0.75
     n_surface_samples: 4096
   objectness:
     sdf_threshold: 0.02
@@ -191,6 +208,7 @@ prior:
     split: val
     objects_per_class: 8
     non_objects_per_kind: 10
+    select: last
   service:
     coarse_to_fine: true
     lipschitz: 2.0
@@ -242,6 +260,7 @@ rl:
     epochs: 4
     minibatch_size: 64
     drop_failed_fraction: 0.9
+    drop_failed_min: 10
     grad_clip: 1.0
   iterations: 8
   masks:
@@ -249,6 +268,8 @@ rl:
     containment: 0.8
   prior_checkpoint: null
   checkpoint_every: 1
+  collector:
+    workers: 1
   joint: false
   buffer:
     capacity: 100000
@@ -266,7 +287,6 @@ seg:
     out_dim: 64
     blocks_per_level: 1
     norm: layer
-    backend: torch
   head:
     n_queries: null
     hidden_dim: 64

@@ -146,9 +146,13 @@ class Pipeline:
         if not path.exists():
             raise GrabsError(f"prior.pretrained: {path} does not exist (set prior.pretrained=null to train a prior)")
         bundle = load_prior_bundle(path, resolve_device(self.cfg.device))
-        if bundle["kind"] != str(self.cfg.prior.kind):
-            raise GrabsError(f"prior.pretrained: {path} is a {bundle['kind']} prior but prior={self.cfg.prior.kind}; "
+        kinds = (str(bundle["kind"]), str(self.cfg.prior.kind))
+        if kinds[0] != kinds[1] and "diffusion" in kinds:     # a diffusion prior's verdict samples its latent
+            raise GrabsError(f"prior.pretrained: {path} is a {kinds[0]} prior but prior={kinds[1]}; "
                              "choose the matching prior or set prior.pretrained=null to train one")
+        if kinds[0] != kinds[1]:     # VAE and AE verdicts are one procedure: the encoder's mean latent
+            print(f"[pipeline] prior.pretrained: {path} is a {kinds[0]} prior and is used as it is "
+                  f"(prior={kinds[1]} applies to a prior trained with prior.pretrained=null)")
         e = self.cfg.prior.evaluation
         s = evaluate_prior(bundle, run_dir / "eval", int(e.objects_per_class), int(e.non_objects_per_kind),
                            str(self.cfg.data.cache_dir), progress=bool(self.cfg.run.progress))
