@@ -9,8 +9,8 @@ a fresh temporary run root, with the shipped prior's verdicts as the reward. Rep
 run's `rl.csv`, over the iterations after the first batch (process start-up and first scene loads
 are left out): rooms per hour and verdicts per second (every agent's container is judged at every
 step: n_agents x max_steps per room), each with its ratio to the first configuration, measured in
-the same invocation. The single process uses every core through torch's threads; each worker and
-the trainer get one thread. Writes `rl_workers.json`, `rl_workers.md`.
+the same invocation. The trainer may use every core through torch's threads (PPO runs while the
+sync collector's workers wait); each worker takes one thread. Writes `rl_workers.json`, `rl_workers.md`.
 """
 from __future__ import annotations
 
@@ -29,8 +29,7 @@ from benchmarks.common import machine, write_results  # noqa: E402
 
 def rooms_per_second(workers: int, base: list[str], root: Path, iterations: int) -> float:
     name = f"rl-{workers}"
-    threads = (os.cpu_count() or 1) if workers == 1 else 1
-    env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
+    env = {**os.environ, "OMP_NUM_THREADS": str(os.cpu_count() or 1)}   # the workers take one thread each
     cmd = [sys.executable, "-m", "src.train", "rl", *base, f"rl.collector.workers={workers}",
            f"rl.iterations={iterations}", f"run.root={root}", f"run.name={name}"]
     out = subprocess.run(cmd, capture_output=True, text=True, env=env)
