@@ -161,7 +161,8 @@ def test_reward_verdict_follows_the_config_and_says_where_it_differs_from_the_bu
 
     fixture = Path(__file__).resolve().parents[1] / "fixtures" / "quick_prior.pt"
     lines: list[str] = []
-    base = ["experiment=quick", "prior.objectness.latent_check.enabled=true"]   # as the fixture was trained
+    base = ["experiment=quick", "prior.objectness.latent_check.enabled=true",   # as the fixture was trained
+            "prior.mesh.grid_resolution=32", "prior.mesh.grid_extent=1.0"]
     same = build_reward_service(load_config(base), fixture, log=lines.append)
     assert lines == [] and same.grid_resolution == 32 and same.sdf_threshold == pytest.approx(0.02)
     changed = build_reward_service(load_config(base + ["prior.mesh.grid_resolution=40", "prior.objectness.sdf_threshold=0.03"]),
@@ -169,7 +170,7 @@ def test_reward_verdict_follows_the_config_and_says_where_it_differs_from_the_bu
     assert changed.grid_resolution == 40 and changed.sdf_threshold == pytest.approx(0.03)
     assert len(lines) == 1 and "prior.mesh.grid_resolution: 32 -> 40" in lines[0]
     assert "prior.objectness.sdf_threshold: 0.02 -> 0.03" in lines[0]
-    off = build_reward_service(load_config(["experiment=quick"]), fixture, log=lines.append)
+    off = build_reward_service(load_config(base[:1] + base[2:]), fixture, log=lines.append)
     assert off.latent_reference is not None and "the bundle's (on) is used" in lines[-1]
 
 
