@@ -25,4 +25,7 @@ run:
 baselines:               # rows of the results table besides the method (python -m src.train pipeline)
   hdbscan: {min_cluster_size: 100, min_samples: 10, max_fraction: 0.3}   # clusters above this scene fraction are dropped
   efem: {n_seeds: 20, init_radius: 0.8, iterations: 3, margin: 1.2}      # seeded cylinders refined by the prior's inliers
-  random_containers: {per_scene: 50}   # ablation (3): random cylinders per training scene -> pseudo masks
+  random_containers:     # ablation (3), src/baselines/random_containers.py
+    mode: cylinders      # cylinders (paper): per_scene random cylinders per training scene | random_policy (ours):
+                         # the agents' env with random actions, the same rooms, checks and verdicts per room
+    per_scene: 50        # mode=cylinders: cylinders judged per training scene

@@ -7,6 +7,7 @@
   python -m src.evaluate baseline hdbscan experiment=quick [--split test] [--limit N] [--out STEM]
   python -m src.evaluate baseline efem experiment=quick rl.prior_checkpoint=runs/<prior>/checkpoints/prior.pt
   python -m src.evaluate baseline discovery experiment=quick rl.prior_checkpoint=... --rl-run runs/<rl run>
+  python -m src.evaluate buffer runs/pipeline-quick/rl runs/pipeline-quick/random experiment=quick --out STEM
 
 The second `seg` form evaluates a ScanNet-benchmark prediction folder (`<scene>.txt` +
 `predicted_masks/`, as `python -m src.segment --format scannet` writes) against the ground-truth
@@ -66,6 +67,13 @@ def main(argv: list[str] | None = None) -> int:
     base.add_argument("--min-points", type=int, default=100)
     base.add_argument("--out", default=None, help="output stem (default: results/baselines/<name>_<split>)")
     base.add_argument("--no-progress", action="store_true")
+    buf = sub.add_parser("buffer", help="what pseudo-mask buffers hold against ground truth: IoU, kinds of error, "
+                                        "precision over RL iterations")
+    buf.add_argument("runs", nargs="+", help="run directories holding pseudo_masks/ (or the folders), then config "
+                                             "overrides (experiment=quick ...) naming their data")
+    buf.add_argument("--labels", default=None, help="comma-separated column names (default: run folder names)")
+    buf.add_argument("--bins", type=int, default=5, help="bins of RL iterations")
+    buf.add_argument("--out", required=True, help="output stem: writes <STEM>.md, .json and .png")
     curves = sub.add_parser("curves", help="verdict AUC and accept rates of prior runs against training time")
     curves.add_argument("runs", nargs="+", help="prior run directories trained with prior.validation.every > 0")
     curves.add_argument("--out", required=True, help="PNG to write (its numbers go beside it as .json)")
@@ -82,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.what == "baseline":
         return _evaluate_baseline(args)
+    if args.what == "buffer":
+        return _evaluate_buffers(args)
     if args.what == "seg":
         return _evaluate_seg(args)
     from priors.evaluation import evaluate_prior, format_prior_table, load_prior_bundle
@@ -114,6 +124,25 @@ def _evaluate_baseline(args) -> int:
     json_path, md_path = write_seg_eval(result, out, args.name)
     print(md_path.read_text(), end="")
     print(f"\nwrote {json_path}, {md_path}, {out.with_suffix('.csv')}")
+    return 0
+
+
+def _evaluate_buffers(args) -> int:
+    from src.core.config import load_config
+    from src.evaluation.buffer_analysis import analyse_buffer, buffer_instances, write_buffer_analysis
+
+    overrides = [a for a in args.runs if "=" in a]
+    roots = [Path(a) for a in args.runs if "=" not in a]
+    roots = [r / "pseudo_masks" if (r / "pseudo_masks").is_dir() else r for r in roots]
+    labels = args.labels.split(",") if args.labels else [r.parent.name for r in roots]
+    if len(labels) != len(roots):
+        raise GrabsError(f"--labels names {len(labels)} buffers, {len(roots)} given")
+    cfg = load_config(overrides)
+    instances = buffer_instances(cfg.data, int(cfg.seed), roots)
+    results = {label: analyse_buffer(root, instances, args.bins) for label, root in zip(labels, roots)}
+    paths = write_buffer_analysis(results, Path(args.out), f"Pseudo-mask buffers ({', '.join(labels)})")
+    print(Path(paths[1]).read_text(), end="")
+    print(f"\nwrote {', '.join(map(str, paths))}")
     return 0
 
 

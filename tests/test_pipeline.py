@@ -9,7 +9,7 @@ from src.core.config import load_config
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
 
-ROWS = ["GrabS (ours)", "EFEM-style search", "HDBSCAN", "Random containers (ablation 3)",
+ROWS = ["GrabS (ours)", "GrabS, paper reward only", "EFEM-style search", "HDBSCAN", "Random containers (ablation 3)",
         "Discovery branch only (ablation 4)", "Supervised upper bound (GT masks)"]
 
 
@@ -31,8 +31,10 @@ def _run(tmp_path, cache, *extra):
 
 @pytest.mark.slow
 def test_pipeline_writes_every_row_and_resumes(cache, tmp_path):
-    # the oracle prior (diagnostic) with lenient verdicts, so smoke-size agents find masks
-    extra = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0"]
+    # the oracle prior (diagnostic) with lenient verdicts, so smoke-size agents find masks; one of our
+    # reward options on (so the paper-reward row is run), random containers with the agent's budget
+    extra = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0", "rl.reward.min_height=0.01",
+             "baselines.random_containers.mode=random_policy"]
     first = _run(tmp_path, cache, *extra)
     assert first.returncode == 0, first.stderr[-3000:]
     out = tmp_path / "results" / "smoke"
@@ -40,15 +42,25 @@ def test_pipeline_writes_every_row_and_resumes(cache, tmp_path):
     assert sorted(table["rows"]) == sorted(ROWS)
     for row in table["rows"].values():
         assert 0.0 <= row["AP"] <= row["AP25"] <= 1.0 or row["AP"] != row["AP"]
-    assert set(table["timings_seconds"]) >= {"data", "rl", "seg", "random", "seg_random", "seg_gt", "eval"}
+    assert set(table["timings_seconds"]) >= {"data", "rl", "seg", "random", "seg_random", "seg_gt", "rl_paper",
+                                             "seg_paper", "eval"}
+    assert "the paper-reward row turns off: rl.reward.min_height" in first.stdout
+    runs = tmp_path / "runs" / "pipeline-smoke"
+    for stage in ("rl", "random", "rl_paper"):      # the same rooms, as many of them: the same verdict budget
+        assert (runs / stage / "rl.csv").read_text().count("\n") == 1 + 2
+    assert table["verdict_budget"]["agent"] == table["verdict_budget"]["random_containers"] == {
+        "rooms": 2, "verdicts_per_room": 4 * 8}
     md = (out / "table.md").read_text()
     positions = [md.index(f"| {row} |") for row in ROWS]
     assert positions == sorted(positions)                     # the table keeps the paper's row order
-    assert "ORACLE PRIOR" in md and "| HDBSCAN |" in md and (out / "table.csv").read_text().count("\n") == 7
+    assert "ORACLE PRIOR" in md and "| HDBSCAN |" in md and (out / "table.csv").read_text().count("\n") == 8
+    assert "random containers (`baselines.random_containers.mode=random_policy`) 32 verdicts in each of 2" in md
     assert (tmp_path / "runs" / "pipeline-smoke" / "rl" / "pseudo_masks" / "format.json").exists()
     assert list((out / "pictures").rglob("*.png"))
+    buffers = json.loads((out / "buffers.json").read_text())
+    assert set(buffers) == {"agent", "agent, paper reward", "random containers"} and (out / "buffers.png").exists()
     second = _run(tmp_path, cache, *extra)
-    assert second.returncode == 0 and second.stdout.count("already done") == 7
+    assert second.returncode == 0 and second.stdout.count("already done") == 9
     assert json.loads((out / "table.json").read_text())["rows"] == table["rows"]
 
 

@@ -1,5 +1,13 @@
-"""Ablation (3) "random containers": `n` cylinders per scene at random positions and lattice
-radii, judged by the prior; the positives become pseudo masks for the segmentation branch."""
+"""Ablation (3) "random containers": containers that no trained agent places, judged by the prior;
+the positives become pseudo masks for the segmentation branch. `baselines.random_containers.mode`:
+
+  cylinders      (the paper's ablation) `per_scene` cylinders per training scene at random points
+                 and lattice radii, each judged once, on the whole scene's points.
+  random_policy  (our option) the agents' own environment driven by uniform random actions
+                 (`policy=random`): the same training rooms in the same order, the same containers
+                 (structure planes, floor margin) and reward checks, and exactly the agent's verdict
+                 budget, `rl.n_agents` x `rl.max_steps` verdicts in each of `rl.iterations` rooms.
+"""
 from __future__ import annotations
 
 import shutil
@@ -42,12 +50,35 @@ def write_random_container_masks(service, scenes, buffer: PseudoMaskBuffer, n: i
     return {"containers": judged, "positives": positives, "masks_kept": kept}
 
 
+MODES = ("cylinders", "random_policy")
+
+
+def verdict_budget(cfg) -> dict:
+    """Training rooms and verdicts per room of the agent (`rl`) and of this baseline's mode."""
+    agent = {"rooms": int(cfg.rl.iterations), "verdicts_per_room": int(cfg.rl.n_agents) * int(cfg.rl.max_steps)}
+    r = cfg.baselines.random_containers
+    if str(r.mode) == "random_policy":
+        return {"agent": agent, "random_containers": dict(agent)}
+    return {"agent": agent, "random_containers": {"rooms": int(cfg.data.scenes.train), "verdicts_per_room": int(r.per_scene)}}
+
+
 def run_random_containers(cfg, run_dir, service=None) -> dict:
-    """`python -m src.train random_masks`: `baselines.random_containers.per_scene` cylinders per
-    training scene -> `<run_dir>/pseudo_masks` (train the segmentation branch on it)."""
+    """`python -m src.train random_masks`: the random containers of `baselines.random_containers.mode`
+    -> `<run_dir>/pseudo_masks` (train the segmentation branch on it)."""
     from envs.build import container_max_height
+    from src.core.errors import GrabsError
     from src.data.datasets import iter_scenes
 
+    mode = str(cfg.baselines.random_containers.mode)
+    if mode not in MODES:
+        raise GrabsError(f"baselines.random_containers.mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if mode == "random_policy":
+        from omegaconf import OmegaConf
+
+        from src.stages.rl import RLTrainer
+
+        random_cfg = OmegaConf.merge(cfg, {"policy": {"kind": "random"}})
+        return RLTrainer(random_cfg, run_dir, service=service).train() | {"mode": mode}
     if service is None:
         from envs.build import build_reward_service
 
@@ -64,4 +95,4 @@ def run_random_containers(cfg, run_dir, service=None) -> dict:
             service, iter_scenes(cfg.data, "train", int(cfg.seed)), buffer, int(cfg.baselines.random_containers.per_scene),
             int(cfg.policy.n_points), container_max_height(cfg), int(cfg.seed), float(c.init_radius),
             float(c.min_radius), float(cfg.rl.resize_ratio))
-    return counts | {"pseudo_masks": str(root)}
+    return counts | {"pseudo_masks": str(root), "mode": mode}

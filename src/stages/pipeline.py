@@ -8,11 +8,15 @@ stopped pipeline resumes where it stopped:
     rl         container agents, pseudo-mask buffer       seg      segmentation branch on the pseudo masks
     random     ablation (3): random cylinders -> masks    seg_random  segmentation branch on those
     seg_gt     supervised upper bound (GT masks)          eval     every row on the test split
+    rl_paper, seg_paper   the agent and its segmentation branch with none of our reward options
+                          (`OUR_REWARD_OPTIONS` off), run only when the experiment turns one on
 
 The table (`results/<experiment>/table.{md,csv,json}`) has, in the paper's column order: GrabS
-(ours: segmentation branch on the agent's masks), the EFEM-style search, HDBSCAN, random
+(ours: segmentation branch on the agent's masks), GrabS with the paper's reward only (when it
+differs), the EFEM-style search, HDBSCAN, random
 containers (3), discovery branch only (4), and the supervised upper bound, with the paper's
-synthetic-room numbers beside ours where the paper has them. Pictures of the first test rooms
+synthetic-room numbers beside ours where the paper has them, and the verdict budgets of the agent
+and the random containers. Pictures of the first test rooms
 (input | ground truth | prediction) and the wall time of each stage go beside it.
 """
 from __future__ import annotations
@@ -31,12 +35,17 @@ from omegaconf import DictConfig, OmegaConf
 
 from src.core.atomic import write_json, write_text
 from src.core.config import config_to_yaml, repo_path
+from src.baselines.random_containers import verdict_budget
 from src.core.device import resolve_device
 from src.evaluation.metrics import METRIC_COLUMNS, format_table
 
 PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25); docs/design.md §4
     "GrabS (ours)": (58.7, 85.0, 90.6), "EFEM-style search": (20.7, 34.1, 46.6),
     "HDBSCAN": (7.6, 12.5, 23.4), "Supervised upper bound (GT masks)": (84.1, 96.0, 96.7)}
+
+# Our options of the agent's containers and reward (configs/rl/ppo.yaml; null = the paper's).
+OUR_REWARD_OPTIONS = ("rl.container.floor_margin", "rl.container.structure.distance", "rl.reward.cap_margin",
+                      "rl.reward.min_height")
 
 
 def _with(cfg: DictConfig, **dotted) -> DictConfig:
@@ -134,6 +143,12 @@ class Pipeline:
         self.stage("random", self._random_containers)
         self.stage("seg_random", lambda d: self._seg(d, "pseudo", self.root / "random" / "pseudo_masks"))
         self.stage("seg_gt", lambda d: self._seg(d, "gt", None))
+        self.paper_reward = [k for k in OUR_REWARD_OPTIONS if OmegaConf.select(cfg, k) is not None]
+        if self.paper_reward:
+            print(f"[pipeline] the paper-reward row turns off: {', '.join(self.paper_reward)}")
+            self.paper_cfg = _with(self.rl_cfg, **{k: None for k in self.paper_reward})
+            self.stage("rl_paper", lambda d: self._rl(d, self.paper_cfg))
+            self.stage("seg_paper", lambda d: self._seg(d, "pseudo", self.root / "rl_paper" / "pseudo_masks"))
         rows = self.stage("eval", self._evaluate_rows)
         return self.write_table(rows)
 
@@ -159,10 +174,10 @@ class Pipeline:
         return {"pretrained": str(path), **{k: s[k] for k in ("verdict_auc", "objects_accept_rate", "non_objects_accept_rate",
                                                                "median_of_class_median_yaw_symmetric_deg")}}
 
-    def _rl(self, run_dir: Path) -> dict:
+    def _rl(self, run_dir: Path, cfg: DictConfig | None = None) -> dict:
         from src.stages.rl import RLTrainer
 
-        return RLTrainer(self.rl_cfg, run_dir).train()
+        return RLTrainer(self.rl_cfg if cfg is None else cfg, run_dir).train()
 
     def _seg(self, run_dir: Path, targets: str, store: Path | None) -> dict:
         from src.core.pseudo_masks import PseudoMaskStore
@@ -208,8 +223,10 @@ class Pipeline:
                                   pictures=pictures / stage if pics else None)
 
         service = self._service()
-        rows = {"GrabS (ours)": seg_row("seg", pics=True),
-                "EFEM-style search": predictor_row("efem", build_baseline("efem", cfg, service)),
+        rows = {"GrabS (ours)": seg_row("seg", pics=True)}
+        if self.paper_reward:
+            rows["GrabS, paper reward only"] = seg_row("seg_paper")
+        rows |= {"EFEM-style search": predictor_row("efem", build_baseline("efem", cfg, service)),
                 "HDBSCAN": predictor_row("hdbscan", build_baseline("hdbscan", cfg)),
                 "Random containers (ablation 3)": seg_row("seg_random"),
                 "Discovery branch only (ablation 4)": predictor_row(
@@ -219,6 +236,32 @@ class Pipeline:
                          for k, v in rows.items()}}
 
     # --- the table ------------------------------------------------------------------------------
+    def write_buffer_analysis(self, out: Path) -> None:
+        """`<results>/buffers.{md,json,png}`: what the agents' and the random containers' buffers hold
+        against the training rooms' ground truth (a diagnostic: `src/evaluation/buffer_analysis.py`)."""
+        from src.evaluation.buffer_analysis import analyse_buffer, buffer_instances, write_buffer_analysis
+
+        stores = {"agent": "rl", "agent, paper reward": "rl_paper", "random containers": "random"}
+        roots = {k: self.root / v / "pseudo_masks" for k, v in stores.items()
+                 if (self.root / v / "pseudo_masks" / "buffer.json").exists()}
+        if not roots:
+            return
+        instances = buffer_instances(self.cfg.data, int(self.cfg.seed), list(roots.values()))
+        results = {k: analyse_buffer(r, instances) for k, r in roots.items()}
+        write_buffer_analysis(results, out / "buffers", "Pseudo-mask buffers of the training rooms, against ground "
+                                                        "truth (a diagnostic, never used to train)")
+
+    def budget_line(self) -> str:
+        """The verdicts the agent and the random containers had, as the table states them."""
+        b = verdict_budget(self.cfg)
+
+        def say(x):
+            return f"{x['verdicts_per_room']} verdicts in each of {x['rooms']} training rooms ({x['verdicts_per_room'] * x['rooms']})"
+
+        mode = self.cfg.baselines.random_containers.mode
+        return (f"Verdict budgets: the agent (GrabS rows) {say(b['agent'])}; random containers "
+                f"(`baselines.random_containers.mode={mode}`) {say(b['random_containers'])}.")
+
     def write_table(self, evaluated: dict) -> dict:
         rows = evaluated["rows"]
         out = self.results_dir
@@ -230,6 +273,7 @@ class Pipeline:
                  format_table(rows), "", "Paper (synthetic rooms, AP / AP50 / AP25):", "",
                  "| Method | AP | AP50 | AP25 |", "|---|---|---|---|"]
         lines += [f"| {k} | {a} | {b} | {c} |" for k, (a, b, c) in PAPER_SYNTHETIC.items()]
+        lines += ["", self.budget_line()]
         lines += ["", "Wall time per stage (s): " + ", ".join(f"{k} {v:.0f}" for k, v in self.timings.items()),
                   f"total {sum(self.timings.values()):.0f} s"]
         write_text(out / "table.md", "\n".join(lines) + "\n")
@@ -239,8 +283,10 @@ class Pipeline:
         for k, r in rows.items():
             w.writerow([k, *[r.get(m) for m in METRIC_COLUMNS]])
         write_text(out / "table.csv", buf.getvalue())
-        write_json(out / "table.json", {"rows": rows, "paper": PAPER_SYNTHETIC, "timings_seconds": self.timings})
+        write_json(out / "table.json", {"rows": rows, "paper": PAPER_SYNTHETIC, "timings_seconds": self.timings,
+                                        "verdict_budget": verdict_budget(self.cfg)})
         write_text(out / "config.yaml", config_to_yaml(self.cfg))
+        self.write_buffer_analysis(out)
         pics = self.root / "eval" / "pictures"
         if pics.exists():
             shutil.copytree(pics, out / "pictures", dirs_exist_ok=True)
