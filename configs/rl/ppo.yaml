@@ -42,8 +42,12 @@ masks:
   containment: 0.8
 prior_checkpoint: null     # the frozen prior: runs/<prior run>/checkpoints/prior.pt (not needed for prior=oracle)
 checkpoint_every: 1        # iterations between (buffer flush + atomic checkpoint); joint training reads flushed masks
-collector:                 # our option: collection across processes (src/stages/rl_collection.py, torchrl's MultiSyncCollector)
+collector:                 # our option: collection across processes (src/stages/rl_collection.py, torchrl's collectors)
   workers: 1               # envs in as many worker processes, each with its own priors service; 1 = one process
+  backend: process         # workers > 1: process (MultiSyncCollector, this host) | distributed (DistributedCollector, gloo)
+  launcher: mp             # backend=distributed: mp (nodes on this host) | submitit (SLURM jobs, other hosts)
+  tcp_port: 10003          # backend=distributed: the trainer's (rank 0's) port
+  slurm: {}                # launcher=submitit: options of submitit's executor (e.g. {timeout_min: 600, cpus_per_task: 8})
 joint: false               # true: a segmentation step on the buffer's masks after every PPO update (shared backbone)
 buffer:                    # the pseudo-mask replay buffer (src/core/mask_buffer.py)
   capacity: 100000         # stream entries (then the oldest are overwritten; the merged store keeps all)

@@ -161,7 +161,7 @@ class RLTrainer:
         from src.stages.rl_collection import SceneCollection
 
         return SceneCollection(self.cfg, self.actor, self.encoder if self.trainable else None, self.scenes,
-                               workers, first_visit)
+                               workers, first_visit, int(self.cfg.rl.iterations))
 
     def collect_batch(self) -> list:
         """The next rollouts as [(visit or None, rollout [A, T])]: one from the env here, or one per

@@ -1,6 +1,13 @@
 """RL collection across worker processes (`rl.collector.workers` > 1), on torchrl's collectors.
 
-Each of the N workers is a process of torchrl's `MultiSyncCollector` holding its own
+`rl.collector.backend` picks the engine:
+  process      torchrl's `MultiSyncCollector`: N worker processes on this host (shared-memory weights).
+  distributed  torchrl's `DistributedCollector` (sync) over torch.distributed (gloo): N collector
+               nodes, rank 0 being this trainer at `rl.collector.tcp_port`; `launcher=mp` starts
+               them on this host, `launcher=submitit` as SLURM jobs on other hosts (`rl.collector.slurm`
+               goes to submitit's executor; `pip install submitit`). docs/stage2.md has the launch.
+
+Each of the N workers is a process holding its own
 `ContainerEnv` over the training scenes, its own in-process priors service (the frozen prior, or
 the oracle) and its copy of the actor (`policies.ScenePolicy`). Worker w shows the global visits
 first + w, first + w + N, ... (`envs.VisitPlan`), so one batch is N consecutive visits, each a
@@ -41,14 +48,25 @@ def worker_env(cfg: dict, worker: int, workers: int, first_visit: int):
                     visits=plan)
 
 
-class SceneCollection:
-    """Batches of `workers` consecutive visits from `first_visit` on: `next_batch()` ->
-    [(visit, rollout [A, T])], in visit order; `sync_weights()` after each update; `close()`."""
+BACKENDS, LAUNCHERS = ("process", "distributed"), ("mp", "submitit")
 
-    def __init__(self, cfg: DictConfig, actor, encoder, scenes, workers: int, first_visit: int) -> None:
+
+class SceneCollection:
+    """Batches of `workers` consecutive visits from `first_visit` on, up to `last_visit` (exclusive;
+    rounded up to whole batches): `next_batch()` -> [(visit, rollout [A, T])], in visit order;
+    `sync_weights()` after each update; `close()`."""
+
+    def __init__(self, cfg: DictConfig, actor, encoder, scenes, workers: int, first_visit: int,
+                 last_visit: int | None = None) -> None:
         from torchrl.collectors import Collector, MultiSyncCollector
         from torchrl.weight_update import SharedMemWeightSyncScheme
 
+        c = cfg.rl.collector
+        backend, launcher = str(c.backend), str(c.launcher)
+        if backend not in BACKENDS:
+            raise GrabsError(f"rl.collector.backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        if launcher not in LAUNCHERS:
+            raise GrabsError(f"rl.collector.launcher must be one of {', '.join(LAUNCHERS)}, got {launcher!r}")
         self.workers, self.first = int(workers), int(first_visit)
         a, t = int(cfg.rl.n_agents), int(cfg.rl.max_steps)
         device, amp = resolve_device(cfg.device), precision(cfg.amp)
@@ -58,7 +76,16 @@ class SceneCollection:
         common = dict(frames_per_batch=self.workers * a * t, total_frames=-1, reset_at_each_iter=True,
                       env_device=CPU, storing_device=CPU)
         self.sync_scheme = None
-        if self.workers == 1:
+        if backend == "distributed" and self.workers > 1:
+            from torchrl.collectors.distributed import DistributedCollector
+
+            batches = -(-(int(last_visit if last_visit is not None else cfg.rl.iterations) - self.first) // self.workers)
+            if launcher == "submitit":
+                _require_submitit()
+            common["total_frames"] = max(batches, 1) * common["frames_per_batch"]   # it has no endless mode
+            self.collector = DistributedCollector(envs, self.policy, sync=True, backend="gloo", launcher=launcher,
+                                                  tcp_port=int(c.tcp_port), slurm_kwargs=dict(c.slurm), **common)
+        elif self.workers == 1:
             self.collector = Collector(envs[0], self.policy, **common)
         else:
             # the collector's default scheme, held here so that `close` shuts it down: left to the
@@ -89,6 +116,15 @@ class SceneCollection:
         self.collector.update_policy_weights_(TensorDict.from_module(self.policy).data)
 
     def close(self) -> None:
+        """Stop the workers (and the shared-memory weight scheme this object holds)."""
         self.collector.shutdown()
         if self.sync_scheme is not None:
             self.sync_scheme.shutdown()
+
+
+def _require_submitit() -> None:
+    from importlib.util import find_spec
+
+    if find_spec("submitit") is None:
+        raise GrabsError("rl.collector.launcher=submitit needs the submitit package (pip install submitit) "
+                         "and a SLURM cluster; launcher=mp runs the collector nodes on this host")

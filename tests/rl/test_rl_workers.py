@@ -1,6 +1,7 @@
 """RL collection across 2 worker processes (`rl.collector.workers=2`, torchrl's MultiSyncCollector):
 the same masks as one process, weights reaching the workers, and an exact resume."""
 import numpy as np
+import pytest
 import torch
 
 from src.core.config import load_config
@@ -31,21 +32,45 @@ def _rows(run_dir, *keys):
     return [[row.split(",")[head.index(k)] for k in keys] for row in lines[1:]]
 
 
+def _free_port() -> int:
+    """A port p with p + 1 free as well (torch.distributed's store of the DistributedCollector)."""
+    import socket
+
+    for _ in range(50):
+        with socket.socket() as s:
+            s.bind(("localhost", 0))
+            port = s.getsockname()[1]
+        with socket.socket() as s:
+            try:
+                s.bind(("localhost", port + 1))
+                return port
+            except OSError:
+                continue
+    raise RuntimeError("no two consecutive free ports")
+
+
 def test_two_workers_write_the_masks_of_one_process(smoke_rooms_cache, tmp_path):
-    # 4 visits of 3 rooms: worker 0 shows visits 0 and 2, worker 1 visits 1 and 3
+    # 4 visits of 3 rooms: worker 0 shows visits 0 and 2, worker 1 visits 1 and 3; as processes of this
+    # host (MultiSyncCollector) and as torch.distributed nodes on the loopback (DistributedCollector)
     runs = {}
-    for name, in_process in (("two", False), ("one", True)):
-        trainer = _trainer(tmp_path, smoke_rooms_cache, name, "policy=random", "rl.iterations=4", in_process=in_process)
+    for name, in_process, extra in (("two", False, ()), ("one", True, ()),
+                                    ("dist", False, ("rl.collector.backend=distributed",
+                                                     f"rl.collector.tcp_port={_free_port()}"))):
+        trainer = _trainer(tmp_path, smoke_rooms_cache, name, "policy=random", "rl.iterations=4", *extra,
+                           in_process=in_process)
         summary = trainer.train()
         assert summary["iterations"] == 4
         runs[name] = tmp_path / name
     keys = ("step", "scene", "mean_reward", "positives", "buffer_masks")
-    assert _rows(runs["two"], *keys) == _rows(runs["one"], *keys)
-    two, one = _masks(runs["two"]), _masks(runs["one"])
-    assert sorted(two) == sorted(one) and sum(len(m[1]) for m in two.values()) > 0
-    for scene in one:                      # none lost, none duplicated, merged alike
-        np.testing.assert_array_equal(two[scene][0], one[scene][0])
-        np.testing.assert_array_equal(two[scene][1], one[scene][1])
+    one = _masks(runs["one"])
+    assert sum(len(m[1]) for m in one.values()) > 0
+    for name in ("two", "dist"):
+        assert _rows(runs[name], *keys) == _rows(runs["one"], *keys), name
+        got = _masks(runs[name])
+        assert sorted(got) == sorted(one), name
+        for scene in one:                      # none lost, none duplicated, merged alike
+            np.testing.assert_array_equal(got[scene][0], one[scene][0])
+            np.testing.assert_array_equal(got[scene][1], one[scene][1])
 
 
 def _logits(trainer, visit, rollout):
@@ -55,8 +80,11 @@ def _logits(trainer, visit, rollout):
         return trainer.actor.get_dist_params(rollout.select(*OBS_KEYS).clone())["params", "move", "logits"]
 
 
-def test_the_workers_act_with_the_trainers_latest_weights(smoke_rooms_cache, tmp_path):
-    trainer = _trainer(tmp_path, smoke_rooms_cache, "sync", "policy=pointnet")
+@pytest.mark.parametrize("backend", ["process", "distributed"])
+def test_the_workers_act_with_the_trainers_latest_weights(smoke_rooms_cache, tmp_path, backend):
+    trainer = _trainer(tmp_path, smoke_rooms_cache, "sync", "policy=pointnet", "rl.iterations=4",
+                       f"rl.collector.backend={backend}",
+                       f"rl.collector.tcp_port={_free_port()}")
     collection = trainer.make_collection(0, 2)
     try:
         first = collection.next_batch()
@@ -87,3 +115,15 @@ def test_a_run_with_workers_resumes_exactly(smoke_rooms_cache, tmp_path):
     for key, value in whole.actor.state_dict().items():
         torch.testing.assert_close(resumed.actor.state_dict()[key], value, rtol=0, atol=0)
     assert _rows(tmp_path / "split", "mean_reward") == _rows(tmp_path / "whole", "mean_reward")
+
+
+def test_unknown_backend_or_missing_submitit_is_a_one_line_error(smoke_rooms_cache, tmp_path):
+    from src.core.errors import GrabsError
+
+    for extra, message in ((("rl.collector.backend=mpi",), "rl.collector.backend must be one of process, distributed"),
+                           (("rl.collector.backend=distributed", "rl.collector.launcher=slurm"),
+                            "rl.collector.launcher must be one of mp, submitit")):
+        trainer = _trainer(tmp_path, smoke_rooms_cache, extra[-1].split("=")[1], *extra)
+        with pytest.raises(GrabsError, match=message):
+            trainer.make_collection(0, 2)
+        trainer.buffer.close()
