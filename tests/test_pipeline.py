@@ -101,5 +101,5 @@ def test_pretrained_prior_is_evaluated_not_trained(tmp_path):
     with pytest.raises(GrabsError, match="does not exist"):
         pipe._evaluate_pretrained(tmp_path / "none.pt", tmp_path / "q")
     other = Pipeline(load_config(base + ["prior=diffusion", f"prior.pretrained={fixture}"]), tmp_path / "a")
-    with pytest.raises(GrabsError, match="is a vae prior but prior=diffusion"):
+    with pytest.raises(GrabsError, match="is a prior of kind vae but prior=diffusion"):
         other._evaluate_pretrained(fixture, tmp_path / "a")

@@ -163,10 +163,10 @@ class Pipeline:
         bundle = load_prior_bundle(path, resolve_device(self.cfg.device))
         kinds = (str(bundle["kind"]), str(self.cfg.prior.kind))
         if kinds[0] != kinds[1] and "diffusion" in kinds:     # a diffusion prior's verdict samples its latent
-            raise GrabsError(f"prior.pretrained: {path} is a {kinds[0]} prior but prior={kinds[1]}; "
+            raise GrabsError(f"prior.pretrained: {path} is a prior of kind {kinds[0]} but prior={kinds[1]}; "
                              "choose the matching prior or set prior.pretrained=null to train one")
         if kinds[0] != kinds[1]:     # VAE and AE verdicts are one procedure: the encoder's mean latent
-            print(f"[pipeline] prior.pretrained: {path} is a {kinds[0]} prior and is used as it is "
+            print(f"[pipeline] prior.pretrained: {path} is a prior of kind {kinds[0]} and is used as it is "
                   f"(prior={kinds[1]} applies to a prior trained with prior.pretrained=null)")
         e = self.cfg.prior.evaluation
         s = evaluate_prior(bundle, run_dir / "eval", int(e.objects_per_class), int(e.non_objects_per_kind),
