@@ -1,9 +1,11 @@
 """RL collection throughput: `rl.collector.workers` = 1 against N worker processes, same host.
 
-  python benchmarks/bench_rl_workers.py [--experiment demo] [--workers 1 2 3] [--iterations 12]
+  python benchmarks/bench_rl_workers.py [--experiment demo] [--workers 1 2 3 2:shared 2:distributed] [--iterations 12]
                                         [--prior weights/prior_synthetic.pt] [--cache-dir data_cache]
                                         [--out results/bench]
 
+A configuration is a worker count, optionally with `:shared` (`rl.collector.priors=shared`: one
+priors service in the trainer, over RPC) and/or `:distributed` (`rl.collector.backend=distributed`).
 Each configuration is one `python -m src.train rl ... rl.collector.workers=N` run (PPO included) in
 a fresh temporary run root, with the shipped prior's verdicts as the reward. Reported from the
 run's `rl.csv`, over the iterations after the first batch (process start-up and first scene loads
@@ -27,10 +29,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks.common import machine, write_results  # noqa: E402
 
 
-def rooms_per_second(workers: int, base: list[str], root: Path, iterations: int) -> float:
-    name = f"rl-{workers}"
+OPTIONS = {"shared": "rl.collector.priors=shared", "distributed": "rl.collector.backend=distributed"}
+
+
+def parse_configuration(spec: str) -> tuple[int, list[str]]:
+    """"2:shared" -> (2, ["rl.collector.priors=shared"])."""
+    count, *options = spec.split(":")
+    unknown = [o for o in options if o not in OPTIONS]
+    if unknown or not count.isdigit():
+        raise SystemExit(f"--workers {spec}: a worker count with optional :{' :'.join(OPTIONS)}")
+    return int(count), [OPTIONS[o] for o in options]
+
+
+def rooms_per_second(spec: str, base: list[str], root: Path, iterations: int) -> float:
+    workers, extra = parse_configuration(spec)
+    name = f"rl-{spec.replace(':', '-')}"
     env = {**os.environ, "OMP_NUM_THREADS": str(os.cpu_count() or 1)}   # the workers take one thread each
-    cmd = [sys.executable, "-m", "src.train", "rl", *base, f"rl.collector.workers={workers}",
+    cmd = [sys.executable, "-m", "src.train", "rl", *base, f"rl.collector.workers={workers}", *extra,
            f"rl.iterations={iterations}", f"run.root={root}", f"run.name={name}"]
     out = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if out.returncode != 0:
@@ -44,7 +59,7 @@ def rooms_per_second(workers: int, base: list[str], root: Path, iterations: int)
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--experiment", default="demo")
-    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--workers", nargs="+", default=["1", "2", "3"], help="configurations: N[:shared][:distributed]")
     ap.add_argument("--iterations", type=int, default=12)
     ap.add_argument("--prior", default="weights/prior_synthetic.pt")
     ap.add_argument("--cache-dir", default="data_cache")

@@ -149,31 +149,47 @@ class PriorService:
     def score(self, points, valid, scene_id=None, states=None, superpoints=None, point_index=None) -> ContainerScores:
         """points (B, K, 3), valid (B, K) bool [, states (B, 3), superpoints (B, K) int] -> ContainerScores.
         `point_index` (the points' scene indices) is part of the interface for the oracle; unused here."""
-        points = torch.as_tensor(points, dtype=torch.float32)
-        valid = torch.as_tensor(valid, dtype=torch.bool)
-        if points.ndim != 3 or points.shape[-1] != 3 or valid.shape != points.shape[:2]:
-            raise ValueError(f"points must be (B, K, 3) with valid (B, K), got {tuple(points.shape)} and {tuple(valid.shape)}")
-        b, k = valid.shape
-        out = ContainerScores.negative(b, k)
-        use_cache = self.cache is not None and scene_id is not None and states is not None
-        todo = list(range(b))
-        if use_cache:
+        return self.score_many([dict(points=points, valid=valid, scene_id=scene_id, states=states,
+                                     superpoints=superpoints)])[0]
+
+    @torch.no_grad()
+    def score_many(self, requests: list[dict]) -> list[ContainerScores]:
+        """Several `score` calls (their keyword arguments) in one: each request's cached verdicts are
+        looked up, then the containers left of all requests go through the networks together (those
+        of one K and with or without superpoints in one batch; a shape's verdict never depends on the
+        shapes batched with it), and each request gets its own ContainerScores."""
+        outs, groups = [], {}
+        for r, req in enumerate(requests):
+            points = torch.as_tensor(req["points"], dtype=torch.float32)
+            valid = torch.as_tensor(req["valid"], dtype=torch.bool)
+            if points.ndim != 3 or points.shape[-1] != 3 or valid.shape != points.shape[:2]:
+                raise ValueError(f"points must be (B, K, 3) with valid (B, K), got {tuple(points.shape)} and {tuple(valid.shape)}")
+            b, k = valid.shape
+            out = ContainerScores.negative(b, k)
+            scene_id, states = req.get("scene_id"), req.get("states")
+            use_cache = self.cache is not None and scene_id is not None and states is not None
             todo = []
             for i in range(b):
-                hit = self.cache.get(scene_id, states[i])
+                hit = self.cache.get(scene_id, states[i]) if use_cache else None
                 if hit is None:
                     todo.append(i)
                 else:
                     self._set(out, i, hit)
-        if todo:
-            idx = torch.as_tensor(todo)
-            sp = None if superpoints is None else np.asarray(superpoints)[todo]
-            fresh = self._score_batch(points[idx], valid[idx], sp)
-            for j, i in enumerate(todo):
-                self._set(out, i, fresh.row(j))
-                if use_cache:
-                    self.cache.put(scene_id, states[i], fresh.row(j))
-        return out
+            outs.append(out)
+            sp = req.get("superpoints")
+            group = groups.setdefault((k, sp is None), [])
+            group += [(r, i, points[i], valid[i], None if sp is None else np.asarray(sp)[i],
+                       states[i] if use_cache else None) for i in todo]
+        for (_, no_sp), rows in groups.items():
+            if not rows:
+                continue
+            fresh = self._score_batch(torch.stack([x[2] for x in rows]), torch.stack([x[3] for x in rows]),
+                                      None if no_sp else np.stack([x[4] for x in rows]))
+            for j, (r, i, *_, state) in enumerate(rows):
+                self._set(outs[r], i, fresh.row(j))
+                if state is not None:
+                    self.cache.put(requests[r]["scene_id"], state, fresh.row(j))
+        return outs
 
     @staticmethod
     def _set(out: ContainerScores, i: int, row: tuple) -> None:

@@ -48,6 +48,9 @@ collector:                 # our option: collection across processes (src/stages
   launcher: mp             # backend=distributed: mp (nodes on this host) | submitit (SLURM jobs, other hosts)
   tcp_port: 10003          # backend=distributed: the trainer's (rank 0's) port
   slurm: {}                # launcher=submitit: options of submitit's executor (e.g. {timeout_min: 600, cpus_per_task: 8})
+  priors: local            # workers > 1: local (a priors service in each worker) | shared (the trainer serves the prior
+                           # to all workers over torch.distributed.rpc and batches their requests: priors/shared_service.py)
+  priors_port: 10013       # priors=shared: the trainer's RPC port
 joint: false               # true: a segmentation step on the buffer's masks after every PPO update (shared backbone)
 buffer:                    # the pseudo-mask replay buffer (src/core/mask_buffer.py)
   capacity: 100000         # stream entries (then the oldest are overwritten; the merged store keeps all)

@@ -36,19 +36,33 @@ from src.core.device import CPU, precision, resolve_device
 from src.core.errors import GrabsError
 
 
+def priors_host(cfg) -> str:
+    """Where the workers reach the trainer's shared priors service: this host, or its name on a cluster."""
+    import socket
+
+    c = cfg.rl.collector
+    return socket.gethostname() if str(c.backend) == "distributed" and str(c.launcher) == "submitit" else "localhost"
+
+
 def worker_env(cfg: dict, worker: int, workers: int, first_visit: int):
     """Worker `worker` of `workers`: the training env over all training scenes, showing the visits
-    first_visit + worker + k * workers, with its own priors service (built in the worker process)."""
+    first_visit + worker + k * workers, with its own priors service (built in the worker process),
+    or with `rl.collector.priors=shared` a client of the trainer's."""
     from src.stages.rl import training_scenes          # the stage module imports this one
 
     cfg = OmegaConf.create(cfg)
     torch.set_num_threads(1)
     plan = VisitPlan(first=first_visit + worker, stride=workers, lead_in=1)
-    return make_env(cfg, training_scenes(cfg), build_reward_service(cfg, cfg.rl.prior_checkpoint, log=lambda _: None),
-                    visits=plan)
+    if str(cfg.rl.collector.priors) == "shared":
+        from priors.shared_service import connect_priors
+
+        service = connect_priors(worker, workers, priors_host(cfg), int(cfg.rl.collector.priors_port))
+    else:
+        service = build_reward_service(cfg, cfg.rl.prior_checkpoint, log=lambda _: None)
+    return make_env(cfg, training_scenes(cfg), service, visits=plan)
 
 
-BACKENDS, LAUNCHERS = ("process", "distributed"), ("mp", "submitit")
+BACKENDS, LAUNCHERS, PRIORS = ("process", "distributed"), ("mp", "submitit"), ("local", "shared")
 
 
 class SceneCollection:
@@ -67,7 +81,17 @@ class SceneCollection:
             raise GrabsError(f"rl.collector.backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
         if launcher not in LAUNCHERS:
             raise GrabsError(f"rl.collector.launcher must be one of {', '.join(LAUNCHERS)}, got {launcher!r}")
+        if str(c.priors) not in PRIORS:
+            raise GrabsError(f"rl.collector.priors must be one of {', '.join(PRIORS)}, got {c.priors!r}")
         self.workers, self.first = int(workers), int(first_visit)
+        self.server = None
+        if str(c.priors) == "shared" and self.workers > 1:
+            if str(cfg.prior.kind) == "oracle":
+                raise GrabsError("rl.collector.priors=shared serves a trained prior; the oracle stays local (priors=local)")
+            from priors.shared_service import PriorsServer
+
+            self.server = PriorsServer(build_reward_service(cfg, cfg.rl.prior_checkpoint), self.workers,
+                                       priors_host(cfg), int(c.priors_port)).start()
         a, t = int(cfg.rl.n_agents), int(cfg.rl.max_steps)
         device, amp = resolve_device(cfg.device), precision(cfg.amp)
         self.policy = ScenePolicy(DevicePolicy(actor, device, amp), encoder, scenes, int(cfg.seed))
@@ -93,6 +117,8 @@ class SceneCollection:
             self.sync_scheme = SharedMemWeightSyncScheme()
             self.collector = MultiSyncCollector(envs, self.policy, cat_results="stack",
                                                 weight_sync_schemes={"policy": self.sync_scheme}, **common)
+        if self.server is not None:
+            self.server.wait()
         self._batches = iter(self.collector)
         self.batches_done = 0
 
@@ -120,6 +146,8 @@ class SceneCollection:
         self.collector.shutdown()
         if self.sync_scheme is not None:
             self.sync_scheme.shutdown()
+        if self.server is not None:
+            self.server.close()
 
 
 def _require_submitit() -> None:

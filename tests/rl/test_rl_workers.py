@@ -127,3 +127,28 @@ def test_unknown_backend_or_missing_submitit_is_a_one_line_error(smoke_rooms_cac
         with pytest.raises(GrabsError, match=message):
             trainer.make_collection(0, 2)
         trainer.buffer.close()
+
+
+def test_a_shared_priors_service_gives_the_workers_own_verdicts(smoke_rooms_cache, tmp_path):
+    """rl.collector.priors=shared: the trainer serves the prior over torch.distributed.rpc; the
+    same rows and masks as with a service in each worker."""
+    from pathlib import Path
+
+    fixture = Path(__file__).resolve().parents[1] / "fixtures" / "quick_prior.pt"
+    LENIENT = ["data.chamfer_threshold=0.3", "prior.objectness.min_candidate_points=10"]   # some verdicts positive
+    runs = {}
+    for priors in ("local", "shared"):
+        cfg = load_config(["experiment=smoke", f"data.cache_dir={smoke_rooms_cache}", f"run.root={tmp_path}",
+                           f"run.name={priors}", f"rl.prior_checkpoint={fixture}", "policy=random",
+                           "rl.collector.workers=2", f"rl.collector.priors={priors}",
+                           f"rl.collector.priors_port={_free_port()}", *LENIENT])
+        RLTrainer(cfg, tmp_path / priors).train()
+        runs[priors] = tmp_path / priors
+    keys = ("step", "scene", "mean_reward", "success_rate", "positives", "buffer_masks")
+    assert _rows(runs["shared"], *keys) == _rows(runs["local"], *keys)
+    rewards = [float(r[0]) for r in _rows(runs["local"], "mean_reward")]
+    assert any(r > -1.0 for r in rewards)        # positives and negatives both compared
+    local, shared = _masks(runs["local"]), _masks(runs["shared"])
+    assert sorted(shared) == sorted(local)
+    for scene in local:
+        np.testing.assert_array_equal(shared[scene][0], local[scene][0])
