@@ -47,7 +47,11 @@ collector:                 # our option: collection across processes (src/stages
   backend: process         # workers > 1: process (MultiSyncCollector, this host) | distributed (DistributedCollector, gloo)
   launcher: mp             # backend=distributed: mp (nodes on this host) | submitit (SLURM jobs, other hosts)
   tcp_port: 10003          # backend=distributed: the trainer's (rank 0's) port
-  slurm: {}                # launcher=submitit: options of submitit's executor (e.g. {timeout_min: 600, cpus_per_task: 8})
+  slurm:                   # launcher=submitit: each node's SLURM job (submitit's executor options)
+    timeout_min: 1440
+    slurm_partition: null  # null: the cluster's default partition
+    slurm_cpus_per_task: 8
+    slurm_gpus_per_node: 0
   priors: local            # workers > 1: local (a priors service in each worker) | shared (the trainer serves the prior
                            # to all workers over torch.distributed.rpc and batches their requests: priors/shared_service.py)
   priors_port: 10013       # priors=shared: the trainer's RPC port

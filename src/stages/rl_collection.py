@@ -108,7 +108,7 @@ class SceneCollection:
                 _require_submitit()
             common["total_frames"] = max(batches, 1) * common["frames_per_batch"]   # it has no endless mode
             self.collector = DistributedCollector(envs, self.policy, sync=True, backend="gloo", launcher=launcher,
-                                                  tcp_port=int(c.tcp_port), slurm_kwargs=dict(c.slurm), **common)
+                                                  tcp_port=int(c.tcp_port), slurm_kwargs=slurm_options(c.slurm), **common)
         elif self.workers == 1:
             self.collector = Collector(envs[0], self.policy, **common)
         else:
@@ -148,6 +148,15 @@ class SceneCollection:
             self.sync_scheme.shutdown()
         if self.server is not None:
             self.server.close()
+
+
+def slurm_options(s) -> dict:
+    """`rl.collector.slurm` -> submitit's executor parameters (a null partition: the cluster's default)."""
+    out = {"timeout_min": int(s.timeout_min), "slurm_cpus_per_task": int(s.slurm_cpus_per_task),
+           "slurm_gpus_per_node": int(s.slurm_gpus_per_node)}
+    if s.slurm_partition is not None:
+        out["slurm_partition"] = str(s.slurm_partition)
+    return out
 
 
 def _require_submitit() -> None:
