@@ -2,10 +2,6 @@ import gc
 import json
 import os
 import signal
-import subprocess
-import sys
-import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +11,6 @@ from src.core.mask_buffer import PseudoMaskBuffer
 from src.core.atomic import save_npz
 from src.core.pseudo_masks import PseudoMaskStore, merge_mask, open_folder
 
-REPO = Path(__file__).resolve().parents[2]
 SIZES = {"room_a": 300, "room_b": 420, "room_c": 257}
 
 
@@ -197,11 +192,13 @@ def test_more_adds_than_capacity_in_one_flush(tmp_path):
 # A writer that kills itself with SIGKILL just before its `kill_before`-th file write (journal,
 # commit record, storage length, scene files, phase record: every write the buffer makes goes
 # through these two functions), so each run crashes at a known point of a flush or of a recovery.
-CHILD = textwrap.dedent("""
-    import os, signal, sys
-    import numpy as np
+# It is a forked child of the test process (modules already imported: no start-up), which
+# appends the entry count of every flush that returned to `log`.
+def _writer_that_kills_itself(root, kill_before, log):
     import src.core.mask_buffer as mb
-    kill_before, writes = int(sys.argv[2]), [0]
+
+    writes = [0]
+
     def counted(write):
         def wrapper(*args, **kwargs):
             writes[0] += 1
@@ -209,8 +206,9 @@ CHILD = textwrap.dedent("""
                 os.kill(os.getpid(), signal.SIGKILL)
             return write(*args, **kwargs)
         return wrapper
+
     mb.save_npz, mb.write_json = counted(mb.save_npz), counted(mb.write_json)
-    buf = mb.PseudoMaskBuffer(sys.argv[1], capacity=100000, max_scene_points=4096)
+    buf = mb.PseudoMaskBuffer(root, capacity=100000, max_scene_points=4096)
     i = buf._state["total"]
     while True:
         for _ in range(7):
@@ -220,19 +218,23 @@ CHILD = textwrap.dedent("""
             buf.add(f"scene_{i % 3}", n, np.arange(start, start + r.integers(20, 300)), 9 + r.random(), i)
             i += 1
         buf.flush()
-        print(i, flush=True)
-""")
+        with open(log, "a") as fh:
+            fh.write(f"{i}\n")
 
 
 def test_killed_process_reopens_consistent(tmp_path):
-    root = tmp_path / "pm"
-    env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
+    import multiprocessing
+
+    root, log = tmp_path / "pm", tmp_path / "flushed.txt"
+    fork = multiprocessing.get_context("fork")
     flushed = 0
     for kill_before in range(12, 20):      # one run per point: each write of a flush (and of a recovery)
-        proc = subprocess.run([sys.executable, "-c", CHILD, str(root), str(kill_before)], cwd=REPO, env=env,
-                              capture_output=True, text=True)
-        assert proc.returncode == -signal.SIGKILL, proc.stderr[-2000:]
-        printed = [int(line) for line in proc.stdout.split()]
+        log.write_text("")
+        proc = fork.Process(target=_writer_that_kills_itself, args=(root, kill_before, log))
+        proc.start()
+        proc.join(120)
+        assert proc.exitcode == -signal.SIGKILL
+        printed = [int(line) for line in log.read_text().split()]
         flushed = printed[-1] if printed else flushed           # entries of the last flush that returned
         buf = PseudoMaskBuffer(root)
         e = _entries(buf)
