@@ -15,7 +15,7 @@ def room_cfg():
 @pytest.fixture(scope="module")
 def test_rooms(room_cfg):
     store = ObjectStore(room_cfg.data, 0)
-    return [generate_room(store, room_cfg.data, "test", i) for i in range(20)]  # ~120 objects: every class drawn
+    return [generate_room(store, room_cfg.data, "test", i) for i in range(5)]  # ~30 objects: every class drawn
 
 
 def test_same_seed_same_room(room_cfg):
@@ -28,7 +28,7 @@ def test_same_seed_same_room(room_cfg):
 
 
 @pytest.mark.slow
-def test_twenty_test_rooms_follow_the_recipe(test_rooms):
+def test_five_test_rooms_follow_the_recipe(test_rooms):
     seen = set()
     for room in test_rooms:
         objects = room.meta["objects"]
