@@ -192,8 +192,9 @@ def test_more_adds_than_capacity_in_one_flush(tmp_path):
 # A writer that kills itself with SIGKILL just before its `kill_before`-th file write (journal,
 # commit record, storage length, scene files, phase record: every write the buffer makes goes
 # through these two functions), so each run crashes at a known point of a flush or of a recovery.
-# It is a forked child of the test process (modules already imported: no start-up), which
-# appends the entry count of every flush that returned to `log`.
+# It runs in a child of a fork server that imported the buffer module once (a plain fork of the
+# test process could inherit a lock held by one of its threads and hang); it appends the entry
+# count of every flush that returned to `log`.
 def _writer_that_kills_itself(root, kill_before, log):
     import src.core.mask_buffer as mb
 
@@ -226,7 +227,8 @@ def test_killed_process_reopens_consistent(tmp_path):
     import multiprocessing
 
     root, log = tmp_path / "pm", tmp_path / "flushed.txt"
-    fork = multiprocessing.get_context("fork")
+    fork = multiprocessing.get_context("forkserver")
+    fork.set_forkserver_preload(["src.core.mask_buffer", __name__])
     flushed = 0
     for kill_before in range(12, 20):      # one run per point: each write of a flush (and of a recovery)
         log.write_text("")
