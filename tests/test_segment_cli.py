@@ -215,3 +215,19 @@ def test_scannet_folder_segment_and_evaluate(env, tmp_path):
     expected = evaluator.compute()
     got = evaluate_prediction_folder(out / "scannet", tmp_path, chair_id=5)
     assert got["num_gt"] == 1 and all(_same(got[k], expected[k]) for k in (*METRIC_COLUMNS, "num_pred"))
+
+
+def test_the_shipped_model_segments_the_example_room(tmp_path):
+    """A visitor's first command: weights/seg_synthetic.pt (the quick pipeline's GrabS model) on
+    examples/synthetic_room.npz (a test room: held-out objects), with no training step."""
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    room = repo / "examples" / "synthetic_room.npz"
+    code = segment_main([str(room), "--ckpt", str(repo / "weights" / "seg_synthetic.pt"), "--out", str(tmp_path),
+                         "--no-progress", "--no-pictures"])
+    assert code == 0
+    masks, instance = np.load(tmp_path / "synthetic_room.npz")["masks"], load_scene(room).instance
+    best = [((masks & (instance == i)).sum(1) / (masks | (instance == i)).sum(1)).max()
+            for i in np.unique(instance[instance > 0])]
+    assert len(best) == 4 and sum(iou >= 0.5 for iou in best) >= 3     # the objects are found
