@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from src.data.clutter import add_clutter, structure_cloud
+from src.data.clutter import add_clutter, structure_cloud, vertical_cut
 from src.data.object_store import ObjectKey, ObjectSamples, ObjectStore
 from src.data.partial_views import ViewRenderer, partial_point_cloud
 from priors.rotation import random_angles, rotate
@@ -55,8 +55,10 @@ class PriorBatchSampler:
             self._turns[key] = turn_flags(yaw_symmetries(surface[:: max(1, len(surface) // 5000)]))
         return self._turns[key]
 
-    def input_cloud(self, key: ObjectKey, rng: np.random.Generator, clutter: bool = True):
-        """One canonical input cloud (N, 3) and its is-object mask (N,)."""
+    def input_cloud(self, key: ObjectKey, rng: np.random.Generator, clutter: bool = True,
+                    cut_keep: tuple[float, float] | None = None):
+        """One canonical input cloud (N, 3) and its is-object mask (N,); with `cut_keep`, only the
+        side of a vertical plane holding U(cut_keep) of the object, then clutter without further cuts."""
         pc, n = self.data_cfg.objects.partial, int(self.prior_cfg.encoder.n_points)
         s = self.samples(key)
         if pc.occlusion:
@@ -66,10 +68,14 @@ class PriorBatchSampler:
                                         int(pc.image_size), float(pc.fov_deg), tuple(pc.distance))
         else:
             cloud = s.surface[rng.choice(len(s.surface), n, replace=False)]
+        clutter_cfg = self.clutter_config()
+        if cut_keep is not None:
+            cloud = vertical_cut(cloud, rng, cut_keep)
+            clutter_cfg = OmegaConf.merge(clutter_cfg, {"p_cut": 0.0})
         if not clutter:
             return cloud.astype(np.float32), np.ones(n, dtype=bool)
         others = [self.samples(self.keys[int(i)]).surface for i in rng.choice(len(self.keys), 2)]
-        return add_clutter(cloud, rng, others, self.clutter_config())
+        return add_clutter(cloud, rng, others, clutter_cfg)
 
     def queries(self, key: ObjectKey, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """SDF queries (Q, 3) and values (Q,) in the canonical frame: near-surface and uniform."""
@@ -89,15 +95,25 @@ class PriorBatchSampler:
         `negatives` (default: `with_sdf`, i.e. f_G's batches, not f_R's) admits `prior.negatives`."""
         keys = [self.keys[int(i)] for i in rng.choice(len(self.keys), b)]
         neg = self.prior_cfg.negatives
-        p_negative = float(neg.p) if (with_sdf if negatives is None else negatives) else 0.0
+        admitted = with_sdf if negatives is None else negatives
+        p_negative = float(neg.p) if admitted else 0.0
+        partial_cfg = neg.get("partial")
+        p_partial = float(partial_cfg.p) if admitted and partial_cfg is not None else 0.0
         symmetric = bool(self.prior_cfg.orientation.get("symmetric_loss", False))
         clouds, masks, queries, sdfs, turns = [], [], [], [], []
         for key in keys:
             # our option (p 0 = the paper, and no draw): a sample of room structure only, whose
             # target is "no surface anywhere" (every query at +empty_sdf), so a floor or a wall
             # alone decodes to nothing and fails the verdict
-            negative = p_negative > 0 and rng.random() < p_negative
-            if negative:
+            structure = p_negative > 0 and rng.random() < p_negative
+            # our option (p 0 = the paper, and no draw): part of an object, the side of a vertical
+            # cut keeping U(partial.keep) of it, with the same "no surface" target, so a container
+            # that cuts an object through fails the verdict instead of being completed into it
+            partial = not structure and p_partial > 0 and rng.random() < p_partial
+            if partial:
+                cloud, _ = self.input_cloud(key, rng, cut_keep=tuple(partial_cfg.keep))
+                is_object = np.zeros(len(cloud), dtype=bool)
+            elif structure:
                 cloud = structure_cloud(rng, int(self.prior_cfg.encoder.n_points), tuple(neg.size),
                                         float(neg.wall_height), float(self.data_cfg.objects.clutter.noise_std))
                 is_object = np.zeros(len(cloud), dtype=bool)
@@ -105,13 +121,13 @@ class PriorBatchSampler:
                 cloud, is_object = self.input_cloud(key, rng)
             centre = cloud.mean(axis=0)
             if symmetric:                      # measured once per object, only when the loss reads them
-                turns.append(np.array([True, False, False, False]) if negative else self.yaw_turns(key))
+                turns.append(np.array([True, False, False, False]) if structure else self.yaw_turns(key))
             clouds.append(cloud - centre)
             masks.append(is_object)
             if with_sdf:
                 q, d = self.queries(key, rng)
                 queries.append(q - centre)
-                sdfs.append(np.full_like(d, float(neg.empty_sdf)) if negative else d)
+                sdfs.append(np.full_like(d, float(neg.empty_sdf)) if structure or partial else d)
         canonical = torch.from_numpy(np.stack(clouds)).float()
         angles = random_angles(b, generator, float(self.prior_cfg.orientation.max_tilt_deg))
         out = {"observed": rotate(canonical, angles), "canonical": canonical, "angles": angles,

@@ -55,6 +55,9 @@ negatives:                 # our option: training samples of room structure only
   empty_sdf: 0.1           # surface), so structure alone reconstructs to nothing (0 = paper)
   size: [0.6, 1.6]         # floor patch side lengths
   wall_height: 1.2
+  partial:                 # our option: with probability p (0 = paper) a sample is the side of a vertical cut
+    p: 0.0                 # through an object keeping a fraction U(keep) of its points, with the same
+    keep: [0.25, 0.6]      # no-surface target: part of an object reconstructs to nothing
 init_from: null            # our option: a prior bundle whose networks (init_networks) start this run (fine-tuning);
                            # a stage that resumes from its own checkpoint takes that instead
 init_networks: [orientation, generative]   # which of the bundle's networks init_from loads (f_R, f_G)

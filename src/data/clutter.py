@@ -12,6 +12,15 @@ def _ball_crop(points: np.ndarray, rng: np.random.Generator, n: int) -> np.ndarr
     return points[order[: min(n, len(points))]]
 
 
+def vertical_cut(points: np.ndarray, rng: np.random.Generator, keep: tuple[float, float]) -> np.ndarray:
+    """The side of a random vertical plane holding a fraction U(keep) of the points (N, 3),
+    resampled with replacement to N points."""
+    angle = rng.uniform(0.0, 2.0 * np.pi)
+    proj = points[:, :2] @ np.array([np.cos(angle), np.sin(angle)])
+    kept = points[proj <= np.quantile(proj, rng.uniform(*keep))]
+    return kept[rng.choice(len(kept), size=len(points), replace=True)]
+
+
 def add_clutter(points: np.ndarray, rng: np.random.Generator, others: list[np.ndarray], cfg) -> tuple[np.ndarray, np.ndarray]:
     """Clutter an object cloud (N, 3) while keeping N points.
 
@@ -25,10 +34,7 @@ def add_clutter(points: np.ndarray, rng: np.random.Generator, others: list[np.nd
         # our option (p_cut 0 = the paper): only the side of a random vertical plane is observed,
         # a fraction U(cut_keep) of the points, while the SDF target stays the whole object, so the
         # prior learns to complete; a half object is then reconstructed whole and fails the Chamfer test
-        angle = rng.uniform(0.0, 2.0 * np.pi)
-        proj = pts[:, :2] @ np.array([np.cos(angle), np.sin(angle)])
-        keep = proj <= np.quantile(proj, rng.uniform(*cfg.cut_keep))
-        pts = pts[keep][rng.choice(int(keep.sum()), size=n, replace=True)]
+        pts = vertical_cut(pts, rng, tuple(cfg.cut_keep))
     if rng.random() < cfg.p_holes:
         for _ in range(int(rng.integers(1, cfg.max_holes + 1))):
             centre = pts[rng.integers(len(pts))]

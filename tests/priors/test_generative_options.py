@@ -123,6 +123,25 @@ def test_negatives_are_structure_only_with_an_empty_target(tmp_path):
     assert torch.equal(a["observed"], c["observed"]) and torch.equal(a["sdf"], c["sdf"])
 
 
+def test_partial_negatives_are_cut_objects_with_an_empty_target(tmp_path):
+    """prior.negatives.partial: f_G samples that keep one side of a vertical cut through an object
+    (a fraction U(keep) of its points) with the no-surface target; f_R batches never hold them."""
+    clean = ["data.objects.clutter.p_fragments=0", "data.objects.clutter.p_plane=0",
+             "data.objects.clutter.p_holes=0", "data.objects.clutter.noise_std=0"]
+    cfg = load_config(["experiment=smoke", f"data.cache_dir={tmp_path}", *clean, "prior.negatives.empty_sdf=0.1",
+                       "prior.negatives.partial.p=1.0", "prior.negatives.partial.keep=[0.3,0.3]"])
+    sampler = PriorBatchSampler(cfg.data, cfg.prior, 0, "train", cfg.data.cache_dir)
+    b = sampler.batch(4, np.random.default_rng(0), torch.Generator().manual_seed(0))
+    assert torch.all(b["sdf"] == 0.1) and not b["is_object"].any()
+    n = b["canonical"].shape[1]
+    for cloud in b["canonical"]:
+        distinct = len(torch.unique(cloud, dim=0))
+        assert 0.2 * n < distinct <= 0.3 * n + 1     # resampled from the 30% on one side of the plane
+    whole = sampler.batch(4, np.random.default_rng(0), torch.Generator().manual_seed(0), with_sdf=False)
+    assert whole["is_object"].all()                    # f_R trains on whole objects only
+    assert len(torch.unique(whole["canonical"][0], dim=0)) == n
+
+
 def test_init_from_starts_from_a_bundle_and_rejects_other_networks(tmp_path):
     import pytest
 
