@@ -11,7 +11,8 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from src.data.clutter import add_clutter, structure_cloud, vertical_cut
+from src.data.clutter import add_clutter, mixture_cloud, structure_cloud, vertical_cut
+from src.core.errors import GrabsError
 from src.data.object_store import ObjectKey, ObjectSamples, ObjectStore
 from src.data.partial_views import ViewRenderer, partial_point_cloud
 from priors.rotation import random_angles, rotate
@@ -99,6 +100,10 @@ class PriorBatchSampler:
         p_negative = float(neg.p) if admitted else 0.0
         partial_cfg = neg.get("partial")
         p_partial = float(partial_cfg.p) if admitted and partial_cfg is not None else 0.0
+        mixture_cfg = neg.get("mixture")
+        p_mixture = float(mixture_cfg.p) if admitted and mixture_cfg is not None else 0.0
+        if p_mixture > 0 and not 0.5 < float(mixture_cfg.max_share) <= 1.0:
+            raise GrabsError(f"prior.negatives.mixture.max_share must lie in (0.5, 1], got {mixture_cfg.max_share}")
         symmetric = bool(self.prior_cfg.orientation.get("symmetric_loss", False))
         clouds, masks, queries, sdfs, turns = [], [], [], [], []
         for key in keys:
@@ -110,7 +115,16 @@ class PriorBatchSampler:
             # cut keeping U(partial.keep) of it, with the same "no surface" target, so a container
             # that cuts an object through fails the verdict instead of being completed into it
             partial = not structure and p_partial > 0 and rng.random() < p_partial
-            if partial:
+            # our option (p 0 = the paper, and no draw): pieces of 2-3 objects side by side, none
+            # holding more than mixture.max_share of the points, with the same target
+            mixture = not (structure or partial) and p_mixture > 0 and rng.random() < p_mixture
+            if mixture:
+                others = [self.samples(self.keys[int(i)]).surface for i in rng.choice(len(self.keys), int(rng.integers(1, 3)))]
+                cloud, _ = mixture_cloud([self.samples(key).surface, *others], rng, int(self.prior_cfg.encoder.n_points),
+                                      float(mixture_cfg.max_share), tuple(mixture_cfg.scale),
+                                      float(self.data_cfg.objects.clutter.noise_std))
+                is_object = np.zeros(len(cloud), dtype=bool)
+            elif partial:
                 cloud, _ = self.input_cloud(key, rng, cut_keep=tuple(partial_cfg.keep))
                 is_object = np.zeros(len(cloud), dtype=bool)
             elif structure:
@@ -121,13 +135,13 @@ class PriorBatchSampler:
                 cloud, is_object = self.input_cloud(key, rng)
             centre = cloud.mean(axis=0)
             if symmetric:                      # measured once per object, only when the loss reads them
-                turns.append(np.array([True, False, False, False]) if structure else self.yaw_turns(key))
+                turns.append(np.array([True, False, False, False]) if structure or mixture else self.yaw_turns(key))
             clouds.append(cloud - centre)
             masks.append(is_object)
             if with_sdf:
                 q, d = self.queries(key, rng)
                 queries.append(q - centre)
-                sdfs.append(np.full_like(d, float(neg.empty_sdf)) if structure or partial else d)
+                sdfs.append(np.full_like(d, float(neg.empty_sdf)) if structure or partial or mixture else d)
         canonical = torch.from_numpy(np.stack(clouds)).float()
         angles = random_angles(b, generator, float(self.prior_cfg.orientation.max_tilt_deg))
         out = {"observed": rotate(canonical, angles), "canonical": canonical, "angles": angles,

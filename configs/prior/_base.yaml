@@ -58,6 +58,10 @@ negatives:                 # our option: training samples of room structure only
   partial:                 # our option: with probability p (0 = paper) a sample is the side of a vertical cut
     p: 0.0                 # through an object keeping a fraction U(keep) of its points, with the same
     keep: [0.25, 0.6]      # no-surface target: part of an object reconstructs to nothing
+  mixture:                 # our option: with probability p (0 = paper) a sample is pieces of 2-3 objects side by
+    p: 0.0                 # side (each U(0.3, 1) of its object, scaled U(scale)), none holding more than
+    max_share: 0.6         # max_share of the points, with the no-surface target: no single object, nothing
+    scale: [0.6, 1.0]
 init_from: null            # our option: a prior bundle whose networks (init_networks) start this run (fine-tuning);
                            # a stage that resumes from its own checkpoint takes that instead
 init_networks: [orientation, generative]   # which of the bundle's networks init_from loads (f_R, f_G)

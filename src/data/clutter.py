@@ -98,3 +98,35 @@ def structure_cloud(rng: np.random.Generator, n: int, size: tuple[float, float],
     pts = np.concatenate(parts)
     pts = pts + rng.normal(scale=noise_std, size=pts.shape)
     return pts[rng.permutation(n)].astype(np.float32)
+
+
+def mixture_cloud(surfaces: list[np.ndarray], rng: np.random.Generator, n: int, max_share: float,
+                  scale: tuple[float, float], noise_std: float) -> tuple[np.ndarray, np.ndarray]:
+    """A cloud (n, 3) of pieces of several objects standing side by side on one floor, none holding
+    more than `max_share` of the points. Each of `surfaces` (canonical (M, 3) clouds, two or more)
+    gives one piece: the part nearest a random point of it, holding U(0.3, 1) of the object (the
+    whole object at 1), scaled by U(scale); each piece touches or nearly touches the one before.
+    Returns the cloud and each point's piece (n,) int. For the prior's negatives
+    (`prior.negatives.mixture`): inputs that hold no single object."""
+    k = len(surfaces)
+    shares = rng.dirichlet(np.full(k, 2.0))
+    while shares.max() > max_share:
+        shares = rng.dirichlet(np.full(k, 2.0))
+    counts = rng.multinomial(n, shares)
+    pieces, previous = [], None
+    for surface, count in zip(surfaces, counts):
+        piece = _ball_crop(surface, rng, max(1, int(len(surface) * rng.uniform(0.3, 1.0))))
+        piece = (piece - piece.mean(axis=0)) * rng.uniform(*scale)
+        piece[:, 2] -= piece[:, 2].min()
+        radius = np.abs(piece[:, :2]).max()
+        if previous is not None:
+            centre, reach = previous
+            direction = rng.normal(size=2)
+            direction /= np.linalg.norm(direction)
+            piece[:, :2] += centre + direction * (reach + radius) * rng.uniform(0.7, 1.0)
+        previous = (piece[:, :2].mean(axis=0), radius)
+        pieces.append(piece[rng.choice(len(piece), size=count, replace=len(piece) < count)])
+    pts, piece = np.concatenate(pieces), np.repeat(np.arange(k), counts)
+    pts = pts + rng.normal(scale=noise_std, size=pts.shape)
+    order = rng.permutation(n)
+    return pts[order].astype(np.float32), piece[order]

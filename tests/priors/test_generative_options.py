@@ -4,6 +4,7 @@ import torch
 
 from priors.build import build_shape_prior
 from priors.training_data import PriorBatchSampler
+from src.data.clutter import mixture_cloud
 from src.core.config import load_config
 from src.stages.prior import warmup_factor
 
@@ -140,6 +141,33 @@ def test_partial_negatives_are_cut_objects_with_an_empty_target(tmp_path):
     whole = sampler.batch(4, np.random.default_rng(0), torch.Generator().manual_seed(0), with_sdf=False)
     assert whole["is_object"].all()                    # f_R trains on whole objects only
     assert len(torch.unique(whole["canonical"][0], dim=0)) == n
+
+
+def test_mixture_negatives_are_pieces_of_several_objects_with_an_empty_target(tmp_path):
+    """prior.negatives.mixture: f_G samples made of pieces of 2-3 objects side by side on one floor,
+    wider than one object, with the no-surface target; a max_share that cannot hold 2 pieces errs."""
+    import pytest
+
+    from src.core.errors import GrabsError
+
+    base = ["experiment=smoke", f"data.cache_dir={tmp_path}", "prior.negatives.empty_sdf=0.1"]
+    cfg = load_config(base + ["prior.negatives.mixture.p=1.0"])
+    sampler = PriorBatchSampler(cfg.data, cfg.prior, 0, "train", cfg.data.cache_dir)
+    b = sampler.batch(6, np.random.default_rng(0), torch.Generator().manual_seed(0))
+    assert torch.all(b["sdf"] == 0.1) and not b["is_object"].any()
+    surfaces = [sampler.samples(key).surface for key in sampler.keys[:3]]
+    for k in (2, 3):
+        cloud, piece = mixture_cloud(surfaces[:k], np.random.default_rng(k), 600, 0.6, (0.6, 1.0), 0.0)
+        assert cloud.shape == (600, 3) and np.bincount(piece, minlength=k).max() <= 0.6 * 600
+        assert len(np.unique(piece)) == k
+        floors = [cloud[piece == i, 2].min() for i in range(k)]
+        assert min(floors) >= 0.0 and max(floors) < 0.05                  # all stand on one floor
+        centres = np.stack([cloud[piece == i, :2].mean(0) for i in range(k)])
+        assert np.linalg.norm(centres[1:] - centres[:-1], axis=1).min() > 0.1   # side by side, not stacked
+    bad = load_config(base + ["prior.negatives.mixture.p=1.0", "prior.negatives.mixture.max_share=0.5"])
+    with pytest.raises(GrabsError, match="max_share"):
+        PriorBatchSampler(bad.data, bad.prior, 0, "train", bad.data.cache_dir).batch(
+            2, np.random.default_rng(0), torch.Generator().manual_seed(0))
 
 
 def test_init_from_starts_from_a_bundle_and_rejects_other_networks(tmp_path):
