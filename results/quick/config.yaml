@@ -1,5 +1,6 @@
 seed: 0
 device: cpu
+amp: 'off'
 run:
   root: runs
   name: pipeline-quick
@@ -18,6 +19,7 @@ baselines:
     iterations: 3
     margin: 1.2
   random_containers:
+    mode: random_policy
     per_scene: 50
 data:
   name: synthetic
@@ -99,6 +101,7 @@ data:
     test: 50
 prior:
   kind: vae
+  pretrained: weights/prior_synthetic.pt
   encoder:
     n_points: 512
     sa_npoints:
@@ -115,18 +118,29 @@ prior:
     - 128
     attention_heads: 4
     out_dim: 128
+    shape_kind: pointnet2
+    voxel:
+      resolution: 32
+      extent: 0.8
+      width: 16
   orientation:
     max_tilt_deg: 15.0
     canonical_points_loss: true
     l1_weight: 0.1
+    symmetric_loss: false
     hidden: 128
     lr: 0.0001
     batch_size: 32
     iterations: 2500
   latent_dim: 128
   decoder:
+    kind: mlp
     width: 128
     n_blocks: 3
+    grid:
+      resolution: 16
+      channels: 16
+      extent: 0.8
     fourier_frequencies: 4
     latent_scale: 0.1
   sdf_loss:
@@ -134,13 +148,33 @@ prior:
     near_fraction: 0.9
     far_error: 0.1
     far_weight: 0.5
+    balance_sign: false
   kl_weight: 1.0e-05
   clutter_warmup: 1500
   kl_warmup: 1500
   latent_norm: batch
   latent_norm_batches: 50
+  negatives:
+    p: 0.0
+    empty_sdf: 0.1
+    size:
+    - 0.6
+    - 1.6
+    wall_height: 1.2
+    partial:
+      p: 0.0
+      keep:
+      - 0.25
+      - 0.6
+  init_from: null
+  init_networks:
+  - orientation
+  - generative
   logvar_init: -9.0
+  ema_decay: 0.0
   lr: 0.001
+  lr_milestones: []
+  lr_decay: 0.1
   grad_clip: 4.0
   batch_size: 32
   iterations: 4000
@@ -153,7 +187,6 @@ prior:
     timesteps: 1000
     beta_start: 0.0001
     beta_end: 0.02
-    predict: x0
     denoiser_width: 256
     denoiser_layers: 3
     time_embedding_dim: 128
@@ -161,16 +194,27 @@ prior:
     lr: 0.0001
     iterations: 1500
   mesh:
-    grid_resolution: 32
-    grid_extent: 1.0
+    grid_resolution: 48
+    grid_extent: 0.75
     n_surface_samples: 4096
   objectness:
     sdf_threshold: 0.02
     reweight_rounds: true
     min_candidate_points: 50
+    latent_check:
+      enabled: false
+      k: 5
+      quantile: 0.95
+      objects_per_class: 50
   evaluation:
     objects_per_class: 20
     non_objects_per_kind: 20
+  validation:
+    every: 0
+    split: val
+    objects_per_class: 8
+    non_objects_per_kind: 10
+    select: last
   service:
     coarse_to_fine: true
     lipschitz: 2.0
@@ -196,6 +240,12 @@ rl:
     max_radius: 1.5
     max_height: null
     min_points: 50
+    floor_margin: null
+    structure:
+      distance: 0.02
+      min_fraction: 0.05
+      min_extent: 1.5
+      max_planes: 8
   move_step: 0.3
   resize_ratio: 0.75
   max_steps: 8
@@ -204,6 +254,8 @@ rl:
     negative: -1.0
     size_checks: true
     superpoint_vote: true
+    cap_margin: null
+    min_height: null
   ppo:
     clip: 0.2
     gae_lambda: 0.5
@@ -214,6 +266,7 @@ rl:
     epochs: 4
     minibatch_size: 64
     drop_failed_fraction: 0.9
+    drop_failed_min: 10
     grad_clip: 1.0
   iterations: 150
   masks:
@@ -221,6 +274,18 @@ rl:
     containment: 0.8
   prior_checkpoint: null
   checkpoint_every: 1
+  collector:
+    workers: 1
+    backend: process
+    launcher: mp
+    tcp_port: 10003
+    slurm:
+      timeout_min: 1440
+      slurm_partition: null
+      slurm_cpus_per_task: 8
+      slurm_gpus_per_node: 0
+    priors: local
+    priors_port: 10013
   joint: false
   buffer:
     capacity: 100000
@@ -238,7 +303,6 @@ seg:
     out_dim: 64
     blocks_per_level: 1
     norm: layer
-    backend: torch
   head:
     n_queries: null
     hidden_dim: 64
