@@ -97,7 +97,7 @@ class PriorBatchSampler:
         keys = [self.keys[int(i)] for i in rng.choice(len(self.keys), b)]
         neg = self.prior_cfg.negatives
         admitted = with_sdf if negatives is None else negatives
-        p_negative = float(neg.p) if admitted else 0.0
+        p_structure = float(neg.p) if admitted else 0.0
         partial_cfg = neg.get("partial")
         p_partial = float(partial_cfg.p) if admitted and partial_cfg is not None else 0.0
         mixture_cfg = neg.get("mixture")
@@ -110,7 +110,7 @@ class PriorBatchSampler:
             # our option (p 0 = the paper, and no draw): a sample of room structure only, whose
             # target is "no surface anywhere" (every query at +empty_sdf), so a floor or a wall
             # alone decodes to nothing and fails the verdict
-            structure = p_negative > 0 and rng.random() < p_negative
+            structure = p_structure > 0 and rng.random() < p_structure
             # our option (p 0 = the paper, and no draw): part of an object, the side of a vertical
             # cut keeping U(partial.keep) of it, with the same "no surface" target, so a container
             # that cuts an object through fails the verdict instead of being completed into it
