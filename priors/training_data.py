@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from src.data.clutter import add_clutter, mixture_cloud, structure_cloud, vertical_cut
+from src.data.clutter import add_clutter, cylinder_crop_on_floor, mixture_cloud, structure_cloud, vertical_cut
 from src.core.errors import GrabsError
 from src.data.object_store import ObjectKey, ObjectSamples, ObjectStore
 from src.data.partial_views import ViewRenderer, partial_point_cloud
@@ -102,6 +102,12 @@ class PriorBatchSampler:
         p_partial = float(partial_cfg.p) if admitted and partial_cfg is not None else 0.0
         mixture_cfg = neg.get("mixture")
         p_mixture = float(mixture_cfg.p) if admitted and mixture_cfg is not None else 0.0
+        floor_cfg = neg.get("on_floor")
+        p_on_floor = float(floor_cfg.p) if admitted and floor_cfg is not None else 0.0
+        if p_on_floor > 0 and not (0.0 < min(floor_cfg.keep) <= max(floor_cfg.keep) <= 1.0
+                                   and 0.0 <= min(floor_cfg.floor_share) <= max(floor_cfg.floor_share) < 1.0):
+            raise GrabsError("prior.negatives.on_floor needs 0 < keep <= 1 and 0 <= floor_share < 1, got "
+                             f"keep {list(floor_cfg.keep)}, floor_share {list(floor_cfg.floor_share)}")
         if p_mixture > 0 and not 0.5 < float(mixture_cfg.max_share) <= 1.0:
             raise GrabsError(f"prior.negatives.mixture.max_share must lie in (0.5, 1], got {mixture_cfg.max_share}")
         symmetric = bool(self.prior_cfg.orientation.get("symmetric_loss", False))
@@ -118,7 +124,16 @@ class PriorBatchSampler:
             # our option (p 0 = the paper, and no draw): pieces of 2-3 objects side by side, none
             # holding more than mixture.max_share of the points, with the same target
             mixture = not (structure or partial) and p_mixture > 0 and rng.random() < p_mixture
-            if mixture:
+            # our option (p 0 = the paper, and no draw): a cylinder over part of an object and the
+            # floor around it, as a container placed off-centre sees it, with the same target
+            on_floor = not (structure or partial or mixture) and p_on_floor > 0 and rng.random() < p_on_floor
+            if on_floor:
+                cloud = cylinder_crop_on_floor(self.samples(key).surface, rng, int(self.prior_cfg.encoder.n_points),
+                                               tuple(floor_cfg.keep), tuple(floor_cfg.radius), tuple(floor_cfg.floor_share),
+                                               float(self.data_cfg.objects.clutter.noise_std), float(floor_cfg.p_wall),
+                                               float(self.data_cfg.rooms.wall_height))
+                is_object = np.zeros(len(cloud), dtype=bool)
+            elif mixture:
                 others = [self.samples(self.keys[int(i)]).surface for i in rng.choice(len(self.keys), int(rng.integers(1, 3)))]
                 cloud, _ = mixture_cloud([self.samples(key).surface, *others], rng, int(self.prior_cfg.encoder.n_points),
                                       float(mixture_cfg.max_share), tuple(mixture_cfg.scale),
@@ -135,13 +150,13 @@ class PriorBatchSampler:
                 cloud, is_object = self.input_cloud(key, rng)
             centre = cloud.mean(axis=0)
             if symmetric:                      # measured once per object, only when the loss reads them
-                turns.append(np.array([True, False, False, False]) if structure or mixture else self.yaw_turns(key))
+                turns.append(np.array([True, False, False, False]) if structure or mixture or on_floor else self.yaw_turns(key))
             clouds.append(cloud - centre)
             masks.append(is_object)
             if with_sdf:
                 q, d = self.queries(key, rng)
                 queries.append(q - centre)
-                sdfs.append(np.full_like(d, float(neg.empty_sdf)) if structure or partial or mixture else d)
+                sdfs.append(np.full_like(d, float(neg.empty_sdf)) if structure or partial or mixture or on_floor else d)
         canonical = torch.from_numpy(np.stack(clouds)).float()
         angles = random_angles(b, generator, float(self.prior_cfg.orientation.max_tilt_deg))
         out = {"observed": rotate(canonical, angles), "canonical": canonical, "angles": angles,

@@ -22,10 +22,12 @@ def resolved_seg_settings(seg_cfg, data_cfg) -> dict:
 class SegmentationModel(nn.Module):
     """points [B x (N_i, 3)] -> head output {"class_logits" (B, Q, 2), "mask_logits" [B x (Q, N_i)], "aux"}."""
 
-    def __init__(self, backbone: SparseUNet, head: Mask3DHead, mask_threshold: float = 0.5, min_points: int = 0):
+    def __init__(self, backbone: SparseUNet, head: Mask3DHead, mask_threshold: float = 0.5, min_points: int = 0,
+                 nms_iou: float | None = None):
         super().__init__()
         self.backbone, self.head = backbone, head
         self.mask_threshold, self.min_points = float(mask_threshold), int(min_points)
+        self.nms_iou = None if nms_iou is None else float(nms_iou)
 
     def forward(self, points: Sequence[torch.Tensor]) -> dict:
         return self.head(self.backbone(list(points)), list(points))
@@ -37,4 +39,5 @@ class SegmentationModel(nn.Module):
         self.eval()
         out = self([points])
         self.train(was_training)
-        return postprocess(out["class_logits"][0], out["mask_logits"][0], self.mask_threshold, self.min_points)
+        return postprocess(out["class_logits"][0], out["mask_logits"][0], self.mask_threshold, self.min_points,
+                           self.nms_iou)

@@ -1,4 +1,5 @@
-"""Inference post-processing of one scene's decoder output into scored instance masks (no NMS)."""
+"""Inference post-processing of one scene's decoder output into scored instance masks (the paper's,
+with no NMS; `nms_iou` is our option)."""
 from __future__ import annotations
 
 import torch
@@ -10,7 +11,7 @@ OBJECT = 0  # class index of "object"; index 1 is "no-object"
 
 @torch.no_grad()
 def postprocess(class_logits: torch.Tensor, mask_logits: torch.Tensor, mask_threshold: float = 0.5,
-                min_points: int = 100) -> tuple[torch.Tensor, torch.Tensor]:
+                min_points: int = 100, nms_iou: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Instance masks and confidences of one scene.
 
     class_logits (Q, 2), mask_logits (Q, N) -> masks (K, N) bool, scores (K,) float, sorted by
@@ -18,7 +19,8 @@ def postprocess(class_logits: torch.Tensor, mask_logits: torch.Tensor, mask_thre
     (a tie counts as object) and its mask {sigmoid > mask_threshold} has at least `min_points`
     points and at least one. ">=" (not "> 100") so that exactly the masks the evaluator
     keeps (it drops masks with < 100 points) survive. score = mean sigmoid inside the mask x
-    object probability (Mask3D's score).
+    object probability (Mask3D's score). With `nms_iou` (our option; None = the paper), a mask whose
+    IoU with a better-scoring kept mask exceeds it is dropped (greedy mask NMS).
     """
     if class_logits.ndim != 2 or class_logits.shape[1] != 2 or mask_logits.ndim != 2 \
             or mask_logits.shape[0] != class_logits.shape[0]:
@@ -32,4 +34,21 @@ def postprocess(class_logits: torch.Tensor, mask_logits: torch.Tensor, mask_thre
     mean_inside = (probs * masks).sum(1) / counts.clamp_min(1)
     scores = (mean_inside * cls[:, OBJECT])[keep]
     order = scores.argsort(descending=True, stable=True)
-    return masks[keep][order], scores[order]
+    masks, scores = masks[keep][order], scores[order]
+    if nms_iou is not None and len(scores) > 1:
+        masks, scores = mask_nms(masks, scores, float(nms_iou))
+    return masks, scores
+
+
+def mask_nms(masks: torch.Tensor, scores: torch.Tensor, iou: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Greedy NMS on point masks (K, N) bool sorted best first: keeps a mask unless its IoU with a
+    kept one exceeds `iou`. By hand: torchvision's NMS takes boxes, not point masks; K is the few
+    queries of one scene, so the (K, K) IoU matrix is small."""
+    m = masks.float()
+    inter = m @ m.T
+    sizes = m.sum(1)
+    ious = inter / (sizes[:, None] + sizes[None, :] - inter).clamp_min(1.0)
+    kept = torch.zeros(len(scores), dtype=torch.bool)
+    for k in range(len(scores)):
+        kept[k] = not bool((ious[k, kept] > iou).any())
+    return masks[kept], scores[kept]

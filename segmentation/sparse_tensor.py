@@ -153,7 +153,7 @@ class SparseTensor:
             if r > HASH_PAD:
                 raise GrabsError(f"submanifold kernel_size {kernel_size} exceeds {2 * HASH_PAD + 1}")
             offsets = kernel_offsets(kernel_size, centred=True).to(self.coords.device)  # (K3, 3)
-            k3, centre = offsets.shape[0], offsets.shape[0] // 2
+            centre = offsets.shape[0] // 2
             _, extent, keys, _, _ = self._hash()
             delta = (offsets[:centre, 0] * extent[2] + offsets[:centre, 1]) * extent[3] + offsets[:centre, 2]
             # Offsets k < centre only: offset k3-1-k is -offset_k, whose pairs are the same

@@ -27,14 +27,15 @@ prior:
   checkpoint_every: 100
   diffusion: {iterations: 200, denoiser_width: 256}
 policy: {n_points: 512, feature_dim: 64, trunk_hidden: 128}
-rl: {n_agents: 10, iterations: 8}
+rl: {n_agents: 10, iterations: 20}   # 20 training rooms visited, so the branch has as many rooms as the supervised one
 seg:
   backbone: {voxel_size: 0.1, widths: [16, 32, 64, 64], out_dim: 64}
   head: {hidden_dim: 64, n_heads: 4, ffn_dim: 256, n_layers: 2, max_attention_points: 1024, mask_position: true}
   lr: 1.0e-3
   schedule: onecycle
   batch_size: 4
-  epochs: 10
+  epochs: 40               # the supervised demo branch: AP50 11.1 after 10 epochs, 40.4 after 40 (docs/measurements/stage2.md)
+  inference: {nms_iou: 0.5}   # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run (docs/measurements/stage2.md)
 baselines:
   efem: {n_seeds: 8, iterations: 2}
   random_containers: {per_scene: 10}

@@ -4,7 +4,7 @@
 #   prior.latent_norm, prior.logvar_init, prior.kl_warmup, prior.clutter_warmup (for a prior it trains),
 #   rl.container.structure (floor and walls left out of containers), seg.head.mask_position,
 #   baselines.random_containers.mode=random_policy (the agent's budget and checks for ablation 3),
-#   seg.schedule=onecycle.
+#   seg.schedule=onecycle, seg.inference.nms_iou.
 # Why these values (the measurements behind them): docs/measurements/stage1.md and stage2.md.
 data:
   objects:
@@ -37,6 +37,7 @@ seg:
   schedule: onecycle
   batch_size: 4
   epochs: 24
+  inference: {nms_iou: 0.5}   # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run (docs/measurements/stage2.md)
 policy: {n_points: 512, feature_dim: 64, trunk_hidden: 128}   # half the paper's container sample, narrower projections
 rl:
   n_agents: 10             # the authors' setting for the synthetic rooms

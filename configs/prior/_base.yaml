@@ -62,6 +62,12 @@ negatives:                 # our option: training samples of room structure only
     p: 0.0                 # side (each U(0.3, 1) of its object, scaled U(scale)), none holding more than
     max_share: 0.6         # max_share of the points, with the no-surface target: no single object, nothing
     scale: [0.6, 1.0]
+  on_floor:                # our option: with probability p (0 = paper) a sample is what a container placed
+    p: 0.0                 # off-centre over an object on the floor holds: the object's points inside a
+    keep: [0.2, 0.7]       # vertical cylinder of radius U(radius) keeping U(keep) of it, and a U(floor_share)
+    radius: [0.4, 0.7]     # fraction of floor points over the cylinder's disc, with the no-surface target
+    floor_share: [0.3, 0.6]
+    p_wall: 0.0            # and with this probability a wall of the room's height just behind the object
 init_from: null            # our option: a prior bundle whose networks (init_networks) start this run (fine-tuning);
                            # a stage that resumes from its own checkpoint takes that instead
 init_networks: [orientation, generative]   # which of the bundle's networks init_from loads (f_R, f_G)

@@ -31,6 +31,7 @@ checkpoint_every: 1        # epochs between atomic checkpoints
 inference:
   mask_threshold: 0.5
   min_points: null         # null = the dataset's data.segmentation.min_points (100 real, 0 synthetic)
+  nms_iou: null            # our option (null = paper, no NMS): drop a mask whose IoU with a better-scoring one exceeds this
 augment:
   z_rotation: true
   flips: true

@@ -130,3 +130,67 @@ def mixture_cloud(surfaces: list[np.ndarray], rng: np.random.Generator, n: int, 
     pts = pts + rng.normal(scale=noise_std, size=pts.shape)
     order = rng.permutation(n)
     return pts[order].astype(np.float32), piece[order]
+
+
+def cylinder_crop_on_floor(surface: np.ndarray, rng: np.random.Generator, n: int, keep: tuple[float, float],
+                           radius: tuple[float, float], floor_share: tuple[float, float],
+                           noise_std: float, p_wall: float = 0.0, wall_height: float = 1.2) -> np.ndarray:
+    """A cloud (n, 3) like a container placed off-centre over an object standing on the floor: the
+    part of `surface` (a canonical (M, 3) cloud) inside a vertical cylinder of radius U(radius)
+    holding U(keep) of the object, and a U(floor_share) fraction of structure points inside the
+    cylinder: the floor over its disc at the object's base and, with probability `p_wall`, a wall
+    of `wall_height` just behind the object where that wall crosses the disc (the structure points
+    split by area; floor beyond the wall dropped). For the prior's negatives
+    (`prior.negatives.on_floor`): part of an object, or an object beside much room structure.
+    Draws centres until the kept share falls inside `keep` (at most 50 tries, then the closest)."""
+    mean_xy = surface[:, :2].mean(axis=0)
+    xy = surface[:, :2] - mean_xy
+    extent = float(np.abs(xy).max())
+    target = rng.uniform(*keep)
+    best = None
+    for _ in range(50):
+        r = rng.uniform(*radius)
+        direction = rng.normal(size=2)
+        centre = direction / np.linalg.norm(direction) * rng.uniform(0.0, extent + r)
+        inside = np.linalg.norm(xy - centre, axis=1) < r
+        gap = abs(inside.mean() - target)
+        if inside.any() and (best is None or gap < best[0]):
+            best = (gap, inside, centre, r)
+        if keep[0] <= inside.mean() <= keep[1]:
+            break
+    _, inside, centre, r = best
+    n_structure = int(round(n * rng.uniform(*floor_share)))
+    piece = surface[inside]
+    piece = piece[rng.choice(len(piece), size=n - n_structure, replace=len(piece) < n - n_structure)]
+    # optional wall: a vertical plane with normal `normal`, just beyond the object's far side
+    wall = None
+    if p_wall > 0 and rng.random() < p_wall:
+        angle = rng.uniform(0.0, 2.0 * np.pi)
+        normal = np.array([np.cos(angle), np.sin(angle)])
+        offset = float((xy @ normal).max()) + rng.uniform(0.0, 0.1)
+        depth = offset - float(centre @ normal)          # signed distance of the wall from the disc's centre
+        if abs(depth) < r:
+            wall = (normal, offset, 2.0 * np.sqrt(r**2 - depth**2))
+    floor_area = np.pi * r**2
+    n_wall = 0
+    if wall is not None:
+        wall_area = wall[2] * wall_height
+        n_wall = int(round(n_structure * wall_area / (wall_area + floor_area)))
+    floor = np.empty((0, 2))
+    while len(floor) < n_structure - n_wall:   # uniform on the disc, on the object's side of the wall
+        a, d = rng.uniform(0.0, 2.0 * np.pi, n), r * np.sqrt(rng.uniform(0.0, 1.0, n))
+        cand = centre + np.stack([d * np.cos(a), d * np.sin(a)], axis=1)
+        if wall is not None:
+            cand = cand[cand @ wall[0] <= wall[1]]
+        floor = np.concatenate([floor, cand])
+    floor = floor[: n_structure - n_wall]
+    parts = [piece, np.column_stack([floor + mean_xy, np.full(len(floor), surface[:, 2].min())])]
+    if wall is not None:
+        normal, offset, chord = wall
+        along = np.array([-normal[1], normal[0]])
+        foot = normal * offset + along * (float(centre @ along) + rng.uniform(-0.5, 0.5, n_wall)[:, None] * chord)
+        height = surface[:, 2].min() + rng.uniform(0.0, wall_height, n_wall)
+        parts.append(np.column_stack([foot + mean_xy, height]))
+    pts = np.concatenate(parts)
+    pts = pts + rng.normal(scale=noise_std, size=pts.shape)
+    return pts[rng.permutation(n)].astype(np.float32)

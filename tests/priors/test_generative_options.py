@@ -4,7 +4,7 @@ import torch
 
 from priors.build import build_shape_prior
 from priors.training_data import PriorBatchSampler
-from src.data.clutter import mixture_cloud
+from src.data.clutter import cylinder_crop_on_floor, mixture_cloud
 from src.core.config import load_config
 from src.stages.prior import warmup_factor
 
@@ -166,6 +166,42 @@ def test_mixture_negatives_are_pieces_of_several_objects_with_an_empty_target(tm
         assert np.linalg.norm(centres[1:] - centres[:-1], axis=1).min() > 0.1   # side by side, not stacked
     bad = load_config(base + ["prior.negatives.mixture.p=1.0", "prior.negatives.mixture.max_share=0.5"])
     with pytest.raises(GrabsError, match="max_share"):
+        PriorBatchSampler(bad.data, bad.prior, 0, "train", bad.data.cache_dir).batch(
+            2, np.random.default_rng(0), torch.Generator().manual_seed(0))
+
+
+def test_on_floor_negatives_are_part_of_an_object_in_a_cylinder_with_floor(tmp_path):
+    """prior.negatives.on_floor: f_G samples of an object's points inside a vertical cylinder (a share
+    U(keep) of the object) and U(floor_share) floor points over the cylinder's disc, with the
+    no-surface target; bad ranges are a one-line error."""
+    import pytest
+
+    from src.core.errors import GrabsError
+
+    base = ["experiment=smoke", f"data.cache_dir={tmp_path}", "prior.negatives.empty_sdf=0.1"]
+    cfg = load_config(base + ["prior.negatives.on_floor.p=1.0"])
+    sampler = PriorBatchSampler(cfg.data, cfg.prior, 0, "train", cfg.data.cache_dir)
+    b = sampler.batch(4, np.random.default_rng(0), torch.Generator().manual_seed(0))
+    assert torch.all(b["sdf"] == 0.1) and not b["is_object"].any()
+    rng = np.random.default_rng(1)
+    surface = rng.normal(size=(4000, 3))
+    surface = (surface / np.linalg.norm(surface, axis=1, keepdims=True) * 0.5 + [0.2, -0.1, 0.5]).astype(np.float32)
+    for seed in range(5):
+        cloud = cylinder_crop_on_floor(surface, np.random.default_rng(seed), 500, (0.3, 0.4), (0.5, 0.5), (0.4, 0.4), 0.0)
+        floor = cloud[:, 2] == surface[:, 2].min()
+        assert cloud.shape == (500, 3) and floor.sum() == 200          # 40% floor, at the object's base
+        xy = cloud[:, :2]
+        assert np.linalg.norm(xy - xy[floor].mean(0), axis=1).max() < 0.5 + 0.1   # all inside the cylinder
+        assert {tuple(p) for p in cloud[~floor]} <= {tuple(p) for p in surface}   # the rest: object points
+        kept = (np.linalg.norm(surface[:, :2] - xy[floor].mean(0), axis=1) < 0.5).mean()
+        assert 0.2 < kept < 0.5                                          # the cylinder holds U(0.3, 0.4) of it
+    walls = [cylinder_crop_on_floor(surface, np.random.default_rng(seed), 500, (0.9, 1.0), (0.7, 0.7), (0.5, 0.5), 0.0,
+                                    p_wall=1.0, wall_height=1.2) for seed in range(5)]
+    tall = [(c[:, 2] > surface[:, 2].max() + 1e-6).sum() for c in walls]
+    assert max(tall) > 0                   # a wall behind the object rises above it (1.2 > the ball's 1.0)
+    assert all(np.isclose(c[:, 2], surface[:, 2].min()).sum() + t <= 250 for c, t in zip(walls, tall))   # structure: 50%
+    bad = load_config(base + ["prior.negatives.on_floor.p=1.0", "prior.negatives.on_floor.floor_share=[0.5,1.0]"])
+    with pytest.raises(GrabsError, match="on_floor"):
         PriorBatchSampler(bad.data, bad.prior, 0, "train", bad.data.cache_dir).batch(
             2, np.random.default_rng(0), torch.Generator().manual_seed(0))
 

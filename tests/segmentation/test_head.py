@@ -268,6 +268,30 @@ def test_postprocess_filters_and_orders():
     assert sorted(int(m.sum()) for m in out_masks) == [99, 100, 120]
 
 
+def test_postprocess_nms_drops_only_the_worse_of_overlapping_masks():
+    """seg.inference.nms_iou: a mask overlapping a better-scoring one above the IoU is dropped; a
+    disjoint one stays; None (the paper) keeps all."""
+    cls = torch.tensor([[4.0, 0.0], [2.0, 0.0], [3.0, 0.0]])
+    masks = torch.full((3, 300), -5.0)
+    masks[0, :100] = 5.0      # best
+    masks[1, 10:110] = 5.0    # IoU 90/110 = 0.82 with query 0, worse score: a duplicate
+    masks[2, 200:300] = 5.0   # disjoint
+    kept, scores = postprocess(cls, masks, min_points=0, nms_iou=0.5)
+    assert [int(m.nonzero()[0]) for m in kept] == [0, 200] and torch.all(scores[:-1] >= scores[1:])
+    assert len(postprocess(cls, masks, min_points=0, nms_iou=0.9)[0]) == 3    # 0.82 < 0.9: kept
+    assert len(postprocess(cls, masks, min_points=0)[0]) == 3
+
+
 def test_postprocess_empty():
     masks, scores = postprocess(torch.tensor([[0.0, 2.0]] * 3), torch.randn(3, 50))
     assert masks.shape == (0, 50) and masks.dtype == torch.bool and scores.shape == (0,)
+
+
+def test_model_takes_nms_from_config_and_old_bundles_keep_the_paper_postprocessing():
+    from src.core.config import load_config
+
+    cfg = load_config(["experiment=smoke", "seg.inference.nms_iou=0.5"])
+    assert build_model(cfg.seg, cfg.data).nms_iou == 0.5
+    old = OmegaConf.to_container(cfg.seg)
+    del old["inference"]["nms_iou"]                 # a bundle's seg config from before the option
+    assert build_model(OmegaConf.create(old), cfg.data).nms_iou is None
