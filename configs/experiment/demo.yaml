@@ -34,7 +34,7 @@ seg:
   lr: 1.0e-3
   schedule: onecycle
   batch_size: 4
-  epochs: 40               # the supervised demo branch: AP50 11.1 after 10 epochs, 40.4 after 40 (docs/measurements/stage2.md)
+  epochs: 30               # the supervised demo branch: AP50 11.1 after 10 epochs, 40.4 after 40; 30 keeps make demo under 15 min
   inference: {nms_iou: 0.5}   # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run (docs/measurements/stage2.md)
 baselines:
   efem: {n_seeds: 8, iterations: 2}
