@@ -19,6 +19,7 @@ baselines:
     iterations: 2
     margin: 1.2
   random_containers:
+    mode: cylinders
     per_scene: 10
 data:
   name: synthetic
@@ -160,6 +161,29 @@ prior:
     - 0.6
     - 1.6
     wall_height: 1.2
+    partial:
+      p: 0.0
+      keep:
+      - 0.25
+      - 0.6
+    mixture:
+      p: 0.0
+      max_share: 0.6
+      scale:
+      - 0.6
+      - 1.0
+    on_floor:
+      p: 0.0
+      keep:
+      - 0.2
+      - 0.7
+      radius:
+      - 0.4
+      - 0.7
+      floor_share:
+      - 0.3
+      - 0.6
+      p_wall: 0.0
   init_from: null
   init_networks:
   - orientation
@@ -262,7 +286,7 @@ rl:
     drop_failed_fraction: 0.9
     drop_failed_min: 10
     grad_clip: 1.0
-  iterations: 8
+  iterations: 20
   masks:
     merge_iou: 0.5
     containment: 0.8
@@ -270,6 +294,16 @@ rl:
   checkpoint_every: 1
   collector:
     workers: 1
+    backend: process
+    launcher: mp
+    tcp_port: 10003
+    slurm:
+      timeout_min: 1440
+      slurm_partition: null
+      slurm_cpus_per_task: 8
+      slurm_gpus_per_node: 0
+    priors: local
+    priors_port: 10013
   joint: false
   buffer:
     capacity: 100000
@@ -305,12 +339,13 @@ seg:
   weight_decay: 0.0
   schedule: onecycle
   batch_size: 4
-  epochs: 10
+  epochs: 30
   grad_clip: 1.0
   checkpoint_every: 1
   inference:
     mask_threshold: 0.5
     min_points: null
+    nms_iou: 0.5
   augment:
     z_rotation: true
     flips: true
