@@ -4,7 +4,7 @@
 #   prior.latent_norm, prior.logvar_init, prior.kl_warmup, prior.clutter_warmup (for a prior it trains),
 #   rl.container.structure (floor and walls left out of containers), seg.head.mask_position,
 #   baselines.random_containers.mode=random_policy (the agent's budget and checks for ablation 3),
-#   seg.schedule=onecycle, seg.inference.nms_iou.
+#   seg.schedule=onecycle, seg.inference.nms_iou, seg.head.n_queries.
 # Why these values (the measurements behind them): docs/measurements/stage1.md and stage2.md.
 data:
   objects:
@@ -32,7 +32,8 @@ prior:
   diffusion: {iterations: 1500, denoiser_width: 256}
 seg:
   backbone: {voxel_size: 0.1, widths: [16, 32, 64, 64], out_dim: 64}
-  head: {hidden_dim: 64, n_heads: 4, ffn_dim: 256, n_layers: 2, max_attention_points: 1024, mask_position: true}
+  head: {hidden_dim: 64, n_heads: 4, ffn_dim: 256, n_layers: 2, max_attention_points: 1024, mask_position: true,
+         n_queries: 20}   # twice the dataset's 10: supervised AP50 82.7 against 77.0 (docs/measurements/stage2.md)
   lr: 1.0e-3
   schedule: onecycle
   batch_size: 4
