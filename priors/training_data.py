@@ -149,14 +149,18 @@ class PriorBatchSampler:
             else:
                 cloud, is_object = self.input_cloud(key, rng)
             centre = cloud.mean(axis=0)
+            empty_target = structure or partial or mixture or on_floor   # every negative kind: no surface
             if symmetric:                      # measured once per object, only when the loss reads them
-                turns.append(np.array([True, False, False, False]) if structure or mixture or on_floor else self.yaw_turns(key))
+                # the object's symmetric turns hold for a part of it (partial), not once floor,
+                # walls or other objects are beside it
+                whole_frame = empty_target and not partial
+                turns.append(np.array([True, False, False, False]) if whole_frame else self.yaw_turns(key))
             clouds.append(cloud - centre)
             masks.append(is_object)
             if with_sdf:
                 q, d = self.queries(key, rng)
                 queries.append(q - centre)
-                sdfs.append(np.full_like(d, float(neg.empty_sdf)) if structure or partial or mixture or on_floor else d)
+                sdfs.append(np.full_like(d, float(neg.empty_sdf)) if empty_target else d)
         canonical = torch.from_numpy(np.stack(clouds)).float()
         angles = random_angles(b, generator, float(self.prior_cfg.orientation.max_tilt_deg))
         out = {"observed": rotate(canonical, angles), "canonical": canonical, "angles": angles,

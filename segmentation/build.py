@@ -40,9 +40,8 @@ def build_model(seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> Segmen
     backbone = build_backbone(seg_cfg.backbone) if backbone is None else backbone
     head_cfg = OmegaConf.create({**OmegaConf.to_container(seg_cfg.head), "n_queries": settings["n_queries"]})
     # bundles written before `seg.inference.nms_iou` existed take the paper's post-processing (no NMS)
-    nms_iou = seg_cfg.inference.get("nms_iou")
     return SegmentationModel(backbone, build_head(head_cfg, backbone.out_dim), float(seg_cfg.inference.mask_threshold),
-                             settings["min_points"], None if nms_iou is None else float(nms_iou))
+                             settings["min_points"], seg_cfg.inference.get("nms_iou"))
 
 
 def build_criterion(loss_cfg) -> SetCriterion:

@@ -140,7 +140,8 @@ def cylinder_crop_on_floor(surface: np.ndarray, rng: np.random.Generator, n: int
     holding U(keep) of the object, and a U(floor_share) fraction of structure points inside the
     cylinder: the floor over its disc at the object's base and, with probability `p_wall`, a wall
     of `wall_height` just behind the object where that wall crosses the disc (the structure points
-    split by area; floor beyond the wall dropped). For the prior's negatives
+    split between wall and floor by the wall's area against the whole disc's; floor beyond the wall
+    is dropped). For the prior's negatives
     (`prior.negatives.on_floor`): part of an object, or an object beside much room structure.
     Draws centres until the kept share falls inside `keep` (at most 50 tries, then the closest)."""
     mean_xy = surface[:, :2].mean(axis=0)
