@@ -60,6 +60,16 @@ def make_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], service, seed: 
     return TransformedEnv(base, Compose(reward, StepCounter(max_steps=int(rl.max_steps))))
 
 
+def split_check(split) -> dict:
+    """`rl.reward.split` -> the service's split_share / split_gap (our option; share null = off)."""
+    if split.share is None:
+        return {}
+    share, gap = float(split.share), float(split.gap)
+    if not (0.0 < share <= 0.5 and gap > 1.0):
+        raise GrabsError(f"rl.reward.split needs share in (0, 0.5] and gap > 1 (median spacings), got {share}, {gap}")
+    return {"split_share": share, "split_gap": gap}
+
+
 def build_reward_service(cfg, prior_checkpoint=None, log=print):
     """cfg: the full config; prior_checkpoint: a prior bundle or its run directory (not for the oracle).
 
@@ -90,4 +100,5 @@ def build_reward_service(cfg, prior_checkpoint=None, log=print):
     return PriorService.from_bundle(bundle, settings, s, cache=cache,
                                     size_bounds=None if bounds is None else dict(bounds),
                                     cut_height=None if margin is None else float(cap) - float(margin),
-                                    min_height=None if cfg.rl.reward.min_height is None else float(cfg.rl.reward.min_height))
+                                    min_height=None if cfg.rl.reward.min_height is None else float(cfg.rl.reward.min_height),
+                                    **split_check(cfg.rl.reward.split))

@@ -13,7 +13,7 @@ containers' (C_x, C_y, C_d); with a `scene_id` they key the verdict cache.
 Steps per container (docs/design.md §2), all batched: centre the valid
 points -> f_R -> canonicalise -> f_G encodes and queries the SDF at the points, with the authors'
 two re-weighting rounds (re-encode the points the shape explains) -> candidate |sdf| < δ_d ->
-optional superpoint vote, size checks and [our options] cap and flatness checks -> encode the
+optional superpoint vote, size checks and [our options] cap, flatness and split checks -> encode the
 candidate -> [our option: its latent must be typical of single objects, `priors/latent_reference.py`]
 -> SDF volume on the exact grid
 (coarse-to-fine, only for candidates that passed the cheap checks) -> marching cubes -> dense
@@ -34,6 +34,7 @@ import trimesh
 from priors.build import bundle_verdict_settings
 from priors.coarse_to_fine import ROWS_PER_CALL, sdf_volume_coarse_to_fine, sdf_volume_dense
 from priors.latent_reference import LatentReference
+from priors.pieces import second_piece_share
 from priors.reconstruction import chamfer_distance
 from priors.rotation import canonicalise
 from priors.verdict_cache import VerdictCache
@@ -92,6 +93,7 @@ class PriorService:
                  lipschitz: float = 2.0, size_bounds: dict | None = None, diffusion=None, ddim_steps: int = 20,
                  latent_reference: LatentReference | None = None, latent_gate: bool = True,
                  cut_height: float | None = None, min_height: float | None = None,
+                 split_share: float | None = None, split_gap: float = 3.0,
                  cache: VerdictCache | None = None, seed: int = 0):
         self.orientation, self.prior = orientation.eval(), prior.eval()
         self.diffusion = None if diffusion is None else diffusion.eval()
@@ -107,6 +109,10 @@ class PriorService:
         self.cut_height = None if cut_height is None else float(cut_height)
         # our option: a candidate whose vertical extent is below `min_height` is flat (a floor patch)
         self.min_height = None if min_height is None else float(min_height)
+        # our option: a candidate whose second-largest connected piece (`priors/pieces.py`, gaps of
+        # `split_gap` median spacings) holds at least `split_share` of its points is several objects
+        self.split_share = None if split_share is None else float(split_share)
+        self.split_gap = float(split_gap)
         self.ddim_steps, self.cache, self.seed = int(ddim_steps), cache, int(seed)
         # our option: candidates must also have a typical latent. latent_gate=False only measures
         # `typicality` (every candidate is reconstructed, positives are the paper's), so one pass
@@ -261,6 +267,10 @@ class PriorService:
                 ok &= (top < self.cut_height).numpy()
             if self.min_height is not None:
                 ok &= (top - bottom >= self.min_height).numpy()
+        if self.split_share is not None:
+            xyz = pts.numpy()
+            for j in np.flatnonzero(ok):
+                ok[j] = second_piece_share(xyz[j][mask[j]], self.split_gap) < self.split_share
         return rows, mask, ok, can
 
     @torch.no_grad()

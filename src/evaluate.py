@@ -139,7 +139,8 @@ def _evaluate_buffers(args) -> int:
         raise GrabsError(f"--labels names {len(labels)} buffers, {len(roots)} given")
     cfg = load_config(overrides)
     instances = buffer_instances(cfg.data, int(cfg.seed), roots)
-    results = {label: analyse_buffer(root, instances, args.bins) for label, root in zip(labels, roots)}
+    results = {label: analyse_buffer(root, instances, args.bins, int(cfg.rl.masks.min_hits))
+               for label, root in zip(labels, roots)}
     paths = write_buffer_analysis(results, Path(args.out), f"Pseudo-mask buffers ({', '.join(labels)})")
     print(Path(paths[1]).read_text(), end="")
     print(f"\nwrote {', '.join(map(str, paths))}")

@@ -103,3 +103,11 @@ def test_pretrained_prior_is_evaluated_not_trained(tmp_path):
     other = Pipeline(load_config(base + ["prior=diffusion", f"prior.pretrained={fixture}"]), tmp_path / "a")
     with pytest.raises(GrabsError, match="is a prior of kind vae but prior=diffusion"):
         other._evaluate_pretrained(fixture, tmp_path / "a")
+
+
+def test_the_paper_agent_row_sets_each_of_our_options_to_the_papers_value():
+    from src.stages.pipeline import paper_agent_overrides
+
+    assert paper_agent_overrides(load_config(["experiment=paper"])) == {}
+    ours = load_config(["experiment=paper", "rl.container.structure.distance=0.02", "rl.masks.min_hits=2"])
+    assert paper_agent_overrides(ours) == {"rl.container.structure.distance": None, "rl.masks.min_hits": 1}

@@ -2,7 +2,8 @@
 # turns on these options beside the paper (each documented where it is defined):
 #   prior.pretrained (the shipped prior), prior.decoder.fourier_frequencies and latent_scale,
 #   prior.latent_norm, prior.logvar_init, prior.kl_warmup, prior.clutter_warmup (for a prior it trains),
-#   rl.container.structure (floor and walls left out of containers), seg.head.mask_position,
+#   rl.container.structure (floor and walls left out of containers), rl.reward.split (two objects apart are
+#   negative), seg.head.mask_position,
 #   baselines.random_containers.mode=random_policy (the agent's budget and checks for ablation 3),
 #   seg.schedule=onecycle, seg.inference.nms_iou, seg.head.n_queries.
 # Why these values (the measurements behind them): docs/measurements/stage1.md and stage2.md.
@@ -44,6 +45,8 @@ rl:
   n_agents: 10             # the authors' setting for the synthetic rooms
   container:
     structure: {distance: 0.02}   # containers leave out floor and walls: the best measured setting (docs/measurements/stage2.md)
+  reward:
+    split: {share: 0.2}    # two objects apart are negative: 12% of the merged masks spanned several objects (docs/measurements/stage2.md)
   iterations: 150          # training rooms visited (~13 s each with the quick prior on one core: bench_rl)
 baselines:
   random_containers: {mode: random_policy}   # ablation (3) with the agent's rooms, containers, checks and verdicts

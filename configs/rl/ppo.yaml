@@ -24,6 +24,9 @@ reward:                    # the verdict itself: prior.objectness and data.chamf
   cap_margin: null         # our option (null = off, paper): a candidate whose top is within this of the container's
                            # height cap is cut by the container (walls are), so negative
   min_height: null         # our option (null = off, paper): a candidate less tall than this is flat (a floor patch): negative
+  split:                   # our option (share null = off, paper): a candidate whose points fall into pieces more than
+    share: null            # `gap` median point spacings apart, the second largest holding >= `share` of them, is
+    gap: 3.0               # several objects: negative (priors/pieces.py)
 ppo:
   clip: 0.2
   gae_lambda: 0.5
@@ -40,6 +43,7 @@ iterations: 450            # training scenes visited, one PPO update each
 masks:
   merge_iou: 0.5
   containment: 0.8
+  min_hits: 1              # our option: train on merged masks found by at least this many positives (1: all, the paper)
 prior_checkpoint: null     # the frozen prior: runs/<prior run>/checkpoints/prior.pt (not needed for prior=oracle)
 checkpoint_every: 1        # iterations between (buffer flush + atomic checkpoint); joint training reads flushed masks
 collector:                 # our option: collection across processes (src/stages/rl_collection.py, torchrl's collectors)

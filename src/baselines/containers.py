@@ -38,15 +38,15 @@ def score_cylinders(service, scene: Scene, states: np.ndarray, k: int, generator
 
 
 def merged_masks(found: list[tuple[np.ndarray, float]], n_points: int, merge_iou: float = 0.5,
-                 containment: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
-    """Positive (indices, score) pairs of one scene merged as the pseudo-mask store does -> (masks (K, N), scores (K,))."""
+                 containment: float = 0.8, min_hits: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Positive (indices, score) pairs of one scene merged as the pseudo-mask store does -> (masks (K, N), scores (K,)),
+    keeping the masks found at least `min_hits` times."""
     from src.core.pseudo_masks import merge_mask
 
-    masks, scores = np.zeros((0, n_points), bool), np.zeros(0, np.float32)
+    masks, scores, hits = np.zeros((0, n_points), bool), np.zeros(0, np.float32), np.zeros(0, np.int32)
     for indices, score in found:
         m = np.zeros(n_points, bool)
         m[indices] = True
-        new_masks, new_scores, kept = merge_mask(masks, scores, m, score, merge_iou, containment)
-        if kept:
-            masks, scores = new_masks, new_scores
-    return masks, scores
+        masks, scores, hits, _ = merge_mask(masks, scores, hits, m, score, merge_iou, containment)
+    found_enough = hits >= min_hits
+    return masks[found_enough], scores[found_enough]

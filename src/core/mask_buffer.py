@@ -119,7 +119,7 @@ class PseudoMaskBuffer:
     def _reset_memory(self) -> None:
         self._scene_index = {s: i for i, s in enumerate(self._state["scene_ids"])}
         self._pending: list[tuple] = []
-        self._work: dict[str, list] = {}                        # scene -> [masks, scores, version, dirty]
+        self._work: dict[str, list] = {}                        # scene -> [masks, scores, hits, version, dirty]
         self._counts = {s: len(read_scene(scene_path(self.root, s))[1]) for s in stored_scene_ids(self.root)}
 
     @classmethod
@@ -195,9 +195,9 @@ class PseudoMaskBuffer:
     def _scene(self, scene_id: str, n_points: int) -> list:
         if scene_id not in self._work:
             path = scene_path(self.root, scene_id)             # also rejects ids that cannot name a file
-            bits, scores, stored_n, version = read_scene(path)
+            bits, scores, hits, stored_n, version = read_scene(path)
             masks = unpack(bits, stored_n) if len(scores) else np.zeros((0, n_points), dtype=bool)
-            self._work[scene_id] = [masks, scores, version, False]
+            self._work[scene_id] = [masks, scores, hits, version, False]
         work = self._work[scene_id]
         if work[0].shape[1] != n_points:
             raise GrabsError(f"scene {scene_id}: stored masks cover {work[0].shape[1]} points, the new one {n_points}")
@@ -217,9 +217,9 @@ class PseudoMaskBuffer:
         score = float(np.float32(score))                        # as the stream stores it: replays merge alike
         full = np.zeros(self.max_scene_points, dtype=bool)
         full[idx] = True
-        masks, scores, kept = merge_mask(work[0], work[1], full[:n_points], score, *self._merge)
-        if kept:                                                # otherwise the scene stays as it is
-            work[0], work[1], work[3] = masks, scores, True
+        masks, scores, hits, kept = merge_mask(work[0], work[1], work[2], full[:n_points], score, *self._merge)
+        if kept or not np.array_equal(hits, work[2]):           # a new mask, or a hit on a stored one
+            work[0], work[1], work[2], work[4] = masks, scores, hits, True
             self._counts[scene_id] = len(scores)
         self._scene_index.setdefault(scene_id, len(self._scene_index))
         self._pending.append((self._scene_index[scene_id], np.packbits(full), n_points, score, int(iteration)))
@@ -243,11 +243,12 @@ class PseudoMaskBuffer:
         old = self._rb.storage.get(torch.from_numpy(slots)) if len(slots) else None
         for k in FIELDS:
             arrays[f"u_{k}"] = old[k].numpy() if old is not None else arrays[k][:0]
-        dirty = sorted(sid for sid, w in self._work.items() if w[3])
+        dirty = sorted(sid for sid, w in self._work.items() if w[4])
         arrays["scene_files"] = np.array(dirty, dtype=str)
         for j, sid in enumerate(dirty):
-            masks, scores, version, _ = self._work[sid]
+            masks, scores, hits, version, _ = self._work[sid]
             arrays[f"f{j}_bits"], arrays[f"f{j}_scores"] = np.packbits(masks, axis=1), scores.astype(np.float32)
+            arrays[f"f{j}_hits"] = hits.astype(np.int32)
             arrays[f"f{j}_n"], arrays[f"f{j}_version"] = np.int64(masks.shape[1]), np.int64(version + 1)
             path = self.root / "scenes" / f"{sid}.npz"
             arrays[f"u{j}_file"] = np.frombuffer(path.read_bytes() if path.exists() else b"", np.uint8)
@@ -274,8 +275,9 @@ class PseudoMaskBuffer:
         self._sync_stream()
         self._write_storage_len(state["len"])
         for j, sid in enumerate(arrays["scene_files"].tolist()):
+            hits = arrays.get(f"f{j}_hits", np.ones(len(arrays[f"f{j}_scores"]), np.int32))   # journals before hits
             save_npz(self.root / "scenes" / f"{sid}.npz", bits=arrays[f"f{j}_bits"], n_points=arrays[f"f{j}_n"],
-                     scores=arrays[f"f{j}_scores"], version=arrays[f"f{j}_version"])
+                     scores=arrays[f"f{j}_scores"], hits=hits, version=arrays[f"f{j}_version"])
 
     def _undo(self, arrays: dict) -> None:
         """Put back what the last flush overwrote and return to the state before it (idempotent)."""
@@ -324,9 +326,9 @@ class PseudoMaskBuffer:
         self.close()
 
     # ---- queries ----------------------------------------------------------------------------------------
-    def reader(self) -> PseudoMaskStore:
-        """The merged masks as training reads them (flushed ones only)."""
-        return PseudoMaskStore(self.root)
+    def reader(self, min_hits: int = 1) -> PseudoMaskStore:
+        """The merged masks as training reads them (flushed ones only, found at least `min_hits` times)."""
+        return PseudoMaskStore(self.root, min_hits)
 
     @property
     def total(self) -> int:

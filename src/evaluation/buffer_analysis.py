@@ -59,9 +59,10 @@ def _summary(ious: list[float], kinds: list[str]) -> dict:
             "iou_histogram": np.histogram(ious, IOU_EDGES)[0].tolist()}
 
 
-def analyse_buffer(root: str | Path, instances: dict[str, np.ndarray], bins: int = 5) -> dict:
+def analyse_buffer(root: str | Path, instances: dict[str, np.ndarray], bins: int = 5, min_hits: int = 1) -> dict:
     """The buffer folder `root` (its stream and merged store) against `instances` (scene id -> (N,))
-    -> {"stream": summary of all positives, "by_iteration": [summary + "iterations": [lo, hi]], "merged": summary}."""
+    -> {"stream": summary of all positives, "by_iteration": [summary + "iterations": [lo, hi]], "merged": summary
+    of the merged masks found at least `min_hits` times, what training reads}."""
     from src.core.mask_buffer import PseudoMaskBuffer
 
     buffer = PseudoMaskBuffer.open(root)
@@ -83,7 +84,7 @@ def analyse_buffer(root: str | Path, instances: dict[str, np.ndarray], bins: int
             part = [r for r in rows if lo <= r[0] < hi]
             out["by_iteration"].append({"iterations": [int(np.ceil(lo)), int(np.ceil(hi)) - 1],
                                         **_summary([r[1] for r in part], [r[2] for r in part])})
-    store = PseudoMaskStore(root)
+    store = PseudoMaskStore(root, min_hits)
     merged = [classify_mask(m, instances[s]) for s in store.scene_ids() if s in instances for m in store.load(s)[0]]
     out["merged"] = _summary([m[0] for m in merged], [m[1] for m in merged])
     return out

@@ -39,7 +39,8 @@ def discover(env, actor, cfg) -> tuple[RolloutStats, np.ndarray, np.ndarray]:
     -> (stats, merged masks (K, N) bool, scores (K,))."""
     rollout = rollout_scene(env, actor, int(cfg.rl.max_steps), amp=precision(cfg.amp))
     masks, scores = merged_masks(positive_masks(rollout, env.base_env), env.base_env.scene.num_points,
-                                 float(cfg.rl.masks.merge_iou), float(cfg.rl.masks.containment))
+                                 float(cfg.rl.masks.merge_iou), float(cfg.rl.masks.containment),
+                                 int(cfg.rl.masks.min_hits))
     return rollout_stats(rollout), masks, scores
 
 

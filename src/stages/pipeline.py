@@ -9,7 +9,8 @@ stopped pipeline resumes where it stopped:
     random     ablation (3): random cylinders -> masks    seg_random  segmentation branch on those
     seg_gt     supervised upper bound (GT masks)          eval     every row on the test split
     rl_paper, seg_paper   the agent and its segmentation branch with none of our reward options
-                          (`OUR_REWARD_OPTIONS` off), run only when the experiment turns one on
+                          (each of `OUR_AGENT_OPTIONS` at the paper's value), run only when the
+                          experiment turns one on
 
 The table (`results/<experiment>/table.{md,csv,json}`) has, in the paper's column order: GrabS
 (ours: segmentation branch on the agent's masks), GrabS with the paper's reward only (when it
@@ -43,9 +44,15 @@ PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25);
     "GrabS (ours)": (58.7, 85.0, 90.6), "EFEM-style search": (20.7, 34.1, 46.6),
     "HDBSCAN": (7.6, 12.5, 23.4), "Supervised upper bound (GT masks)": (84.1, 96.0, 96.7)}
 
-# Our options of the agent's containers and reward (configs/rl/ppo.yaml; null = the paper's).
-OUR_REWARD_OPTIONS = ("rl.container.floor_margin", "rl.container.structure.distance", "rl.reward.cap_margin",
-                      "rl.reward.min_height")
+# Our options of the agent's containers, reward and pseudo masks (configs/rl/ppo.yaml), each with the paper's value.
+OUR_AGENT_OPTIONS = {"rl.container.floor_margin": None, "rl.container.structure.distance": None,
+                     "rl.reward.cap_margin": None, "rl.reward.min_height": None, "rl.reward.split.share": None,
+                     "rl.masks.min_hits": 1}
+
+
+def paper_agent_overrides(cfg: DictConfig) -> dict:
+    """{key: the paper's value} for each of `OUR_AGENT_OPTIONS` that `cfg` turns on (empty: cfg is the paper's agent)."""
+    return {k: paper for k, paper in OUR_AGENT_OPTIONS.items() if OmegaConf.select(cfg, k) != paper}
 
 
 def _with(cfg: DictConfig, **dotted) -> DictConfig:
@@ -143,12 +150,13 @@ class Pipeline:
         self.stage("random", self._random_containers)
         self.stage("seg_random", lambda d: self._seg(d, "pseudo", self.root / "random" / "pseudo_masks"))
         self.stage("seg_gt", lambda d: self._seg(d, "gt", None))
-        self.paper_reward = [k for k in OUR_REWARD_OPTIONS if OmegaConf.select(cfg, k) is not None]
+        self.paper_reward = paper_agent_overrides(cfg)
         if self.paper_reward:
             print(f"[pipeline] the paper-reward row turns off: {', '.join(self.paper_reward)}")
-            self.paper_cfg = _with(self.rl_cfg, **{k: None for k in self.paper_reward})
+            self.paper_cfg = _with(self.rl_cfg, **self.paper_reward)
             self.stage("rl_paper", lambda d: self._rl(d, self.paper_cfg))
-            self.stage("seg_paper", lambda d: self._seg(d, "pseudo", self.root / "rl_paper" / "pseudo_masks"))
+            self.stage("seg_paper", lambda d: self._seg(d, "pseudo", self.root / "rl_paper" / "pseudo_masks",
+                                                        self.paper_cfg))
         rows = self.stage("eval", self._evaluate_rows)
         return self.write_table(rows)
 
@@ -179,17 +187,19 @@ class Pipeline:
 
         return RLTrainer(self.rl_cfg if cfg is None else cfg, run_dir).train()
 
-    def _seg(self, run_dir: Path, targets: str, store: Path | None) -> dict:
+    def _seg(self, run_dir: Path, targets: str, store: Path | None, cfg: DictConfig | None = None) -> dict:
+        """The segmentation branch on `store`'s masks (read as `cfg`, default the run's, says) or on GT."""
         from src.core.pseudo_masks import PseudoMaskStore
         from src.stages.seg import train_seg
 
+        cfg = self.cfg if cfg is None else cfg
         over = {"seg.targets": targets}
         if store is not None:
-            if not PseudoMaskStore(store).scene_ids():
+            if not PseudoMaskStore(store, int(cfg.rl.masks.min_hits)).scene_ids():
                 print(f"[pipeline] {store} holds no pseudo mask: nothing to train on; the row predicts nothing")
                 return {"skipped": "no pseudo masks"}
             over["seg.pseudo_masks"] = str(store)
-        return train_seg(_with(self.cfg, **over), run_dir)
+        return train_seg(_with(cfg, **over), run_dir)
 
     def _service(self):
         from envs.build import build_reward_service
@@ -247,7 +257,9 @@ class Pipeline:
         if not roots:
             return
         instances = buffer_instances(self.cfg.data, int(self.cfg.seed), list(roots.values()))
-        results = {k: analyse_buffer(r, instances) for k, r in roots.items()}
+        paper_hits = OUR_AGENT_OPTIONS["rl.masks.min_hits"]
+        results = {k: analyse_buffer(r, instances, min_hits=paper_hits if k == "agent, paper reward"
+                                     else int(self.cfg.rl.masks.min_hits)) for k, r in roots.items()}
         write_buffer_analysis(results, out / "buffers", "Pseudo-mask buffers of the training rooms, against ground "
                                                         "truth (a diagnostic, never used to train)")
 

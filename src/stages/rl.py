@@ -99,7 +99,7 @@ class RLTrainer:
                 raise GrabsError("joint training needs a trained policy (policy=transformer or pointnet), not policy=random")
             from src.stages.joint import JointSegmentation
 
-            self.joint = JointSegmentation(cfg, self.backbone, self.buffer.reader(), make_rng(int(cfg.seed), "rl-joint"))
+            self.joint = JointSegmentation(cfg, self.backbone, self.buffer.reader(int(cfg.rl.masks.min_hits)), make_rng(int(cfg.seed), "rl-joint"))
             self.base.add_scene_listener(self.joint.remember)
         self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
         self.iteration = 0

@@ -83,7 +83,8 @@ class SegTrainer:
         self.scenes = list(iter_scenes(cfg.data, "train", int(cfg.seed)))
         if not self.scenes:
             raise GrabsError("no training scenes")
-        self.store = PseudoMaskStore(pseudo_store_path(cfg)) if s.targets == "pseudo" else None
+        self.store = (PseudoMaskStore(pseudo_store_path(cfg), int(cfg.rl.masks.min_hits)) if s.targets == "pseudo"
+                      else None)
         self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
         self.ranks = distributed.current()
         torch.manual_seed(derive_seed(int(cfg.seed), "seg-init"))

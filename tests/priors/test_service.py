@@ -188,3 +188,25 @@ def test_flatness_check_rejects_floor_patches():
     pts, valid = _batch([_sphere(rng, 400, centre=(0.0, 0.0, 0.5))])   # 0.7 tall
     assert _service(min_height=0.5).score(pts, valid).positive[0]
     assert not _service(min_height=0.8).score(pts, valid).positive[0]
+
+
+def test_split_check_rejects_two_objects_apart_and_keeps_one():
+    """`rl.reward.split`: points in two pieces (the second >= share) are negative before marching
+    cubes; one object passes; the pieces are measured in the candidate's own point spacings."""
+    from priors.pieces import second_piece_share
+
+    rng = np.random.default_rng(5)
+    one = _sphere(rng, 400, centre=(0.0, 0.0, 0.5))
+    assert _service(split_share=0.2).score(*_batch([one])).positive[0]
+    caps = _sphere(rng, 1000, centre=(0.0, 0.0, 0.5))
+    caps = caps[np.abs(caps[:, 2] - 0.5) > 0.2]                 # two caps of one sphere, 0.4 apart: two pieces
+    plain, split = _service(), _service(split_share=0.2)
+    plain.score(*_batch([caps]))
+    assert plain.reconstructions == 1                           # a candidate for the Chamfer test ...
+    s = split.score(*_batch([caps]))
+    assert not s.positive[0] and s.mask[0].any() and split.reconstructions == 0   # ... negative before it
+    big, small = _sphere(rng, 700, r=0.3, centre=(0, 0, 0)), _sphere(rng, 300, r=0.15, centre=(1.0, 0, 0))
+    both = np.concatenate([big, small])
+    assert second_piece_share(both, 3.0) == pytest.approx(0.3)
+    assert second_piece_share(both[rng.permutation(1000)[:250]], 3.0) == pytest.approx(0.3, abs=0.05)  # sparser: same
+    assert second_piece_share(big, 3.0) < 0.01 and second_piece_share(np.zeros((10, 3)), 3.0) == 0.0   # stray points

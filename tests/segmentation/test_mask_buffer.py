@@ -16,13 +16,13 @@ SIZES = {"room_a": 300, "room_b": 420, "room_c": 257}
 
 def _store(root):
     store = PseudoMaskStore(root)
-    return {s: store.load(s) for s in store.scene_ids()}
+    return {s: (*store.load(s), store.hits(s)) for s in store.scene_ids()}
 
 
 def _same_store(a, b):
     assert sorted(a) == sorted(b)
     for s in a:
-        assert np.array_equal(a[s][0], b[s][0]) and np.array_equal(a[s][1], b[s][1]), s
+        assert all(np.array_equal(x, y) for x, y in zip(a[s], b[s])), s
 
 
 def _entries(buf):
@@ -40,9 +40,9 @@ def _replay(entries, scene_ids):
     merged: dict = {}
     for sc, bits, n, score in zip(entries["scene"], entries["bits"], entries["n_points"], entries["score"]):
         sid, n = scene_ids[sc], int(n)
-        masks, scores = merged.get(sid, (np.zeros((0, n), bool), np.zeros(0, np.float32)))
-        masks, scores, _ = merge_mask(masks, scores, np.unpackbits(bits, count=n).astype(bool), float(score))
-        merged[sid] = (masks, scores)
+        masks, scores, hits = merged.get(sid, (np.zeros((0, n), bool), np.zeros(0, np.float32), np.zeros(0, np.int32)))
+        masks, scores, hits, _ = merge_mask(masks, scores, hits, np.unpackbits(bits, count=n).astype(bool), float(score))
+        merged[sid] = (masks, scores, hits)
     return merged
 
 

@@ -127,3 +127,17 @@ def test_augmentation_is_rigid_up_to_scale_and_seeded():
     ratio = d1[d0 > 0] / d0[d0 > 0]
     assert np.allclose(ratio, ratio[0], atol=1e-4) and 0.9 <= ratio[0] <= 1.1
     assert np.allclose(a[:, 2], pts[:, 2] * ratio[0], atol=1e-4)  # z is only scaled: floors stay floors
+
+
+def test_min_hits_selects_the_training_masks(cache, tmp_path):
+    """`rl.masks.min_hits=2`: the branch trains only on masks found twice (here one object, re-found)."""
+    cfg = _cfg(tmp_path, cache, f"seg.pseudo_masks={tmp_path / 'pm'}", "rl.masks.min_hits=2")
+    store, scenes = _buffer(tmp_path, cfg)
+    trainer = SegTrainer(cfg, tmp_path / "r")
+    assert trainer.targets() == {}
+    first = gt_instance_masks(scenes[0])[0]
+    store.add(scenes[0].scene_id, scenes[0].num_points, np.flatnonzero(first), 8.0, 1)   # found again
+    store.flush()
+    targets = trainer.targets()
+    assert list(targets) == [scenes[0].scene_id] and np.array_equal(targets[scenes[0].scene_id], first[None])
+    store.close()
