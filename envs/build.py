@@ -70,6 +70,16 @@ def split_check(split) -> dict:
     return {"split_share": share, "split_gap": gap}
 
 
+def side_check(side) -> dict:
+    """`rl.reward.side` -> the service's side_margin / side_share (our option; margin null = off)."""
+    if side.margin is None:
+        return {}
+    margin, share = float(side.margin), float(side.share)
+    if not (margin > 0.0 and 0.0 < share < 1.0):
+        raise GrabsError(f"rl.reward.side needs margin > 0 (m) and share in (0, 1), got {margin}, {share}")
+    return {"side_margin": margin, "side_share": share}
+
+
 def build_reward_service(cfg, prior_checkpoint=None, log=print):
     """cfg: the full config; prior_checkpoint: a prior bundle or its run directory (not for the oracle).
 
@@ -101,4 +111,4 @@ def build_reward_service(cfg, prior_checkpoint=None, log=print):
                                     size_bounds=None if bounds is None else dict(bounds),
                                     cut_height=None if margin is None else float(cap) - float(margin),
                                     min_height=None if cfg.rl.reward.min_height is None else float(cfg.rl.reward.min_height),
-                                    **split_check(cfg.rl.reward.split))
+                                    **split_check(cfg.rl.reward.split), **side_check(cfg.rl.reward.side))

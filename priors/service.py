@@ -8,12 +8,13 @@ Service boundary. The reward transform only calls
 
 so any object with that method (this in-process `PriorService`, the ground-truth `OraclePrior`
 for diagnostics, or a client of a remote service) can stand behind it. `states` (B, 3) are the
-containers' (C_x, C_y, C_d); with a `scene_id` they key the verdict cache.
+containers' (C_x, C_y, C_d); with a `scene_id` they key the verdict cache, and the side check (our
+option) reads their radius C_d: the points are then relative to (C_x, C_y, floor), as the env passes them.
 
 Steps per container (docs/design.md §2), all batched: centre the valid
 points -> f_R -> canonicalise -> f_G encodes and queries the SDF at the points, with the authors'
 two re-weighting rounds (re-encode the points the shape explains) -> candidate |sdf| < δ_d ->
-optional superpoint vote, size checks and [our options] cap, flatness and split checks -> encode the
+optional superpoint vote, size checks and [our options] cap, side, flatness and split checks -> encode the
 candidate -> [our option: its latent must be typical of single objects, `priors/latent_reference.py`]
 -> SDF volume on the exact grid
 (coarse-to-fine, only for candidates that passed the cheap checks) -> marching cubes -> dense
@@ -37,9 +38,11 @@ from priors.latent_reference import LatentReference
 from priors.pieces import second_piece_share
 from priors.reconstruction import chamfer_distance
 from priors.rotation import canonicalise
+from priors.side_cut import side_share
 from priors.verdict_cache import VerdictCache
 from priors.verdict_settings import VerdictSettings
 from src.core.device import module_device, to_numpy
+from src.core.errors import GrabsError
 from src.data.mesh_extraction import mesh_from_volume
 
 MASK_SCORE_OFFSET = 10.0  # a positive's mask score is 10 - Chamfer (the paper's)
@@ -94,6 +97,7 @@ class PriorService:
                  latent_reference: LatentReference | None = None, latent_gate: bool = True,
                  cut_height: float | None = None, min_height: float | None = None,
                  split_share: float | None = None, split_gap: float = 3.0,
+                 side_margin: float | None = None, side_share: float = 0.05,
                  cache: VerdictCache | None = None, seed: int = 0):
         self.orientation, self.prior = orientation.eval(), prior.eval()
         self.diffusion = None if diffusion is None else diffusion.eval()
@@ -113,6 +117,10 @@ class PriorService:
         # `split_gap` median spacings) holds at least `split_share` of its points is several objects
         self.split_share = None if split_share is None else float(split_share)
         self.split_gap = float(split_gap)
+        # our option: a candidate with at least `side_share` of its points within `side_margin` of the
+        # container's side (`priors/side_cut.py`) is cut by it: negative; needs the containers' states
+        self.side_margin = None if side_margin is None else float(side_margin)
+        self.side_share = float(side_share)
         self.ddim_steps, self.cache, self.seed = int(ddim_steps), cache, int(seed)
         # our option: candidates must also have a typical latent. latent_gate=False only measures
         # `typicality` (every candidate is reconstructed, positives are the paper's), so one pass
@@ -173,6 +181,8 @@ class PriorService:
             b, k = valid.shape
             out = ContainerScores.negative(b, k)
             scene_id, states = req.get("scene_id"), req.get("states")
+            if self.side_margin is not None and states is None:
+                raise GrabsError("the side check (rl.reward.side) needs the containers' states (C_x, C_y, C_d)")
             use_cache = self.cache is not None and scene_id is not None and states is not None
             todo = []
             for i in range(b):
@@ -185,13 +195,14 @@ class PriorService:
             sp = req.get("superpoints")
             group = groups.setdefault((k, sp is None), [])
             group += [(r, i, points[i], valid[i], None if sp is None else np.asarray(sp)[i],
-                       states[i] if use_cache else None) for i in todo]
+                       states[i] if use_cache else None, None if states is None else float(states[i][2]))
+                      for i in todo]
         for (_, no_sp), rows in groups.items():
             if not rows:
                 continue
             fresh = self._score_batch(torch.stack([x[2] for x in rows]), torch.stack([x[3] for x in rows]),
-                                      None if no_sp else np.stack([x[4] for x in rows]))
-            for j, (r, i, *_, state) in enumerate(rows):
+                                      None if no_sp else np.stack([x[4] for x in rows]), [x[6] for x in rows])
+            for j, (r, i, *_, state, _radius) in enumerate(rows):
                 self._set(outs[r], i, fresh.row(j))
                 if state is not None:
                     self.cache.put(requests[r]["scene_id"], state, fresh.row(j))
@@ -223,9 +234,10 @@ class PriorService:
             per_call = max(1, ROWS_PER_CALL // q.shape[1])
             return torch.cat([self.prior.sdf(z[i:i + per_call], q[i:i + per_call]) for i in range(0, len(q), per_call)])
 
-    def _candidates(self, points: torch.Tensor, valid: torch.Tensor, superpoints):
+    def _candidates(self, points: torch.Tensor, valid: torch.Tensor, superpoints, radius=None):
         """Steps 1-3 on usable rows: -> (rows (b',), mask (b', K) bool, ok (b',) bool candidates that pass
-        the cheap checks, can (b', K, 3) canonical centred points)."""
+        the cheap checks, can (b', K, 3) canonical centred points). `radius` (B,): the containers' C_d
+        for the side check (None: no containers, e.g. single objects; the check is skipped)."""
         finite = torch.isfinite(points).all(-1)
         usable = ((~finite & valid).sum(1) == 0) & (valid.sum(1) >= self.min_points)
         rows = torch.nonzero(usable).flatten()
@@ -271,6 +283,10 @@ class PriorService:
             xyz = pts.numpy()
             for j in np.flatnonzero(ok):
                 ok[j] = second_piece_share(xyz[j][mask[j]], self.split_gap) < self.split_share
+        if self.side_margin is not None and radius is not None:
+            xyz, rad = pts.numpy(), [radius[i] for i in rows.tolist()]
+            for j in np.flatnonzero(ok):
+                ok[j] = side_share(xyz[j][mask[j]], rad[j], self.side_margin) < self.side_share
         return rows, mask, ok, can
 
     @torch.no_grad()
@@ -285,10 +301,10 @@ class PriorService:
         c = can[torch.from_numpy(ok).to(can.device)]
         return self.latent(c - _masked_mean(c, m), m)
 
-    def _score_batch(self, points: torch.Tensor, valid: torch.Tensor, superpoints) -> ContainerScores:
+    def _score_batch(self, points: torch.Tensor, valid: torch.Tensor, superpoints, radius=None) -> ContainerScores:
         b, k = valid.shape
         out = ContainerScores.negative(b, k)
-        rows, mask, ok, can = self._candidates(points, valid, superpoints)
+        rows, mask, ok, can = self._candidates(points, valid, superpoints, radius)
         if len(rows) == 0:
             return out
         for j, i in enumerate(rows.tolist()):

@@ -109,5 +109,7 @@ def test_the_paper_agent_row_sets_each_of_our_options_to_the_papers_value():
     from src.stages.pipeline import paper_agent_overrides
 
     assert paper_agent_overrides(load_config(["experiment=paper"])) == {}
-    ours = load_config(["experiment=paper", "rl.container.structure.distance=0.02", "rl.masks.min_hits=2"])
-    assert paper_agent_overrides(ours) == {"rl.container.structure.distance": None, "rl.masks.min_hits": 1}
+    ours = load_config(["experiment=paper", "rl.container.structure.distance=0.02", "rl.masks.min_hits=2",
+                        "rl.reward.side.margin=0.05"])
+    assert paper_agent_overrides(ours) == {"rl.container.structure.distance": None, "rl.masks.min_hits": 1,
+                                           "rl.reward.side.margin": None}

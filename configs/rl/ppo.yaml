@@ -27,6 +27,9 @@ reward:                    # the verdict itself: prior.objectness and data.chamf
   split:                   # our option (share null = off, paper): a candidate whose points fall into pieces more than
     share: null            # `gap` median point spacings apart, the second largest holding >= `share` of them, is
     gap: 3.0               # several objects: negative (priors/pieces.py)
+  side:                    # our option (margin null = off, paper): a candidate with >= `share` of its points within
+    margin: null           # `margin` (m) of the container's side is cut by the side: negative (priors/side_cut.py)
+    share: 0.05
 ppo:
   clip: 0.2
   gae_lambda: 0.5

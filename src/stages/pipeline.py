@@ -47,6 +47,7 @@ PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25);
 # Our options of the agent's containers, reward and pseudo masks (configs/rl/ppo.yaml), each with the paper's value.
 OUR_AGENT_OPTIONS = {"rl.container.floor_margin": None, "rl.container.structure.distance": None,
                      "rl.reward.cap_margin": None, "rl.reward.min_height": None, "rl.reward.split.share": None,
+                     "rl.reward.side.margin": None,
                      "rl.masks.min_hits": 1}
 
 

@@ -190,6 +190,27 @@ def test_flatness_check_rejects_floor_patches():
     assert not _service(min_height=0.8).score(pts, valid).positive[0]
 
 
+def test_side_check_rejects_candidates_cut_by_the_container_side():
+    """`rl.reward.side`: with the points relative to the container's axis, a sphere whose points
+    crowd against the side (radius C_d from `states`) is negative before marching cubes; the same
+    sphere in a wider container passes; without states the check cannot run and says so."""
+    from priors.side_cut import side_share
+    from src.core.errors import GrabsError
+
+    rng = np.random.default_rng(6)
+    pts, valid = _batch([_sphere(rng, 400, centre=(0.4, 0.0, 0.5))])     # x from 0.05 to 0.75
+    wide, tight = np.array([[0.0, 0.0, 1.2]]), np.array([[0.0, 0.0, 0.76]])
+    side = _service(side_margin=0.05, side_share=0.05)
+    assert side.score(pts, valid, states=wide).positive[0]
+    s = side.score(pts, valid, states=tight)
+    assert not s.positive[0] and s.mask[0].any() and side.reconstructions == 1   # the tight one never reconstructed
+    assert _service().score(pts, valid, states=tight).positive[0]                 # the paper's verdict keeps it
+    share = side_share(pts[0], 0.76, 0.05)
+    assert 0.05 < share < 0.3 and side_share(pts[0], 1.2, 0.05) == 0.0 and side_share(np.zeros((0, 3)), 1.0, 0.1) == 0.0
+    with pytest.raises(GrabsError, match="side check .* needs the containers' states"):
+        side.score(pts, valid)
+
+
 def test_split_check_rejects_two_objects_apart_and_keeps_one():
     """`rl.reward.split`: points in two pieces (the second >= share) are negative before marching
     cubes; one object passes; the pieces are measured in the candidate's own point spacings."""
