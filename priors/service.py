@@ -35,7 +35,7 @@ import trimesh
 from priors.build import bundle_verdict_settings
 from priors.coarse_to_fine import ROWS_PER_CALL, sdf_volume_coarse_to_fine, sdf_volume_dense
 from priors.latent_reference import LatentReference
-from priors.pieces import second_piece_share
+from src.core.pieces import second_piece_share
 from priors.reconstruction import chamfer_distance
 from priors.rotation import canonicalise
 from priors.side_cut import side_share
@@ -113,7 +113,7 @@ class PriorService:
         self.cut_height = None if cut_height is None else float(cut_height)
         # our option: a candidate whose vertical extent is below `min_height` is flat (a floor patch)
         self.min_height = None if min_height is None else float(min_height)
-        # our option: a candidate whose second-largest connected piece (`priors/pieces.py`, gaps of
+        # our option: a candidate whose second-largest connected piece (`src/core/pieces.py`, gaps of
         # `split_gap` median spacings) holds at least `split_share` of its points is several objects
         self.split_share = None if split_share is None else float(split_share)
         self.split_gap = float(split_gap)

@@ -39,9 +39,13 @@ def build_model(seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> Segmen
     settings = resolved_seg_settings(seg_cfg, data_cfg)
     backbone = build_backbone(seg_cfg.backbone) if backbone is None else backbone
     head_cfg = OmegaConf.create({**OmegaConf.to_container(seg_cfg.head), "n_queries": settings["n_queries"]})
-    # bundles written before `seg.inference.nms_iou` existed take the paper's post-processing (no NMS)
-    return SegmentationModel(backbone, build_head(head_cfg, backbone.out_dim), float(seg_cfg.inference.mask_threshold),
-                             settings["min_points"], seg_cfg.inference.get("nms_iou"))
+    # bundles written before `seg.inference.nms_iou` / `piece_gap` existed take the paper's post-processing
+    inference = seg_cfg.inference
+    gap = inference.get("piece_gap")
+    if gap is not None and not float(gap) > 1.0:
+        raise GrabsError(f"seg.inference.piece_gap must be > 1 (median point spacings) or null, got {gap}")
+    return SegmentationModel(backbone, build_head(head_cfg, backbone.out_dim), float(inference.mask_threshold),
+                             settings["min_points"], inference.get("nms_iou"), gap)
 
 
 def build_criterion(loss_cfg) -> SetCriterion:

@@ -26,7 +26,7 @@ reward:                    # the verdict itself: prior.objectness and data.chamf
   min_height: null         # our option (null = off, paper): a candidate less tall than this is flat (a floor patch): negative
   split:                   # our option (share null = off, paper): a candidate whose points fall into pieces more than
     share: null            # `gap` median point spacings apart, the second largest holding >= `share` of them, is
-    gap: 3.0               # several objects: negative (priors/pieces.py)
+    gap: 3.0               # several objects: negative (src/core/pieces.py)
   side:                    # our option (margin null = off, paper): a candidate with >= `share` of its points within
     margin: null           # `margin` (m) of the container's side is cut by the side: negative (priors/side_cut.py)
     share: 0.05

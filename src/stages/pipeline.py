@@ -229,7 +229,9 @@ class Pipeline:
         def seg_row(stage: str, pics: bool = False) -> dict:
             if not (self.root / stage / "checkpoints" / "seg.pt").exists():      # no pseudo masks: no model
                 return predictor_row(stage, lambda scene: (np.zeros((0, scene.num_points), bool), np.zeros(0)))
-            model, _ = load_seg_bundle(self.root / stage, resolve_device(cfg.device))
+            # every row is post-processed as this run's config says (`seg.inference`)
+            model, _ = load_seg_bundle(self.root / stage, resolve_device(cfg.device),
+                                       OmegaConf.to_container(cfg.seg.inference))
             return evaluate_model(model, cfg.data, "test", seed, min_points, progress=progress,
                                   pictures=pictures / stage if pics else None)
 

@@ -214,7 +214,7 @@ def test_side_check_rejects_candidates_cut_by_the_container_side():
 def test_split_check_rejects_two_objects_apart_and_keeps_one():
     """`rl.reward.split`: points in two pieces (the second >= share) are negative before marching
     cubes; one object passes; the pieces are measured in the candidate's own point spacings."""
-    from priors.pieces import second_piece_share
+    from src.core.pieces import second_piece_share
 
     rng = np.random.default_rng(5)
     one = _sphere(rng, 400, centre=(0.0, 0.0, 0.5))

@@ -2,6 +2,7 @@
 import itertools
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
@@ -282,6 +283,27 @@ def test_postprocess_nms_drops_only_the_worse_of_overlapping_masks():
     assert len(postprocess(cls, masks, min_points=0)[0]) == 3
 
 
+def test_postprocess_piece_filter_keeps_each_masks_largest_piece():
+    """seg.inference.piece_gap: a mask covering an object and a neighbour standing apart keeps the
+    larger piece; a one-piece mask is unchanged; the filter needs the scene's points."""
+    rng = np.random.default_rng(0)
+    big = rng.uniform(0, 0.5, (200, 3))                      # two blobs 1 m apart, ~0.04 m spacing
+    small = rng.uniform(0, 0.3, (60, 3)) + [1.5, 0.0, 0.0]
+    points = torch.from_numpy(np.concatenate([big, small])).float()
+    cls = torch.tensor([[4.0, 0.0], [3.0, 0.0]])
+    logits = torch.full((2, 260), -5.0)
+    logits[0] = 5.0                                         # bleeds over both blobs
+    logits[1, :200] = 5.0                                   # the big blob alone
+    plain, _ = postprocess(cls, logits, min_points=0)
+    kept, _ = postprocess(cls, logits, min_points=0, points=points, piece_gap=3.0)
+    assert plain[0].sum() == 260 and kept[0].sum() == 200 and not kept[0, 200:].any()
+    assert torch.equal(kept[1], plain[1])
+    with pytest.raises(GrabsError, match="piece filter needs the scene's points"):
+        postprocess(cls, logits, piece_gap=3.0)
+    from src.core.pieces import largest_piece
+    assert largest_piece(points.numpy(), np.zeros(260, bool), 3.0).sum() == 0
+
+
 def test_postprocess_empty():
     masks, scores = postprocess(torch.tensor([[0.0, 2.0]] * 3), torch.randn(3, 50))
     assert masks.shape == (0, 50) and masks.dtype == torch.bool and scores.shape == (0,)
@@ -294,4 +316,9 @@ def test_model_takes_nms_from_config_and_old_bundles_keep_the_paper_postprocessi
     assert build_model(cfg.seg, cfg.data).nms_iou == 0.5
     old = OmegaConf.to_container(cfg.seg)
     del old["inference"]["nms_iou"]                 # a bundle's seg config from before the option
+    del old["inference"]["piece_gap"]
     assert build_model(OmegaConf.create(old), cfg.data).nms_iou is None
+    assert build_model(OmegaConf.create(old), cfg.data).piece_gap is None
+    assert build_model(load_config(["experiment=smoke", "seg.inference.piece_gap=3"]).seg, cfg.data).piece_gap == 3.0
+    with pytest.raises(GrabsError, match="piece_gap must be > 1"):
+        build_model(load_config(["experiment=smoke", "seg.inference.piece_gap=0.5"]).seg, cfg.data)

@@ -56,6 +56,10 @@ def test_smoke_training_from_a_written_buffer(cache, tmp_path):
     assert summary["epochs"] == 2 and summary["scenes"] == len(scenes) - 1
     model, payload = load_seg_bundle(tmp_path / "r")
     assert payload["targets"] == "pseudo"
+    assert model.piece_gap is None                       # the bundle's post-processing, unless replaced
+    assert load_seg_bundle(tmp_path / "r", inference={"piece_gap": 3.0, "nms_iou": 0.5})[0].piece_gap == 3.0
+    with pytest.raises(GrabsError, match="unknown seg.inference key"):
+        load_seg_bundle(tmp_path / "r", inference={"nms": 0.5})
     assert any(not torch.equal(before[k], v) for k, v in model.state_dict().items())
     assert (tmp_path / "r" / "seg.csv").exists() and (tmp_path / "r" / "seg_eval.json").exists()
     # masks added while "RL is still running" are seen at the next epoch

@@ -1,0 +1,46 @@
+"""Connected pieces of a point set, in units of its own point spacing. Two of our options use them
+(both off in the paper): the reward's split check `rl.reward.split` (a candidate whose second piece
+is large is several objects) and the segmentation post-processing `seg.inference.piece_gap` (a
+predicted mask keeps its largest piece).
+
+A single object's surface, sampled as a scan samples it, is one connected piece at a few point
+spacings; the points of two objects standing apart fall into two. The gap is measured in units of
+the set's own median nearest-neighbour spacing, so it needs no scale of the scene and holds for
+the env's subsampled container slots as for full-resolution masks. Objects that touch stay one
+piece. scipy's k-d tree and connected components do the work; only the rules on top are ours.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+
+def piece_labels(points: np.ndarray, gap: float) -> np.ndarray:
+    """points (M, 3), M >= 3 -> piece label (M,) int, pieces being linked by neighbours closer than
+    `gap` x the median nearest-neighbour spacing (all 0 when the points share one location)."""
+    tree = cKDTree(points)
+    spacing = float(np.median(tree.query(points, 2)[0][:, 1]))
+    if spacing <= 0:                                        # duplicated points: one location, one piece
+        return np.zeros(len(points), dtype=np.int64)
+    links = tree.sparse_distance_matrix(tree, gap * spacing, output_type="coo_matrix")
+    return connected_components(links, directed=False)[1]
+
+
+def second_piece_share(points: np.ndarray, gap: float) -> float:
+    """points (M, 3) -> the share of them in the second-largest piece (0 for one piece)."""
+    if len(points) < 3:
+        return 0.0
+    sizes = np.sort(np.bincount(piece_labels(points, gap)))[::-1]
+    return float(sizes[1]) / len(points) if len(sizes) > 1 else 0.0
+
+
+def largest_piece(points: np.ndarray, mask: np.ndarray, gap: float) -> np.ndarray:
+    """points (N, 3), mask (N,) bool -> the mask (N,) reduced to its largest piece."""
+    idx = np.flatnonzero(mask)
+    if len(idx) < 3:
+        return mask.copy()
+    labels = piece_labels(points[idx], gap)
+    out = np.zeros_like(mask)
+    out[idx[labels == np.bincount(labels).argmax()]] = True
+    return out
