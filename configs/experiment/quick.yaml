@@ -5,7 +5,7 @@
 #   rl.container.structure (floor and walls left out of containers), rl.reward.split (two objects apart are
 #   negative), seg.head.mask_position,
 #   baselines.random_containers.mode=random_policy (the agent's budget and checks for ablation 3),
-#   seg.schedule=onecycle, seg.inference.nms_iou, seg.head.n_queries.
+#   seg.schedule=onecycle, seg.inference.nms_iou and piece_gap, seg.head.n_queries.
 # Why these values (the measurements behind them): docs/measurements/stage1.md and stage2.md.
 data:
   objects:
@@ -39,7 +39,9 @@ seg:
   schedule: onecycle
   batch_size: 4
   epochs: 24
-  inference: {nms_iou: 0.5}   # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run (docs/measurements/stage2.md)
+  inference:
+    nms_iou: 0.5     # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run
+    piece_gap: 3.0   # each mask's largest piece: +4.9 AP50 for the GrabS branch of a quick run (docs/measurements/stage2.md)
 policy: {n_points: 512, feature_dim: 64, trunk_hidden: 128}   # half the paper's container sample, narrower projections
 rl:
   n_agents: 10             # the authors' setting for the synthetic rooms
