@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from src.core.errors import GrabsError
-from src.core.pieces import largest_piece
+from src.core.pieces import mask_pieces
 
 OBJECT = 0  # class index of "object"; index 1 is "no-object"
 
@@ -21,11 +21,12 @@ def postprocess(class_logits: torch.Tensor, mask_logits: torch.Tensor, mask_thre
     (a tie counts as object) and its mask {sigmoid > mask_threshold} has at least `min_points`
     points and at least one. ">=" (not "> 100") so that exactly the masks the evaluator
     keeps (it drops masks with < 100 points) survive. score = mean sigmoid inside the mask x
-    object probability (Mask3D's score). With `nms_iou` (our option; None = the paper), a mask whose
-    IoU with a better-scoring kept mask exceeds it is dropped (greedy mask NMS). With `piece_gap`
-    (our option; None = the paper) and the scene's `points` (N, 3), each object query's mask first
-    shrinks to its largest connected piece (`src/core/pieces.py`, gaps of `piece_gap` median spacings):
-    a mask that bleeds into a neighbour standing apart loses the neighbour's points.
+    object probability (Mask3D's score). With `piece_gap` (our option; None = the paper) and the
+    scene's `points` (N, 3), each kept mask splits into its connected pieces (`src/core/pieces.py`,
+    gaps of `piece_gap` median spacings), and every piece of at least `min_points` points (and one)
+    is a mask of its own, scored on its own points: a query that covers two objects standing apart
+    gives one mask per object. With `nms_iou` (our option; None = the paper), a mask whose IoU with
+    a better-scoring kept mask exceeds it is dropped (greedy mask NMS).
     """
     if class_logits.ndim != 2 or class_logits.shape[1] != 2 or mask_logits.ndim != 2 \
             or mask_logits.shape[0] != class_logits.shape[0]:
@@ -34,30 +35,30 @@ def postprocess(class_logits: torch.Tensor, mask_logits: torch.Tensor, mask_thre
     probs = mask_logits.float().sigmoid()
     masks = probs > mask_threshold
     cls = class_logits.float().softmax(-1)
+    keep = (cls.argmax(-1) == OBJECT) & (masks.sum(1) >= max(int(min_points), 1))
+    masks, probs, objectness = masks[keep], probs[keep], cls[keep, OBJECT]
     if piece_gap is not None:
         if points is None or points.shape != (mask_logits.shape[1], 3):
             raise GrabsError(f"the piece filter needs the scene's points (N, 3) with N = {mask_logits.shape[1]}")
-        masks = _largest_pieces(masks, cls.argmax(-1) == OBJECT, points, float(piece_gap), int(min_points))
-    counts = masks.sum(1)
-    keep = (cls.argmax(-1) == OBJECT) & (counts >= max(int(min_points), 1))
-    mean_inside = (probs * masks).sum(1) / counts.clamp_min(1)
-    scores = (mean_inside * cls[:, OBJECT])[keep]
+        masks, owner = _split_pieces(masks, points, float(piece_gap), int(min_points))
+        probs, objectness = probs[owner], objectness[owner]
+    scores = (probs * masks).sum(1) / masks.sum(1).clamp_min(1) * objectness
     order = scores.argsort(descending=True, stable=True)
-    masks, scores = masks[keep][order], scores[order]
+    masks, scores = masks[order], scores[order]
     if nms_iou is not None and len(scores) > 1:
         masks, scores = mask_nms(masks, scores, float(nms_iou))
     return masks, scores
 
 
-def _largest_pieces(masks: torch.Tensor, is_object: torch.Tensor, points: torch.Tensor, gap: float,
-                    min_points: int) -> torch.Tensor:
-    """masks (Q, N) bool -> each object query's mask with at least `min_points` points reduced to its
-    largest piece (the others would be dropped anyway; a piece only shrinks a mask)."""
+def _split_pieces(masks: torch.Tensor, points: torch.Tensor, gap: float,
+                  min_points: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """masks (K, N) bool -> their pieces (P, N) bool and the mask each came from (P,) long."""
     xyz = points.detach().cpu().numpy()
-    out = masks.clone()
-    for q in torch.nonzero(is_object & (masks.sum(1) >= max(min_points, 1))).flatten().tolist():
-        out[q] = torch.from_numpy(largest_piece(xyz, masks[q].cpu().numpy(), gap)).to(masks.device)
-    return out
+    pieces = [torch.from_numpy(mask_pieces(xyz, m.cpu().numpy(), gap, min_points)) for m in masks]
+    owner = torch.cat([torch.full((len(p),), k, dtype=torch.long) for k, p in enumerate(pieces)]) if pieces \
+        else torch.zeros(0, dtype=torch.long)
+    split = torch.cat(pieces) if pieces else masks.new_zeros((0, masks.shape[1]))
+    return split.to(masks.device), owner.to(masks.device)
 
 
 def mask_nms(masks: torch.Tensor, scores: torch.Tensor, iou: float) -> tuple[torch.Tensor, torch.Tensor]:

@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     seg.add_argument("--device", default=CPU.type, help="where the network runs: cpu | cuda | cuda:N")
     seg.add_argument("--nms-iou", default=None, help="mask NMS IoU, or null for none (default: the bundle's "
                                                      "seg.inference.nms_iou)")
-    seg.add_argument("--piece-gap", default=None, help="each mask's largest piece at this gap in median spacings, "
+    seg.add_argument("--piece-gap", default=None, help="split each mask into its pieces at this gap in median spacings, "
                                                        "or null for none (default: the bundle's seg.inference.piece_gap)")
     base = sub.add_parser("baseline", help="a baseline (hdbscan | efem | discovery) on a split, by the same evaluator")
     base.add_argument("name", help="hdbscan | efem | discovery")

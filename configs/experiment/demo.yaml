@@ -37,7 +37,7 @@ seg:
   epochs: 30               # the supervised demo branch: AP50 11.1 after 10 epochs, 40.4 after 40; 30 keeps make demo under 15 min
   inference:
     nms_iou: 0.5     # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run
-    piece_gap: 3.0   # each mask's largest piece: +4.9 AP50 for the GrabS branch of a quick run (docs/measurements/stage2.md)
+    piece_gap: 3.0   # each mask split into its pieces: +7.7 AP50 for the GrabS branch of a quick run (docs/measurements/stage2.md)
 baselines:
   efem: {n_seeds: 8, iterations: 2}
   random_containers: {per_scene: 10}

@@ -41,7 +41,7 @@ seg:
   epochs: 24
   inference:
     nms_iou: 0.5     # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run
-    piece_gap: 3.0   # each mask's largest piece: +4.9 AP50 for the GrabS branch of a quick run (docs/measurements/stage2.md)
+    piece_gap: 3.0   # each mask split into its pieces: +7.7 AP50 for the GrabS branch of a quick run (docs/measurements/stage2.md)
 policy: {n_points: 512, feature_dim: 64, trunk_hidden: 128}   # half the paper's container sample, narrower projections
 rl:
   n_agents: 10             # the authors' setting for the synthetic rooms

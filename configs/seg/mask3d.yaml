@@ -32,7 +32,7 @@ inference:
   mask_threshold: 0.5
   min_points: null         # null = the dataset's data.segmentation.min_points (100 real, 0 synthetic)
   nms_iou: null            # our option (null = paper, no NMS): drop a mask whose IoU with a better-scoring one exceeds this
-  piece_gap: null          # our option (null = paper): each mask keeps its largest connected piece, pieces more than
+  piece_gap: null          # our option (null = paper): each mask splits into its connected pieces, each its own mask; pieces more than
                            # this many median point spacings apart (src/core/pieces.py)
 augment:
   z_rotation: true

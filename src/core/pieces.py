@@ -1,7 +1,7 @@
 """Connected pieces of a point set, in units of its own point spacing. Two of our options use them
 (both off in the paper): the reward's split check `rl.reward.split` (a candidate whose second piece
 is large is several objects) and the segmentation post-processing `seg.inference.piece_gap` (a
-predicted mask keeps its largest piece).
+predicted mask splits into its pieces).
 
 A single object's surface, sampled as a scan samples it, is one connected piece at a few point
 spacings; the points of two objects standing apart fall into two. The gap is measured in units of
@@ -35,12 +35,14 @@ def second_piece_share(points: np.ndarray, gap: float) -> float:
     return float(sizes[1]) / len(points) if len(sizes) > 1 else 0.0
 
 
-def largest_piece(points: np.ndarray, mask: np.ndarray, gap: float) -> np.ndarray:
-    """points (N, 3), mask (N,) bool -> the mask (N,) reduced to its largest piece."""
+def mask_pieces(points: np.ndarray, mask: np.ndarray, gap: float, min_points: int = 1) -> np.ndarray:
+    """points (N, 3), mask (N,) bool -> its pieces (P, N) bool, largest first, each holding at least
+    `min_points` points (a mask of fewer than 3 points is one piece)."""
     idx = np.flatnonzero(mask)
-    if len(idx) < 3:
-        return mask.copy()
-    labels = piece_labels(points[idx], gap)
-    out = np.zeros_like(mask)
-    out[idx[labels == np.bincount(labels).argmax()]] = True
+    labels = piece_labels(points[idx], gap) if len(idx) >= 3 else np.zeros(len(idx), dtype=np.int64)
+    sizes = np.bincount(labels, minlength=1)
+    order = [p for p in np.argsort(-sizes, kind="stable") if sizes[p] >= max(int(min_points), 1)]
+    out = np.zeros((len(order), len(mask)), dtype=bool)
+    for row, p in enumerate(order):
+        out[row, idx[labels == p]] = True
     return out

@@ -283,25 +283,31 @@ def test_postprocess_nms_drops_only_the_worse_of_overlapping_masks():
     assert len(postprocess(cls, masks, min_points=0)[0]) == 3
 
 
-def test_postprocess_piece_filter_keeps_each_masks_largest_piece():
-    """seg.inference.piece_gap: a mask covering an object and a neighbour standing apart keeps the
-    larger piece; a one-piece mask is unchanged; the filter needs the scene's points."""
+def test_postprocess_piece_filter_splits_each_mask_into_its_pieces():
+    """seg.inference.piece_gap: a mask covering an object and a neighbour standing apart becomes one
+    mask per piece, each scored on its own points; a one-piece mask is unchanged; pieces under
+    min_points are dropped; the filter needs the scene's points."""
     rng = np.random.default_rng(0)
     big = rng.uniform(0, 0.5, (200, 3))                      # two blobs 1 m apart, ~0.04 m spacing
     small = rng.uniform(0, 0.3, (60, 3)) + [1.5, 0.0, 0.0]
     points = torch.from_numpy(np.concatenate([big, small])).float()
     cls = torch.tensor([[4.0, 0.0], [3.0, 0.0]])
     logits = torch.full((2, 260), -5.0)
-    logits[0] = 5.0                                         # bleeds over both blobs
+    logits[0, :200], logits[0, 200:] = 5.0, 1.0              # bleeds over both blobs, surer of the big one
     logits[1, :200] = 5.0                                   # the big blob alone
     plain, _ = postprocess(cls, logits, min_points=0)
-    kept, _ = postprocess(cls, logits, min_points=0, points=points, piece_gap=3.0)
-    assert plain[0].sum() == 260 and kept[0].sum() == 200 and not kept[0, 200:].any()
-    assert torch.equal(kept[1], plain[1])
+    assert sorted(int(m.sum()) for m in plain) == [200, 260]
+    split, scores = postprocess(cls, logits, min_points=0, points=points, piece_gap=3.0)
+    sizes = sorted(int(m.sum()) for m in split)
+    assert sizes == [60, 200, 200] and torch.all(scores[:-1] >= scores[1:])
+    assert int(split[-1].sum()) == 60 and not split[-1, :200].any()   # the unsure piece scores lowest
+    assert all(torch.equal(m, logits[1] > 0) for m in split if m.sum() == 200)
+    assert len(postprocess(cls, logits, min_points=100, points=points, piece_gap=3.0)[0]) == 2
+    assert len(postprocess(cls, logits, min_points=0, points=points, piece_gap=3.0, nms_iou=0.5)[0]) == 2
     with pytest.raises(GrabsError, match="piece filter needs the scene's points"):
         postprocess(cls, logits, piece_gap=3.0)
-    from src.core.pieces import largest_piece
-    assert largest_piece(points.numpy(), np.zeros(260, bool), 3.0).sum() == 0
+    from src.core.pieces import mask_pieces
+    assert mask_pieces(points.numpy(), np.zeros(260, bool), 3.0).shape == (0, 260)
 
 
 def test_postprocess_empty():
