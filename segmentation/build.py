@@ -44,7 +44,10 @@ def build_model(seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> Segmen
     gap = inference.get("piece_gap")
     if gap is not None and not float(gap) > 1.0:
         raise GrabsError(f"seg.inference.piece_gap must be > 1 (median point spacings) or null, got {gap}")
-    return SegmentationModel(backbone, build_head(head_cfg, backbone.out_dim), float(inference.mask_threshold),
+    threshold = inference.mask_threshold
+    if threshold is None or not 0.0 < float(threshold) < 1.0:
+        raise GrabsError(f"seg.inference.mask_threshold must be a probability in (0, 1), got {threshold}")
+    return SegmentationModel(backbone, build_head(head_cfg, backbone.out_dim), float(threshold),
                              settings["min_points"], inference.get("nms_iou"), gap)
 
 

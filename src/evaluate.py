@@ -62,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
                                                      "seg.inference.nms_iou)")
     seg.add_argument("--piece-gap", default=None, help="split each mask into its pieces at this gap in median spacings, "
                                                        "or null for none (default: the bundle's seg.inference.piece_gap)")
+    seg.add_argument("--mask-threshold", default=None, help="a point is in a query's mask above this probability "
+                                                            "(default: the bundle's seg.inference.mask_threshold)")
     base = sub.add_parser("baseline", help="a baseline (hdbscan | efem | discovery) on a split, by the same evaluator")
     base.add_argument("name", help="hdbscan | efem | discovery")
     base.add_argument("overrides", nargs="*", help="config overrides, e.g. experiment=quick rl.prior_checkpoint=...")
@@ -173,7 +175,8 @@ def _evaluate_seg(args) -> int:
     from src.evaluation.seg import evaluate_model, load_seg_bundle, method_label, write_seg_eval
 
     inference = {key: _optional_float(value, flag) for key, value, flag in
-                 (("nms_iou", args.nms_iou, "--nms-iou"), ("piece_gap", args.piece_gap, "--piece-gap")) if value is not None}
+                 (("nms_iou", args.nms_iou, "--nms-iou"), ("piece_gap", args.piece_gap, "--piece-gap"),
+                  ("mask_threshold", args.mask_threshold, "--mask-threshold")) if value is not None}
     model, payload = load_seg_bundle(args.checkpoint, args.device, inference)
     data_cfg = OmegaConf.create(payload["data_cfg"])
     out = Path(args.out) if args.out else payload["path"].parent.parent / "eval" / f"seg_{args.split}"

@@ -38,6 +38,7 @@ seg:
   inference:
     nms_iou: 0.5     # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run
     piece_gap: 3.0   # each mask split into its pieces: +7.7 AP50 for the GrabS branch of a quick run (docs/measurements/stage2.md)
+    mask_threshold: 0.1   # the branch's predictions match its own training targets best at 0.05-0.2 (no label needed)
 baselines:
   efem: {n_seeds: 8, iterations: 2}
   random_containers: {per_scene: 10}

@@ -5,7 +5,7 @@
 #   rl.container.structure (floor and walls left out of containers), rl.reward.split (two objects apart are
 #   negative), seg.head.mask_position,
 #   baselines.random_containers.mode=random_policy (the agent's budget and checks for ablation 3),
-#   seg.schedule=onecycle, seg.inference.nms_iou and piece_gap, seg.head.n_queries.
+#   seg.schedule=onecycle, seg.inference.nms_iou, piece_gap and mask_threshold, seg.head.n_queries.
 # Why these values (the measurements behind them): docs/measurements/stage1.md and stage2.md.
 data:
   objects:
@@ -42,6 +42,7 @@ seg:
   inference:
     nms_iou: 0.5     # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run
     piece_gap: 3.0   # each mask split into its pieces: +7.7 AP50 for the GrabS branch of a quick run (docs/measurements/stage2.md)
+    mask_threshold: 0.1   # the branch's predictions match its own training targets best at 0.05-0.2 (no label needed)
 policy: {n_points: 512, feature_dim: 64, trunk_hidden: 128}   # half the paper's container sample, narrower projections
 rl:
   n_agents: 10             # the authors' setting for the synthetic rooms
