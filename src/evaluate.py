@@ -21,6 +21,7 @@ from pathlib import Path
 
 from src.core.device import CPU
 from src.core.errors import GrabsError, run_cli
+from src.evaluation.inference_flags import add_inference_arguments, inference_overrides
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -58,12 +59,7 @@ def main(argv: list[str] | None = None) -> int:
                                                  "or <pred>/seg_eval with --pred)")
     seg.add_argument("--no-progress", action="store_true")
     seg.add_argument("--device", default=CPU.type, help="where the network runs: cpu | cuda | cuda:N")
-    seg.add_argument("--nms-iou", default=None, help="mask NMS IoU, or null for none (default: the bundle's "
-                                                     "seg.inference.nms_iou)")
-    seg.add_argument("--piece-gap", default=None, help="split each mask into its pieces at this gap in median spacings, "
-                                                       "or null for none (default: the bundle's seg.inference.piece_gap)")
-    seg.add_argument("--mask-threshold", default=None, help="a point is in a query's mask above this probability "
-                                                            "(default: the bundle's seg.inference.mask_threshold)")
+    add_inference_arguments(seg)
     base = sub.add_parser("baseline", help="a baseline (hdbscan | efem | discovery) on a split, by the same evaluator")
     base.add_argument("name", help="hdbscan | efem | discovery")
     base.add_argument("overrides", nargs="*", help="config overrides, e.g. experiment=quick rl.prior_checkpoint=...")
@@ -153,16 +149,6 @@ def _evaluate_buffers(args) -> int:
     return 0
 
 
-def _optional_float(value: str, flag: str) -> float | None:
-    """A command-line number or null."""
-    if value.lower() in ("null", "none"):
-        return None
-    try:
-        return float(value)
-    except ValueError:
-        raise GrabsError(f"{flag} takes a number or null, got {value!r}") from None
-
-
 def _evaluate_seg(args) -> int:
     if (args.checkpoint is None) == (args.pred is None and args.gt is None):
         raise GrabsError("evaluate seg needs exactly one of CHECKPOINT or --pred DIR --gt DIR")
@@ -174,10 +160,7 @@ def _evaluate_seg(args) -> int:
 
     from src.evaluation.seg import evaluate_model, load_seg_bundle, method_label, write_seg_eval
 
-    inference = {key: _optional_float(value, flag) for key, value, flag in
-                 (("nms_iou", args.nms_iou, "--nms-iou"), ("piece_gap", args.piece_gap, "--piece-gap"),
-                  ("mask_threshold", args.mask_threshold, "--mask-threshold")) if value is not None}
-    model, payload = load_seg_bundle(args.checkpoint, args.device, inference)
+    model, payload = load_seg_bundle(args.checkpoint, args.device, inference_overrides(args))
     data_cfg = OmegaConf.create(payload["data_cfg"])
     out = Path(args.out) if args.out else payload["path"].parent.parent / "eval" / f"seg_{args.split}"
     result = evaluate_model(model, data_cfg, args.split, int(payload["seed"]), args.min_points, args.limit,

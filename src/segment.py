@@ -37,6 +37,7 @@ from src.data.loaders import load_any_scene
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene, load_scene
 from src.core.errors import GrabsError, run_cli
+from src.evaluation.inference_flags import add_inference_arguments, inference_overrides
 from src.evaluation.scannet_export import LABEL_MAP, write_scannet_predictions
 
 PLY_SUFFIX = "_vh_clean_2"
@@ -148,12 +149,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default=CPU.type, help="where the network runs: cpu | cuda | cuda:N (default cpu)")
     p.add_argument("--no-pictures", action="store_true", help="skip the .png pictures")
     p.add_argument("--no-progress", action="store_true")
+    add_inference_arguments(p)
     args = p.parse_args(argv)
 
     from src.evaluation.seg import load_seg_bundle
 
     device = resolve_device(args.device)  # a missing GPU: one line, exit 2, before the bundle is read
-    model, payload = load_seg_bundle(args.ckpt, device)
+    model, payload = load_seg_bundle(args.ckpt, device, inference_overrides(args))
     label_id = bundle_label_id(payload)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

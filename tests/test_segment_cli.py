@@ -231,3 +231,13 @@ def test_the_shipped_model_segments_the_example_room(tmp_path):
     best = [((masks & (instance == i)).sum(1) / (masks | (instance == i)).sum(1)).max()
             for i in np.unique(instance[instance > 0])]
     assert len(best) == 4 and sum(iou >= 0.5 for iou in best) >= 3     # the objects are found
+    # the quick post-processing through the flags (the bundle keeps the paper's): every object found
+    code = segment_main([str(room), "--ckpt", str(repo / "weights" / "seg_synthetic.pt"), "--out", str(tmp_path / "q"),
+                         "--no-progress", "--no-pictures", "--mask-threshold", "0.1", "--piece-gap", "3",
+                         "--nms-iou", "0.5"])
+    masks = np.load(tmp_path / "q" / "synthetic_room.npz")["masks"]
+    assert code == 0 and all(((masks & (instance == i)).sum(1) / (masks | (instance == i)).sum(1)).max() >= 0.5
+                             for i in np.unique(instance[instance > 0]))
+    with pytest.raises(GrabsError, match="--piece-gap takes a number or null"):
+        segment_main([str(room), "--ckpt", str(repo / "weights" / "seg_synthetic.pt"), "--out", str(tmp_path / "b"),
+                      "--piece-gap", "wide"])
