@@ -166,6 +166,24 @@ prior:
       keep:
       - 0.25
       - 0.6
+    mixture:
+      p: 0.0
+      max_share: 0.6
+      scale:
+      - 0.6
+      - 1.0
+    on_floor:
+      p: 0.0
+      keep:
+      - 0.2
+      - 0.7
+      radius:
+      - 0.4
+      - 0.7
+      floor_share:
+      - 0.3
+      - 0.6
+      p_wall: 0.0
   init_from: null
   init_networks:
   - orientation
@@ -256,6 +274,12 @@ rl:
     superpoint_vote: true
     cap_margin: null
     min_height: null
+    split:
+      share: 0.2
+      gap: 3.0
+    side:
+      margin: null
+      share: 0.05
   ppo:
     clip: 0.2
     gae_lambda: 0.5
@@ -272,6 +296,7 @@ rl:
   masks:
     merge_iou: 0.5
     containment: 0.8
+    min_hits: 1
   prior_checkpoint: null
   checkpoint_every: 1
   collector:
@@ -304,7 +329,7 @@ seg:
     blocks_per_level: 1
     norm: layer
   head:
-    n_queries: null
+    n_queries: 20
     hidden_dim: 64
     n_heads: 4
     ffn_dim: 256
@@ -325,8 +350,10 @@ seg:
   grad_clip: 1.0
   checkpoint_every: 1
   inference:
-    mask_threshold: 0.5
+    mask_threshold: 0.1
     min_points: null
+    nms_iou: 0.5
+    piece_gap: 3.0
   augment:
     z_rotation: true
     flips: true
