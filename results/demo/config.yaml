@@ -274,6 +274,12 @@ rl:
     superpoint_vote: true
     cap_margin: null
     min_height: null
+    split:
+      share: null
+      gap: 3.0
+    side:
+      margin: null
+      share: 0.05
   ppo:
     clip: 0.2
     gae_lambda: 0.5
@@ -290,6 +296,7 @@ rl:
   masks:
     merge_iou: 0.5
     containment: 0.8
+    min_hits: 1
   prior_checkpoint: null
   checkpoint_every: 1
   collector:
@@ -343,9 +350,10 @@ seg:
   grad_clip: 1.0
   checkpoint_every: 1
   inference:
-    mask_threshold: 0.5
+    mask_threshold: 0.1
     min_points: null
     nms_iou: 0.5
+    piece_gap: 3.0
   augment:
     z_rotation: true
     flips: true
