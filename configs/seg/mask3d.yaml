@@ -1,6 +1,7 @@
 # Segmentation branch (Mask3D head over the shared sparse U-Net backbone), trained on pseudo masks.
 targets: pseudo            # pseudo | gt (gt = supervised upper bound, labelled as such)
 pseudo_masks: null         # pseudo-mask store written by `train rl` (default: runs/<run.name of rl>/pseudo_masks)
+seed: null                 # the network's init and epoch draws; null = the run's seed (the rooms always follow that)
 backbone:
   voxel_size: 0.05         # m
   widths: [32, 64, 128, 256, 256]

@@ -59,6 +59,14 @@ def pseudo_store_path(cfg: DictConfig) -> Path:
     return Path(cfg.seg.pseudo_masks)
 
 
+def network_seed(cfg: DictConfig) -> int:
+    """`seg.seed`, or the run's `seed` when null: the network's initial weights and every epoch's draws
+    (order, augmentation, attention subsets). The rooms always follow the run's seed, so one buffer
+    can be trained on with several network seeds."""
+    s = cfg.seg.get("seed")
+    return int(cfg.seed if s is None else s)
+
+
 def lr_factor(schedule: str, step: int, total: int) -> float:
     """Multiplier of the base LR: constant, or onecycle (5% linear warm-up, then cosine to 0)."""
     if schedule == "constant":
@@ -87,7 +95,7 @@ class SegTrainer:
                       else None)
         self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
         self.ranks = distributed.current()
-        torch.manual_seed(derive_seed(int(cfg.seed), "seg-init"))
+        torch.manual_seed(derive_seed(network_seed(cfg), "seg-init"))
         # built (and initialised) on the CPU, then moved: the same initial weights on every device
         self.model = to_device(build_model(s, cfg.data), self.device)
         self.criterion = build_criterion(s.loss)
@@ -142,10 +150,10 @@ class SegTrainer:
         bar = tqdm(range(start_epoch, epochs), desc="seg", disable=not self.cfg.run.progress,
                    initial=start_epoch, total=epochs)
         for epoch in bar:
-            rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "seg-epoch", epoch))
+            rng = np.random.default_rng(derive_seed(network_seed(self.cfg), "seg-epoch", epoch))
             # the head draws its attention subsets from torch's global generator: seeding it per
             # epoch makes a resumed run identical to an uninterrupted one
-            torch.manual_seed(derive_seed(int(self.cfg.seed), "seg-epoch-torch", epoch))
+            torch.manual_seed(derive_seed(network_seed(self.cfg), "seg-epoch-torch", epoch))
             targets = self.targets()
             if not targets:
                 raise GrabsError("no scene has a pseudo mask yet; let `train rl` run longer")

@@ -145,3 +145,15 @@ def test_min_hits_selects_the_training_masks(cache, tmp_path):
     targets = trainer.targets()
     assert list(targets) == [scenes[0].scene_id] and np.array_equal(targets[scenes[0].scene_id], first[None])
     store.close()
+
+
+def test_network_seed_changes_the_network_not_the_rooms(cache, tmp_path):
+    """seg.seed: another network seed on the same rooms (one buffer, several trainings); null = the run's."""
+    base = SegTrainer(_cfg(tmp_path, cache, "seg.targets=gt"), tmp_path / "a")
+    same = SegTrainer(_cfg(tmp_path, cache, "seg.targets=gt", "seg.seed=0"), tmp_path / "b")
+    other = SegTrainer(_cfg(tmp_path, cache, "seg.targets=gt", "seg.seed=1"), tmp_path / "c")
+    weights = [torch.cat([p.detach().flatten() for p in t.model.parameters()]) for t in (base, same, other)]
+    assert torch.equal(weights[0], weights[1]) and not torch.equal(weights[0], weights[2])
+    assert [s.scene_id for s in other.scenes] == [s.scene_id for s in base.scenes]
+    assert all(np.array_equal(a.points, b.points) for a, b in zip(other.scenes, base.scenes))
+
