@@ -35,13 +35,15 @@ def second_piece_share(points: np.ndarray, gap: float) -> float:
     return float(sizes[1]) / len(points) if len(sizes) > 1 else 0.0
 
 
-def mask_pieces(points: np.ndarray, mask: np.ndarray, gap: float, min_points: int = 1) -> np.ndarray:
+def mask_pieces(points: np.ndarray, mask: np.ndarray, gap: float, min_points: int = 1,
+                min_share: float = 0.0) -> np.ndarray:
     """points (N, 3), mask (N,) bool -> its pieces (P, N) bool, largest first, each holding at least
-    `min_points` points (a mask of fewer than 3 points is one piece)."""
+    `min_points` points and `min_share` of the mask's (a mask of fewer than 3 points is one piece)."""
     idx = np.flatnonzero(mask)
     labels = piece_labels(points[idx], gap) if len(idx) >= 3 else np.zeros(len(idx), dtype=np.int64)
     sizes = np.bincount(labels, minlength=1)
-    order = [p for p in np.argsort(-sizes, kind="stable") if sizes[p] >= max(int(min_points), 1)]
+    floor = max(int(min_points), 1, min_share * len(idx))
+    order = [p for p in np.argsort(-sizes, kind="stable") if sizes[p] >= floor]
     out = np.zeros((len(order), len(mask)), dtype=bool)
     for row, p in enumerate(order):
         out[row, idx[labels == p]] = True

@@ -308,6 +308,8 @@ def test_postprocess_piece_filter_splits_each_mask_into_its_pieces():
         postprocess(cls, logits, piece_gap=3.0)
     from src.core.pieces import mask_pieces
     assert mask_pieces(points.numpy(), np.zeros(260, bool), 3.0).shape == (0, 260)
+    assert len(mask_pieces(points.numpy(), np.ones(260, bool), 3.0)) == 2
+    assert len(mask_pieces(points.numpy(), np.ones(260, bool), 3.0, min_share=0.3)) == 1   # 60 of 260 < 30%
 
 
 def test_postprocess_empty():
