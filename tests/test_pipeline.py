@@ -6,6 +6,7 @@ import sys
 import pytest
 
 from src.core.config import load_config
+from src.evaluation.metrics import METRIC_COLUMNS
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
 
@@ -34,7 +35,7 @@ def test_pipeline_writes_every_row_and_resumes(cache, tmp_path):
     # the oracle prior (diagnostic) with lenient verdicts, so smoke-size agents find masks; one of our
     # reward options on (so the paper-reward row is run), random containers with the agent's budget
     extra = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0", "rl.reward.min_height=0.01",
-             "baselines.random_containers.mode=random_policy"]
+             "baselines.random_containers.mode=random_policy", "seg.network_seeds=2"]
     first = _run(tmp_path, cache, *extra)
     assert first.returncode == 0, first.stderr[-3000:]
     out = tmp_path / "results" / "smoke"
@@ -42,8 +43,13 @@ def test_pipeline_writes_every_row_and_resumes(cache, tmp_path):
     assert sorted(table["rows"]) == sorted(ROWS)
     for row in table["rows"].values():
         assert 0.0 <= row["AP"] <= row["AP25"] <= 1.0 or row["AP"] != row["AP"]
-    assert set(table["timings_seconds"]) >= {"data", "rl", "seg", "random", "seg_random", "seg_gt", "rl_paper",
-                                             "seg_paper", "eval"}
+    seg_rows = ("seg", "seg_random", "seg_gt", "seg_paper")
+    assert set(table["timings_seconds"]) >= {"data", "rl", "random", "rl_paper", "eval", *seg_rows,
+                                             *(f"{s}_s1" for s in seg_rows)}
+    grabs = table["rows"]["GrabS (ours)"]            # two networks on the same masks, the row their mean
+    assert set(grabs["per_network_seed"]) == {"0", "1"}
+    assert grabs["AP50"] == pytest.approx(sum(m["AP50"] for m in grabs["per_network_seed"].values()) / 2)
+    assert "per_network_seed" not in table["rows"]["HDBSCAN"]
     assert "the paper-reward row turns off: rl.reward.min_height" in first.stdout
     runs = tmp_path / "runs" / "pipeline-smoke"
     for stage in ("rl", "random", "rl_paper"):      # the same rooms, as many of them: the same verdict budget
@@ -55,13 +61,17 @@ def test_pipeline_writes_every_row_and_resumes(cache, tmp_path):
     assert positions == sorted(positions)                     # the table keeps the paper's row order
     assert "ORACLE PRIOR" in md and "| HDBSCAN |" in md and (out / "table.csv").read_text().count("\n") == 8
     assert "random containers (`baselines.random_containers.mode=random_policy`) 32 verdicts in each of 2" in md
+    assert "the mean over 2 network seeds (`seg.network_seeds`)" in md
     assert (tmp_path / "runs" / "pipeline-smoke" / "rl" / "pseudo_masks" / "format.json").exists()
     assert list((out / "pictures").rglob("*.png"))
     buffers = json.loads((out / "buffers.json").read_text())
     assert set(buffers) == {"agent", "agent, paper reward", "random containers"} and (out / "buffers.png").exists()
     second = _run(tmp_path, cache, *extra)
-    assert second.returncode == 0 and second.stdout.count("already done") == 9
+    assert second.returncode == 0 and second.stdout.count("already done") == 13
     assert json.loads((out / "table.json").read_text())["rows"] == table["rows"]
+    third = _run(tmp_path, cache, *extra[:-1])        # one network per row now: the table is evaluated again
+    assert third.returncode == 0 and "evaluating again" in third.stdout
+    assert "per_network_seed" not in json.loads((out / "table.json").read_text())["rows"]["GrabS (ours)"]
 
 
 def test_stage_clock_adds_the_time_of_earlier_interrupted_runs(tmp_path):
@@ -113,3 +123,24 @@ def test_the_paper_agent_row_sets_each_of_our_options_to_the_papers_value():
                         "rl.reward.side.margin=0.05"])
     assert paper_agent_overrides(ours) == {"rl.container.structure.distance": None, "rl.masks.min_hits": 1,
                                            "rl.reward.side.margin": None}
+
+
+def test_a_row_of_several_network_seeds_is_their_mean():
+    from src.stages.pipeline import mean_over_seeds, seed_stage
+
+    one = {m: 0.5 for m in METRIC_COLUMNS} | {"scenes": 3}
+    two = {m: 0.7 for m in METRIC_COLUMNS} | {"scenes": 3}
+    assert mean_over_seeds([one], 4) is one
+    row = mean_over_seeds([one, two], 4)
+    assert row["AP50"] == pytest.approx(0.6) and row["scenes"] == 3
+    assert row["per_network_seed"] == {"4": {"AP": 0.5, "AP50": 0.5, "AP25": 0.5}, "5": {"AP": 0.7, "AP50": 0.7, "AP25": 0.7}}
+    assert [seed_stage("seg_gt", k) for k in range(3)] == ["seg_gt", "seg_gt_s1", "seg_gt_s2"]
+
+
+def test_network_seeds_below_one_are_refused(tmp_path):
+    from src.core.errors import GrabsError
+    from src.stages.pipeline import Pipeline
+
+    for bad in ("0", "1.5"):
+        with pytest.raises(GrabsError, match="seg.network_seeds must be an integer >= 1"):
+            Pipeline(load_config(["experiment=smoke", f"seg.network_seeds={bad}"]), tmp_path)

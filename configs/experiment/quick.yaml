@@ -5,7 +5,8 @@
 #   rl.container.structure (floor and walls left out of containers), rl.reward.split (two objects apart are
 #   negative), seg.head.mask_position,
 #   baselines.random_containers.mode=random_policy (the agent's budget and checks for ablation 3),
-#   seg.schedule=onecycle, seg.inference.nms_iou, piece_gap and mask_threshold, seg.head.n_queries.
+#   seg.schedule=onecycle, seg.inference.nms_iou, piece_gap and mask_threshold, seg.head.n_queries,
+#   seg.network_seeds (each segmentation row the mean of two networks).
 # Why these values (the measurements behind them): docs/measurements/stage1.md and stage2.md.
 data:
   objects:
@@ -39,6 +40,7 @@ seg:
   schedule: onecycle
   batch_size: 4
   epochs: 24
+  network_seeds: 2   # one network's seed moves the GrabS row by up to 8 AP on the same masks: each row is the mean of two
   inference:
     nms_iou: 0.5     # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run
     piece_gap: 3.0   # each mask split into its pieces: +7.7 AP50 for the GrabS branch of a quick run (docs/measurements/stage2.md)

@@ -2,6 +2,8 @@
 targets: pseudo            # pseudo | gt (gt = supervised upper bound, labelled as such)
 pseudo_masks: null         # pseudo-mask store written by `train rl` (default: runs/<run.name of rl>/pseudo_masks)
 seed: null                 # the network's init and epoch draws; null = the run's seed (the rooms always follow that)
+network_seeds: 1           # our option, `train pipeline` only: each segmentation row is trained with this many network
+                           # seeds (seed, seed + 1, ...) on the same targets and the table reports their mean (1: one, as the paper)
 backbone:
   voxel_size: 0.05         # m
   widths: [32, 64, 128, 256, 256]

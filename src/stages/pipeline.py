@@ -11,6 +11,8 @@ stopped pipeline resumes where it stopped:
     rl_paper, seg_paper   the agent and its segmentation branch with none of our reward options
                           (each of `OUR_AGENT_OPTIONS` at the paper's value), run only when the
                           experiment turns one on
+    seg_s1, seg_random_s1, ...   with `seg.network_seeds` > 1: each segmentation row's further
+                          networks (seed + 1, ...) on the same targets; the row is their mean
 
 The table (`results/<experiment>/table.{md,csv,json}`) has, in the paper's column order: GrabS
 (ours: segmentation branch on the agent's masks), GrabS with the paper's reward only (when it
@@ -38,7 +40,9 @@ from src.core.atomic import write_json, write_text
 from src.core.config import config_to_yaml, repo_path
 from src.baselines.random_containers import verdict_budget
 from src.core.device import resolve_device
+from src.core.errors import GrabsError
 from src.evaluation.metrics import METRIC_COLUMNS, format_table
+from src.stages.seg import network_seed
 
 PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25); docs/design.md §4
     "GrabS (ours)": (58.7, 85.0, 90.6), "EFEM-style search": (20.7, 34.1, 46.6),
@@ -61,6 +65,23 @@ def _with(cfg: DictConfig, **dotted) -> DictConfig:
     out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
     for key, value in dotted.items():
         OmegaConf.update(out, key, value, merge=False)
+    return out
+
+
+def seed_stage(name: str, k: int) -> str:
+    """The stage of a segmentation row's k-th network seed: `name`, then `name_s1`, `name_s2`, ..."""
+    return name if k == 0 else f"{name}_s{k}"
+
+
+def mean_over_seeds(results: list[dict], first_seed: int) -> dict:
+    """One row from the evaluations of its networks (seeds first_seed, first_seed + 1, ...): each metric
+    the mean, `per_network_seed` {seed: {AP, AP50, AP25}} when there are several; else the one result."""
+    if len(results) == 1:
+        return results[0]
+    out = {m: float(np.mean([r[m] for r in results])) for m in METRIC_COLUMNS}
+    out |= {k: results[0][k] for k in ("seconds_per_scene_median", "scenes") if k in results[0]}
+    out["per_network_seed"] = {str(first_seed + k): {m: r[m] for m in ("AP", "AP50", "AP25")}
+                               for k, r in enumerate(results)}
     return out
 
 
@@ -111,6 +132,9 @@ class Pipeline:
         self.cfg, self.root = cfg, Path(run_dir)
         self.results_dir = Path(cfg.run.results) / str(cfg.choices.experiment)
         self.timings: dict[str, float] = {}
+        n = cfg.seg.network_seeds
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+            raise GrabsError(f"seg.network_seeds must be an integer >= 1, got {n!r}")
 
     def stage(self, name: str, fn) -> dict:
         """Run `fn(run_dir)` unless `<root>/<name>/stage.json` says it finished; returns its summary."""
@@ -147,17 +171,21 @@ class Pipeline:
         prior_ckpt = None if self.oracle else str(pretrained or self.root / "prior" / "checkpoints" / "prior.pt")
         self.rl_cfg = _with(cfg, **{"rl.prior_checkpoint": prior_ckpt})
         self.stage("rl", self._rl)
-        self.stage("seg", lambda d: self._seg(d, "pseudo", self.root / "rl" / "pseudo_masks"))
+        self.seg_stages("seg", "pseudo", self.root / "rl" / "pseudo_masks")
         self.stage("random", self._random_containers)
-        self.stage("seg_random", lambda d: self._seg(d, "pseudo", self.root / "random" / "pseudo_masks"))
-        self.stage("seg_gt", lambda d: self._seg(d, "gt", None))
+        self.seg_stages("seg_random", "pseudo", self.root / "random" / "pseudo_masks")
+        self.seg_stages("seg_gt", "gt", None)
         self.paper_reward = paper_agent_overrides(cfg)
         if self.paper_reward:
             print(f"[pipeline] the paper-reward row turns off: {', '.join(self.paper_reward)}")
             self.paper_cfg = _with(self.rl_cfg, **self.paper_reward)
             self.stage("rl_paper", lambda d: self._rl(d, self.paper_cfg))
-            self.stage("seg_paper", lambda d: self._seg(d, "pseudo", self.root / "rl_paper" / "pseudo_masks",
-                                                        self.paper_cfg))
+            self.seg_stages("seg_paper", "pseudo", self.root / "rl_paper" / "pseudo_masks", self.paper_cfg)
+        self.segmentation_stages = sorted(k for k in self.timings if k.startswith("seg"))
+        marker = self.root / "eval" / "stage.json"
+        if marker.exists() and json.loads(marker.read_text())["summary"].get("segmentation_stages") != self.segmentation_stages:
+            print("[pipeline] eval: the segmentation stages differ from those it evaluated; evaluating again")
+            marker.unlink()
         rows = self.stage("eval", self._evaluate_rows)
         return self.write_table(rows)
 
@@ -165,7 +193,6 @@ class Pipeline:
         """`prior.pretrained`: the prior stage only evaluates that bundle (`src.evaluate prior`'s table
         in `<run>/prior/eval/`); stage 2 then uses it."""
         from priors.evaluation import evaluate_prior, load_prior_bundle
-        from src.core.errors import GrabsError
 
         if not path.exists():
             raise GrabsError(f"prior.pretrained: {path} does not exist (set prior.pretrained=null to train a prior)")
@@ -187,6 +214,14 @@ class Pipeline:
         from src.stages.rl import RLTrainer
 
         return RLTrainer(self.rl_cfg if cfg is None else cfg, run_dir).train()
+
+    def seg_stages(self, name: str, targets: str, store: Path | None, cfg: DictConfig | None = None) -> None:
+        """One segmentation row: `seg.network_seeds` stages `name`, `name_s1`, ..., the k-th trained with
+        network seed `seg.seed` (or the run's) + k on the same targets."""
+        cfg = self.cfg if cfg is None else cfg
+        for k in range(int(cfg.seg.network_seeds)):
+            seeded = cfg if k == 0 else _with(cfg, **{"seg.seed": network_seed(cfg) + k})
+            self.stage(seed_stage(name, k), lambda d, c=seeded: self._seg(d, targets, store, c))
 
     def _seg(self, run_dir: Path, targets: str, store: Path | None, cfg: DictConfig | None = None) -> dict:
         """The segmentation branch on `store`'s masks (read as `cfg`, default the run's, says) or on GT."""
@@ -226,7 +261,7 @@ class Pipeline:
             return evaluate_predictor(predict, cfg.data, "test", seed, min_points, progress=progress,
                                       pictures=pictures / name, desc=name)
 
-        def seg_row(stage: str, pics: bool = False) -> dict:
+        def seg_model_row(stage: str, pics: bool) -> dict:
             if not (self.root / stage / "checkpoints" / "seg.pt").exists():      # no pseudo masks: no model
                 return predictor_row(stage, lambda scene: (np.zeros((0, scene.num_points), bool), np.zeros(0)))
             # every row is post-processed as this run's config says (`seg.inference`)
@@ -234,6 +269,11 @@ class Pipeline:
                                        OmegaConf.to_container(cfg.seg.inference))
             return evaluate_model(model, cfg.data, "test", seed, min_points, progress=progress,
                                   pictures=pictures / stage if pics else None)
+
+        def seg_row(stage: str, pics: bool = False) -> dict:
+            """The row's metrics averaged over its network seeds (pictures from the first)."""
+            return mean_over_seeds([seg_model_row(seed_stage(stage, k), pics and k == 0)
+                                    for k in range(int(cfg.seg.network_seeds))], network_seed(cfg))
 
         service = self._service()
         rows = {"GrabS (ours)": seg_row("seg", pics=True)}
@@ -245,8 +285,9 @@ class Pipeline:
                 "Discovery branch only (ablation 4)": predictor_row(
                     "discovery", build_baseline("discovery", cfg, service, self.root / "rl")),
                 "Supervised upper bound (GT masks)": seg_row("seg_gt", pics=True)}
-        return {"rows": {k: {m: v.get(m) for m in [*METRIC_COLUMNS, "seconds_per_scene_median", "scenes"]}
-                         for k, v in rows.items()}}
+        keep = [*METRIC_COLUMNS, "seconds_per_scene_median", "scenes", "per_network_seed"]
+        return {"rows": {k: {m: v[m] for m in keep if m in v} for k, v in rows.items()},
+                "segmentation_stages": self.segmentation_stages}
 
     # --- the table ------------------------------------------------------------------------------
     def write_buffer_analysis(self, out: Path) -> None:
@@ -289,6 +330,11 @@ class Pipeline:
                  "| Method | AP | AP50 | AP25 |", "|---|---|---|---|"]
         lines += [f"| {k} | {a} | {b} | {c} |" for k, (a, b, c) in PAPER_SYNTHETIC.items()]
         lines += ["", self.budget_line()]
+        seeded = {k: r["per_network_seed"] for k, r in rows.items() if len(r.get("per_network_seed", {})) > 1}
+        if seeded:
+            lines += ["", f"Segmentation rows: the mean over {int(self.cfg.seg.network_seeds)} network seeds "
+                          "(`seg.network_seeds`) on the same targets; AP50 per seed: " + "; ".join(
+                              f"{k} " + ", ".join(f"{100 * m['AP50']:.1f}" for m in v.values()) for k, v in seeded.items())]
         lines += ["", "Wall time per stage (s): " + ", ".join(f"{k} {v:.0f}" for k, v in self.timings.items()),
                   f"total {sum(self.timings.values()):.0f} s"]
         write_text(out / "table.md", "\n".join(lines) + "\n")
