@@ -266,7 +266,7 @@ rl:
       max_planes: 8
   move_step: 0.3
   resize_ratio: 0.75
-  max_steps: 8
+  max_steps: 4
   reward:
     positive: 10.0
     negative: -1.0
@@ -318,6 +318,8 @@ rl:
 seg:
   targets: pseudo
   pseudo_masks: null
+  seed: null
+  network_seeds: 2
   backbone:
     voxel_size: 0.1
     widths:
