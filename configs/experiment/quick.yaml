@@ -6,7 +6,7 @@
 #   negative), seg.head.mask_position,
 #   baselines.random_containers.mode=random_policy (the agent's budget and checks for ablation 3),
 #   seg.schedule=onecycle, seg.inference.nms_iou, piece_gap and mask_threshold, seg.head.n_queries,
-#   seg.network_seeds (each segmentation row the mean of two networks), rl.max_steps=4 (half the paper's episode).
+#   seg.network_seeds (each segmentation row the mean of two networks), rl.max_steps=2 (a quarter of the paper's episode).
 # Why these values (the measurements behind them): docs/measurements/stage1.md and stage2.md.
 data:
   objects:
@@ -52,8 +52,8 @@ rl:
     structure: {distance: 0.02}   # containers leave out floor and walls: the best measured setting (docs/measurements/stage2.md)
   reward:
     split: {share: 0.2}    # two objects apart are negative: 12% of the merged masks spanned several objects (docs/measurements/stage2.md)
-  max_steps: 4             # 40 verdicts a room (the paper: 8): at 80 random containers find what the segmentation branch
-                           # needs as well as the agent (docs/measurements/stage2.md, 11th session)
+  max_steps: 2             # 20 verdicts a room (the paper: 8): at 80 and 40 random containers find what the segmentation
+                           # branch needs as well as the agent; at 20 the agent's branch leads by 3.8 AP50 (stage2.md, 12th session)
   iterations: 150          # training rooms visited (~13 s each with the quick prior on one core: bench_rl)
 baselines:
   random_containers: {mode: random_policy}   # ablation (3) with the agent's rooms, containers, checks and verdicts
