@@ -266,7 +266,7 @@ rl:
       max_planes: 8
   move_step: 0.3
   resize_ratio: 0.75
-  max_steps: 4
+  max_steps: 2
   reward:
     positive: 10.0
     negative: -1.0
