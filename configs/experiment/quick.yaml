@@ -3,7 +3,7 @@
 #   prior.pretrained (the shipped prior), prior.decoder.fourier_frequencies and latent_scale,
 #   prior.latent_norm, prior.logvar_init, prior.kl_warmup, prior.clutter_warmup (for a prior it trains),
 #   rl.container.structure (floor and walls left out of containers), rl.reward.split (two objects apart are
-#   negative), seg.head.mask_position,
+#   negative), rl.reward.side (an object cut by the container's side is negative), seg.head.mask_position,
 #   baselines.random_containers.mode=random_policy (the agent's budget and checks for ablation 3),
 #   seg.schedule=onecycle, seg.inference.nms_iou, piece_gap and mask_threshold, seg.head.n_queries,
 #   seg.network_seeds (each segmentation row the mean of two networks), rl.max_steps=2 (a quarter of the paper's episode).
@@ -52,6 +52,8 @@ rl:
     structure: {distance: 0.02}   # containers leave out floor and walls: the best measured setting (docs/measurements/stage2.md)
   reward:
     split: {share: 0.2}    # two objects apart are negative: 12% of the merged masks spanned several objects (docs/measurements/stage2.md)
+    side: {margin: 0.05}   # cut by the container's side is negative: the agent learns to hold whole objects, random actions
+                           # cannot; at 20 verdicts a room AP50 95.2 against 87.8 (docs/measurements/stage2.md, 12th session)
   max_steps: 2             # 20 verdicts a room (the paper: 8): at 80 and 40 random containers find what the segmentation
                            # branch needs as well as the agent; at 20 the agent's branch leads by 3.8 AP50 (stage2.md, 12th session)
   iterations: 150          # training rooms visited (~13 s each with the quick prior on one core: bench_rl)
