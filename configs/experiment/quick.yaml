@@ -53,7 +53,7 @@ rl:
   reward:
     split: {share: 0.2}    # two objects apart are negative: 12% of the merged masks spanned several objects (docs/measurements/stage2.md)
     side: {margin: 0.05}   # cut by the container's side is negative: the agent learns to hold whole objects, random actions
-                           # cannot; at 20 verdicts a room AP50 95.2 against 87.8 (docs/measurements/stage2.md, 12th session)
+                           # cannot; at 20 verdicts a room AP50 93.8 against 88.8 over four networks each (stage2.md, 12th session)
   max_steps: 2             # 20 verdicts a room (the paper: 8): at 80 and 40 random containers find what the segmentation
                            # branch needs as well as the agent; at 20 the agent's branch leads by 3.8 AP50 (stage2.md, 12th session)
   iterations: 150          # training rooms visited (~13 s each with the quick prior on one core: bench_rl)

@@ -278,7 +278,7 @@ rl:
       share: 0.2
       gap: 3.0
     side:
-      margin: null
+      margin: 0.05
       share: 0.05
   ppo:
     clip: 0.2
