@@ -55,7 +55,7 @@ rl:
     side: {margin: 0.05}   # cut by the container's side is negative: the agent learns to hold whole objects, random actions
                            # cannot; at 20 verdicts a room AP50 93.8 against 88.8 over four networks each (stage2.md, 12th session)
   max_steps: 2             # 20 verdicts a room (the paper: 8): at 80 and 40 random containers find what the segmentation
-                           # branch needs as well as the agent; at 20 the agent's branch leads by 3.8 AP50 (stage2.md, 12th session)
+                           # branch needs as well as the agent; at 20 the agent leads (+3.8 AP50 in a probe, +1.1 in a pipeline; stage2.md)
   iterations: 150          # training rooms visited (~13 s each with the quick prior on one core: bench_rl)
 baselines:
   random_containers: {mode: random_policy}   # ablation (3) with the agent's rooms, containers, checks and verdicts
