@@ -67,15 +67,18 @@ def network_seed(cfg: DictConfig) -> int:
     return int(cfg.seed if s is None else s)
 
 
-def lr_factor(schedule: str, step: int, total: int) -> float:
-    """Multiplier of the base LR: constant, or onecycle (5% linear warm-up, then cosine to 0)."""
+def lr_factor(schedule: str, progress: float) -> float:
+    """Multiplier of the base LR at `progress` in (0, 1], the fraction of training done after the
+    step: constant, or onecycle (linear warm-up over the first 5%, then cosine to 0 at the end).
+    Progress counts epochs and each epoch's own batches, so the schedule ends at 0 however many
+    scenes have pseudo masks (a store re-read each epoch may cover only part of the rooms)."""
     if schedule == "constant":
         return 1.0
     if schedule == "onecycle":
-        warm = max(1, int(0.05 * total))
-        if step < warm:
-            return (step + 1) / warm
-        return 0.5 * (1.0 + math.cos(math.pi * min(1.0, (step - warm) / max(1, total - warm))))
+        warm = 0.05
+        if progress < warm:
+            return progress / warm
+        return 0.5 * (1.0 + math.cos(math.pi * min(1.0, (progress - warm) / (1.0 - warm))))
     raise GrabsError(f"unknown seg.schedule '{schedule}'; valid: constant, onecycle")
 
 
@@ -140,8 +143,6 @@ class SegTrainer:
     def train(self) -> dict:
         s = self.cfg.seg
         epochs, bs = int(s.epochs), int(s.batch_size)
-        steps_per_epoch = math.ceil(len(self.scenes) / bs)  # an upper bound when some scenes lack masks
-        total = epochs * steps_per_epoch
         start_epoch, step = self._resume()
         net = self.ranks.wrap(self.model)  # after loading: DDP starts every rank from rank 0's weights
         by_id = {sc.scene_id: sc for sc in self.scenes}
@@ -160,6 +161,7 @@ class SegTrainer:
             order = [sorted(targets)[i] for i in rng.permutation(len(targets))]
             self.model.train()
             t0, losses, n_seen = time.perf_counter(), [], 0
+            n_batches = math.ceil(len(order) / bs)
             for b in range(0, len(order), bs):
                 ids = order[b:b + bs]
                 # the whole global batch is augmented on every rank (one random stream), then shared
@@ -170,7 +172,7 @@ class SegTrainer:
                 points = to_device([torch.from_numpy(augmented[i]) for i in mine], self.device)
                 tgt = to_device([torch.from_numpy(targets[i]) for i in mine], self.device)
                 for group in self.optimiser.param_groups:
-                    group["lr"] = float(s.lr) * lr_factor(str(s.schedule), step, total)
+                    group["lr"] = float(s.lr) * lr_factor(str(s.schedule), (epoch + (b // bs + 1) / n_batches) / epochs)
                 with autocast(self.device, self.amp):
                     loss = self.criterion(net(points), tgt, self.ranks, share)
                 self.optimiser.zero_grad(set_to_none=True)

@@ -11,7 +11,7 @@ from src.data.datasets import iter_scenes
 from src.core.errors import GrabsError
 from src.core.mask_buffer import PseudoMaskBuffer
 from src.evaluation.seg import load_seg_bundle
-from src.stages.seg import SegTrainer, gt_instance_masks, train_seg
+from src.stages.seg import SegTrainer, gt_instance_masks, lr_factor, train_seg
 
 
 @pytest.fixture(scope="module")
@@ -70,6 +70,15 @@ def test_smoke_training_from_a_written_buffer(cache, tmp_path):
     store.flush()
     assert last.scene_id in trainer.targets()
     store.close()
+
+
+def test_onecycle_ends_at_zero_when_only_some_rooms_have_masks(cache, tmp_path):
+    assert lr_factor("onecycle", 0.025) == pytest.approx(0.5) and lr_factor("onecycle", 0.05) == pytest.approx(1.0)
+    assert lr_factor("onecycle", 1.0) == pytest.approx(0.0) and lr_factor("constant", 1.0) == 1.0
+    cfg = _cfg(tmp_path, cache, f"seg.pseudo_masks={tmp_path / 'pm'}", "seg.schedule=onecycle", "seg.batch_size=1")
+    _buffer(tmp_path, cfg)[0].close()                     # the last room has no mask: fewer batches an epoch
+    summary = SegTrainer(cfg, tmp_path / "r").train()
+    assert summary["lr"] == pytest.approx(0.0, abs=1e-12)  # the schedule ran to its end
 
 
 def test_resume_is_deterministic(cache, tmp_path):
