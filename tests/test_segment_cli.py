@@ -230,11 +230,11 @@ def test_the_shipped_model_segments_the_example_room(tmp_path):
     masks, instance = np.load(tmp_path / "synthetic_room.npz")["masks"], load_scene(room).instance
     best = [((masks & (instance == i)).sum(1) / (masks | (instance == i)).sum(1)).max()
             for i in np.unique(instance[instance > 0])]
-    assert len(best) == 4 and sum(iou >= 0.5 for iou in best) >= 3     # the objects are found
-    # the quick post-processing through the flags (the bundle keeps the paper's): every object found
+    assert len(best) == 4 and all(iou >= 0.5 for iou in best)     # every object is found
+    # the paper's post-processing through the flags (they replace the bundle's, the quick one): found too
     code = segment_main([str(room), "--ckpt", str(repo / "weights" / "seg_synthetic.pt"), "--out", str(tmp_path / "q"),
-                         "--no-progress", "--no-pictures", "--mask-threshold", "0.1", "--piece-gap", "3",
-                         "--nms-iou", "0.5"])
+                         "--no-progress", "--no-pictures", "--mask-threshold", "0.5", "--piece-gap", "null",
+                         "--nms-iou", "null"])
     masks = np.load(tmp_path / "q" / "synthetic_room.npz")["masks"]
     assert code == 0 and all(((masks & (instance == i)).sum(1) / (masks | (instance == i)).sum(1)).max() >= 0.5
                              for i in np.unique(instance[instance > 0]))
