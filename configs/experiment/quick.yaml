@@ -6,7 +6,8 @@
 #   negative), rl.reward.side (an object cut by the container's side is negative), seg.head.mask_position,
 #   baselines.random_containers.mode=random_policy (the agent's budget and checks for ablation 3),
 #   seg.schedule=onecycle, seg.inference.nms_iou, piece_gap and mask_threshold, seg.head.n_queries,
-#   seg.network_seeds (each segmentation row the mean of two networks), rl.max_steps=2 (a quarter of the paper's episode).
+#   seg.network_seeds (each segmentation row the mean of two networks), rl.max_steps=2 (a quarter of the paper's episode),
+#   rl.ppo.lr and entropy_coef (an agent that learns within the quick budget).
 # Why these values (the measurements behind them): docs/measurements/stage1.md and stage2.md.
 data:
   objects:
@@ -57,6 +58,8 @@ rl:
                            # cannot; at 20 verdicts a room AP50 93.8 against 88.8 over four networks each (stage2.md, 12th session)
   max_steps: 2             # 20 verdicts a room (the paper: 8): at 80 and 40 random containers find what the segmentation
                            # branch needs as well as the agent; at 20 the agent leads (+3.8 AP50 in a probe, +1.1 in a pipeline; stage2.md)
-  iterations: 150          # training rooms visited (~13 s each with the quick prior on one core: bench_rl)
+  iterations: 150          # training rooms visited (~4 s each with the quick prior on one core)
+  ppo: {lr: 1.0e-3, entropy_coef: 0.01}   # the paper's 1e-4 and 0.1 keep the policy near uniform over 150 rooms of 4 PPO
+                           # steps: 581 merged masks; these: 670 and 55% positive verdicts against 45% (stage2.md, 14th session)
 baselines:
   random_containers: {mode: random_policy}   # ablation (3) with the agent's rooms, containers, checks and verdicts
