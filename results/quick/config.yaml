@@ -284,9 +284,9 @@ rl:
     clip: 0.2
     gae_lambda: 0.5
     gamma: 0.9
-    entropy_coef: 0.1
+    entropy_coef: 0.01
     critic_coef: 1.0
-    lr: 0.0001
+    lr: 0.001
     epochs: 4
     minibatch_size: 64
     drop_failed_fraction: 0.9
