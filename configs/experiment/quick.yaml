@@ -60,6 +60,6 @@ rl:
                            # branch needs as well as the agent; at 20 the agent leads (+3.8 AP50 in a probe, +1.1 in a pipeline; stage2.md)
   iterations: 150          # training rooms visited (~4 s each with the quick prior on one core)
   ppo: {lr: 1.0e-3, entropy_coef: 0.01}   # the paper's 1e-4 and 0.1 keep the policy near uniform over 150 rooms of 4 PPO
-                           # steps: 581 merged masks; these: 670 and 55% positive verdicts against 45% (stage2.md, 14th session)
+                           # steps: 581 merged masks; these: 671 and 53% positive verdicts against 45% (stage2.md, 14th session)
 baselines:
   random_containers: {mode: random_policy}   # ablation (3) with the agent's rooms, containers, checks and verdicts
