@@ -184,7 +184,7 @@ prior:
       - 0.4
       - 0.65
       p_wall: 0.5
-  init_from: runs/vg-mixture/checkpoints/prior.pt
+  init_from: weights/prior_synthetic.pt
   init_networks:
   - orientation
   - generative
@@ -196,7 +196,7 @@ prior:
   lr_decay: 0.1
   grad_clip: 4.0
   batch_size: 32
-  iterations: 1000
+  iterations: 2000
   checkpoint_every: 500
   log_every: 50
   stages:
@@ -266,7 +266,7 @@ rl:
       max_planes: 8
   move_step: 0.3
   resize_ratio: 0.75
-  max_steps: 8
+  max_steps: 2
   reward:
     positive: 10.0
     negative: -1.0
@@ -274,13 +274,19 @@ rl:
     superpoint_vote: true
     cap_margin: null
     min_height: null
+    split:
+      share: 0.2
+      gap: 3.0
+    side:
+      margin: 0.05
+      share: 0.05
   ppo:
     clip: 0.2
     gae_lambda: 0.5
     gamma: 0.9
-    entropy_coef: 0.1
+    entropy_coef: 0.01
     critic_coef: 1.0
-    lr: 0.0001
+    lr: 0.001
     epochs: 4
     minibatch_size: 64
     drop_failed_fraction: 0.9
@@ -290,6 +296,7 @@ rl:
   masks:
     merge_iou: 0.5
     containment: 0.8
+    min_hits: 1
   prior_checkpoint: null
   checkpoint_every: 1
   collector:
@@ -311,6 +318,8 @@ rl:
 seg:
   targets: pseudo
   pseudo_masks: null
+  seed: null
+  network_seeds: 2
   backbone:
     voxel_size: 0.1
     widths:
@@ -322,7 +331,7 @@ seg:
     blocks_per_level: 1
     norm: layer
   head:
-    n_queries: null
+    n_queries: 20
     hidden_dim: 64
     n_heads: 4
     ffn_dim: 256
@@ -343,9 +352,10 @@ seg:
   grad_clip: 1.0
   checkpoint_every: 1
   inference:
-    mask_threshold: 0.5
+    mask_threshold: 0.1
     min_points: null
     nms_iou: 0.5
+    piece_gap: 3.0
   augment:
     z_rotation: true
     flips: true
