@@ -318,6 +318,8 @@ rl:
 seg:
   targets: pseudo
   pseudo_masks: null
+  seed: null
+  network_seeds: 1
   backbone:
     voxel_size: 0.1
     widths:
