@@ -11,7 +11,8 @@ taken. A plane counts as structure while it holds at least `min_fraction` of the
 and its inliers span at least `min_extent` horizontally. The first plane that fails either test
 ends the search: after the floor and walls, RANSAC starts fitting thin slabs through several
 objects at once. Those slabs span the room but hold only a few percent of the points. open3d's
-random generator is seeded, so the result is a pure function of the points and the seed.
+random generator is seeded, but its RANSAC spreads the iterations over threads, and the same
+points and seed can give different planes from call to call (measured in docs/pipeline.md).
 """
 from __future__ import annotations
 
