@@ -49,6 +49,24 @@ def test_planes_of_a_generated_room_leave_the_objects():
     assert mask[~background & ~on_floor].mean() < 0.05  # object points off the floor stay
 
 
+def test_planes_are_a_pure_function_of_points_and_seed():
+    """open3d's threaded RANSAC gave a second mask for the same points and seed on a quarter of the
+    demo rooms; the RL stage inherited the departure. Repeat calls must agree exactly."""
+    cfg = load_config(["experiment=smoke"])
+    from src.data.object_store import ObjectStore
+    from src.data.rooms import generate_room
+
+    store, planes = ObjectStore(cfg.data, 0), StructurePlanes()
+    for index in range(3):
+        points = generate_room(store, cfg.data, "train", index).points
+        first = planes.mask(points, seed=index)
+        for _ in range(3):
+            assert np.array_equal(first, planes.mask(points.copy(), seed=index))
+    room = _walled_room()
+    masks = [planes.mask(room.points, seed=seed) for seed in range(4)]
+    assert all(m[room.instance == 0].mean() > 0.99 for m in masks)   # any seed finds floor and walls
+
+
 def test_planes_reject_bad_input_and_settings():
     with pytest.raises(ValueError, match="finite"):
         StructurePlanes().mask(np.full((100, 3), np.nan))
