@@ -1,7 +1,7 @@
 # `make demo`: the pipeline sized to finish in minutes on 2 CPU cores.
 data:
   objects:
-    per_class: {train: 50, val: 10, test: 20}
+    per_class: {train: 30, val: 10, test: 10}   # 20 train rooms of 4-8 objects; the prior evaluation takes 10 test objects per class
     n_surface: 10000
     n_near: 5000
     n_uniform: 5000
