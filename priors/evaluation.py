@@ -19,7 +19,7 @@ from priors.build import build_diffusion, build_orientation, build_shape_prior, 
 from priors.latent_reference import LatentReference
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
-from priors.reconstruction import chamfer_distance, reconstruct_surface
+from priors.reconstruction import chamfer_distance, surface_of_volume
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.symmetry import symmetric_yaw_error, yaw_matrix, yaw_symmetries
 from priors.training_data import PriorBatchSampler
@@ -142,9 +142,9 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
 
     def recon_cd(cloud: np.ndarray, truth: np.ndarray) -> float:
         centre = cloud.mean(axis=0)
-        z = judge.latent(torch.from_numpy(cloud - centre).float()[None], 0)[0]
-        surface = reconstruct_surface(bundle["shape_prior"], z, int(mesh.grid_resolution), float(mesh.grid_extent),
-                                      int(mesh.n_surface_samples))
+        z = judge.latent(torch.from_numpy(cloud - centre).float()[None], 0)
+        # the verdict's own volume (coarse to fine where configured: the same mesh as the dense grid)
+        surface = surface_of_volume(judge.service.volumes(z)[0], float(mesh.grid_extent), int(mesh.n_surface_samples))
         return (float("inf"), None) if surface is None else (chamfer_distance(surface + centre, truth), surface + centre)
 
     bar = tqdm(total=len(sampler.keys), desc="prior/eval objects", disable=not progress)

@@ -24,7 +24,12 @@ def reconstruct_surface(prior: ShapePrior, z: torch.Tensor, resolution: int, ext
                         seed: int = 0) -> np.ndarray | None:
     """Dense surface samples (n_samples, 3) of the shape decoded from z, or None when the SDF has
     no zero crossing in the grid (no shape to compare against)."""
-    volume = sdf_volume(prior, z, resolution, extent)
+    return surface_of_volume(sdf_volume(prior, z, resolution, extent), extent, n_samples, seed)
+
+
+def surface_of_volume(volume: np.ndarray, extent: float, n_samples: int, seed: int = 0) -> np.ndarray | None:
+    """Dense surface samples (n_samples, 3) of an SDF volume (R, R, R) on `grid_points(R, extent)`,
+    or None when it has no zero crossing."""
     try:
         mesh = mesh_from_volume(volume, extent)
     except ValueError:

@@ -326,7 +326,7 @@ class PriorService:
                 if len(cand_rows) == 0:
                     return out
         with self._timed("grid"):
-            volumes = self._volumes(z)
+            volumes = self.volumes(z)
         for j, (vol, r) in enumerate(zip(volumes, cand_rows)):
             with self._timed("surface"):
                 cd = self._chamfer(to_numpy(c[j][m[j]]), vol)
@@ -349,7 +349,7 @@ class PriorService:
                      and extent[2] <= self.size_bounds["max_height"])
         return ok
 
-    def _volumes(self, z: torch.Tensor) -> np.ndarray:
+    def volumes(self, z: torch.Tensor) -> np.ndarray:
         """SDF volumes (B, R, R, R) of latents z (B, L) on the exact marching-cubes grid."""
         # the grid passes each shape's decoder condition (B, width) instead of z: the latent's
         # share of the first layer is computed once per shape, not once per grid node
