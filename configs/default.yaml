@@ -20,6 +20,7 @@ run:
   wandb: offline         # offline | online | disabled (no network by default)
   wandb_project: grabs
   progress: true         # tqdm progress bars
+  deterministic: true    # torch's deterministic algorithms: the same seed gives the same run (false: maybe faster on a GPU)
   results: results       # the pipeline writes its table to <results>/<experiment>/
 
 baselines:               # rows of the results table besides the method (python -m src.train pipeline)

@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if device != cfg.device:                               # cuda -> cuda:LOCAL_RANK under torchrun
             cfg = load_config([*args.overrides, f"device={device}"])
-        seed_everything(int(cfg.seed))
+        seed_everything(int(cfg.seed), bool(cfg.run.deterministic))
         # rank 0 makes the run directory (its name may hold the time) and tells the others
         run_dir = ranks.broadcast(create_run_dir(cfg, args.stage) if ranks.is_main else None)
         if ranks.is_main:

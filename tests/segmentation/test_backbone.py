@@ -65,6 +65,26 @@ def test_same_seed_same_output(room):
     assert torch.equal(outs[0], outs[1])
 
 
+def test_same_seed_same_gradients_under_seed_everything(room):
+    """The threaded index_add_ behind the gathers' backward sums in a varying order; with torch's
+    deterministic algorithms (seed_everything, `run.deterministic`) two backward passes agree."""
+    from src.core.seeding import seed_everything
+
+    was = torch.are_deterministic_algorithms_enabled()
+    try:
+        seed_everything(0)
+        net = SparseUNet(4, QUICK, 32)
+        probe = torch.randn(len(room), 32, generator=torch.Generator().manual_seed(1))
+        grads = []
+        for _ in range(3):
+            net.zero_grad()
+            (net([room])[0] * probe).sum().backward()
+            grads.append([p.grad.clone() for p in net.parameters()])
+        assert all(torch.equal(a, b) for g in grads[1:] for a, b in zip(grads[0], g))
+    finally:
+        torch.use_deterministic_algorithms(was)
+
+
 @pytest.mark.parametrize("norm", ["layer", "batch"])
 def test_batched_scenes_match_single(norm):
     """Scenes never mix: convs stay inside a batch index, and LayerNorm has no batch statistics."""
