@@ -14,9 +14,9 @@ room but hold only a few percent of the points.
 
 The RANSAC is written here in numpy rather than taken from open3d's `segment_plane`: open3d spreads
 its iterations over threads, so the same points and seed gave different planes from call to call
-(5 of 20 demo rooms, docs/pipeline.md), and with them different RL runs. Here every candidate plane
-is drawn from one seeded generator and scored with elementwise arithmetic, so the mask is a pure
-function of the points and the seed.
+(5 of 20 demo rooms, docs/pipeline.md), and with them the RL runs that use them. Here every
+candidate plane is drawn from one seeded generator and scored with elementwise arithmetic, so the
+mask is a pure function of the points and the seed.
 """
 from __future__ import annotations
 

@@ -125,6 +125,15 @@ def test_the_paper_agent_row_sets_each_of_our_options_to_the_papers_value():
                                            "rl.reward.side.margin": None}
 
 
+def test_the_paper_reward_row_can_be_left_out():
+    from src.stages.pipeline import paper_agent_overrides, paper_reward_row
+
+    quick = load_config(["experiment=quick"])
+    assert paper_reward_row(quick) == paper_agent_overrides(quick) != {}
+    assert paper_reward_row(load_config(["experiment=quick", "baselines.paper_reward=false"])) == {}
+    assert paper_reward_row(load_config(["experiment=demo"])) == {}
+
+
 def test_a_row_of_several_network_seeds_is_their_mean():
     from src.stages.pipeline import mean_over_seeds, seed_stage
 

@@ -1,7 +1,7 @@
 # `make demo`: the pipeline of `experiment=quick`, with its agent and its options (listed in quick.yaml's
 # header), sized to finish in minutes on 2 CPU cores: fewer rooms and objects, 20 RL iterations, one
-# network per segmentation row, briefly trained. A demonstration of the pipeline, not a result;
-# `experiment=quick` is the meaningful CPU run. With prior.pretrained=null the prior below is trained
+# network per segmentation row, briefly trained, no paper-reward row. A demonstration of the
+# pipeline, not a result; `experiment=quick` is the meaningful CPU run. With prior.pretrained=null the prior below is trained
 # too, for 200 iterations per network.
 extends: quick
 data:
@@ -26,3 +26,4 @@ seg:
   network_seeds: 1
 baselines:
   efem: {n_seeds: 8, iterations: 2}
+  paper_reward: false      # the quick table has the paper-reward row; here it would add two stages

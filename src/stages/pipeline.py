@@ -10,7 +10,7 @@ stopped pipeline resumes where it stopped:
     seg_gt     supervised upper bound (GT masks)          eval     every row on the test split
     rl_paper, seg_paper   the agent and its segmentation branch with none of our reward options
                           (each of `OUR_AGENT_OPTIONS` at the paper's value), run only when the
-                          experiment turns one on
+                          experiment turns one on and `baselines.paper_reward` is true
     seg_s1, seg_random_s1, ...   with `seg.network_seeds` > 1: each segmentation row's further
                           networks (seed + 1, ...) on the same targets; the row is their mean
 
@@ -58,6 +58,12 @@ OUR_AGENT_OPTIONS = {"rl.container.floor_margin": None, "rl.container.structure.
 def paper_agent_overrides(cfg: DictConfig) -> dict:
     """{key: the paper's value} for each of `OUR_AGENT_OPTIONS` that `cfg` turns on (empty: cfg is the paper's agent)."""
     return {k: paper for k, paper in OUR_AGENT_OPTIONS.items() if OmegaConf.select(cfg, k) != paper}
+
+
+def paper_reward_row(cfg: DictConfig) -> dict:
+    """The overrides of the paper-reward row (stages rl_paper, seg_paper); empty, so no such row, when
+    cfg is the paper's agent or `baselines.paper_reward` is false."""
+    return paper_agent_overrides(cfg) if bool(cfg.baselines.paper_reward) else {}
 
 
 def _with(cfg: DictConfig, **dotted) -> DictConfig:
@@ -175,7 +181,7 @@ class Pipeline:
         self.stage("random", self._random_containers)
         self.seg_stages("seg_random", "pseudo", self.root / "random" / "pseudo_masks")
         self.seg_stages("seg_gt", "gt", None)
-        self.paper_reward = paper_agent_overrides(cfg)
+        self.paper_reward = paper_reward_row(cfg)
         if self.paper_reward:
             print(f"[pipeline] the paper-reward row turns off: {', '.join(self.paper_reward)}")
             self.paper_cfg = _with(self.rl_cfg, **self.paper_reward)
