@@ -7,8 +7,10 @@ run:
   wandb: offline
   wandb_project: grabs
   progress: true
+  deterministic: true
   results: results
 baselines:
+  paper_reward: false
   hdbscan:
     min_cluster_size: 100
     min_samples: 10
@@ -19,8 +21,8 @@ baselines:
     iterations: 2
     margin: 1.2
   random_containers:
-    mode: cylinders
-    per_scene: 10
+    mode: random_policy
+    per_scene: 50
 data:
   name: synthetic
   kind: synthetic
@@ -38,9 +40,9 @@ data:
     source: procedural
     shapenet_root: null
     per_class:
-      train: 50
+      train: 30
       val: 10
-      test: 20
+      test: 10
     n_surface: 10000
     n_near: 5000
     n_uniform: 5000
@@ -142,7 +144,7 @@ prior:
       channels: 16
       extent: 0.8
     fourier_frequencies: 4
-    latent_scale: 1.0
+    latent_scale: 0.1
   sdf_loss:
     n_queries: 1000
     near_fraction: 0.9
@@ -152,7 +154,7 @@ prior:
   kl_weight: 1.0e-05
   clutter_warmup: 200
   kl_warmup: 200
-  latent_norm: none
+  latent_norm: batch
   latent_norm_batches: 50
   negatives:
     p: 0.0
@@ -260,13 +262,13 @@ rl:
     min_points: 50
     floor_margin: null
     structure:
-      distance: null
+      distance: 0.02
       min_fraction: 0.05
       min_extent: 1.5
       max_planes: 8
   move_step: 0.3
   resize_ratio: 0.75
-  max_steps: 8
+  max_steps: 2
   reward:
     positive: 10.0
     negative: -1.0
@@ -275,18 +277,18 @@ rl:
     cap_margin: null
     min_height: null
     split:
-      share: null
+      share: 0.2
       gap: 3.0
     side:
-      margin: null
+      margin: 0.05
       share: 0.05
   ppo:
     clip: 0.2
     gae_lambda: 0.5
     gamma: 0.9
-    entropy_coef: 0.1
+    entropy_coef: 0.01
     critic_coef: 1.0
-    lr: 0.0001
+    lr: 0.001
     epochs: 4
     minibatch_size: 64
     drop_failed_fraction: 0.9
@@ -331,7 +333,7 @@ seg:
     blocks_per_level: 1
     norm: layer
   head:
-    n_queries: null
+    n_queries: 20
     hidden_dim: 64
     n_heads: 4
     ffn_dim: 256
