@@ -1,8 +1,8 @@
 # `make demo`: the pipeline of `experiment=quick`, with its agent and its options (listed in quick.yaml's
 # header), sized to finish in minutes on 2 CPU cores: fewer rooms and objects, 20 RL iterations, one
 # network per segmentation row, briefly trained, no paper-reward row. A demonstration of the
-# pipeline, not a result; `experiment=quick` is the meaningful CPU run. With prior.pretrained=null the prior below is trained
-# too, for 200 iterations per network.
+# pipeline, not a result; `experiment=quick` is the meaningful CPU run. With prior.pretrained=null
+# the prior below is trained too, for 200 iterations per network.
 extends: quick
 data:
   objects:
