@@ -7,8 +7,10 @@ run:
   wandb: offline
   wandb_project: grabs
   progress: true
+  deterministic: true
   results: results
 baselines:
+  paper_reward: true
   hdbscan:
     min_cluster_size: 100
     min_samples: 10
