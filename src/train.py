@@ -73,6 +73,9 @@ def main(argv: list[str] | None = None) -> int:
         if ranks.is_main:
             for key, value in (result or {}).items():
                 print(f"  {key}: {value:.4g}" if isinstance(value, float) else f"  {key}: {value}")
+        # every rank finishes before any tears the group down: a rank whose peers (rank 0 holds the
+        # store) have already exited can abort inside gloo's teardown
+        ranks.barrier()
     finally:
         distributed.shutdown()
     return 0
