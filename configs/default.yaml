@@ -26,6 +26,7 @@ run:
 baselines:               # rows of the results table besides the method (python -m src.train pipeline)
   paper_reward: true     # the row of the agent trained with the paper's reward alone (stages rl_paper, seg_paper),
                          # run when the experiment turns on one of our agent options; false leaves it out
+  synthetic_model: null  # data=scans: a segmentation bundle evaluated as it is beside the rows trained on the scans
   hdbscan: {min_cluster_size: 100, min_samples: 10, max_fraction: 0.3}   # clusters above this scene fraction are dropped
   efem: {n_seeds: 20, init_radius: 0.8, iterations: 3, margin: 1.2}      # seeded cylinders refined by the prior's inliers
   random_containers:     # ablation (3), src/baselines/random_containers.py

@@ -7,6 +7,7 @@ from priors.orientation import OrientationNet
 from priors.shape_prior import ShapePrior
 from priors.verdict_settings import VerdictSettings
 from priors.voxel_encoder import VoxelEncoder
+from src.core.errors import GrabsError
 
 
 def build_encoder(encoder_cfg) -> PointEncoder:
@@ -51,12 +52,24 @@ def build_diffusion(prior_cfg) -> LatentDiffusion:
                            float(d.beta_end))
 
 
+def input_scale(value) -> float | str:
+    """`prior.objectness.input_scale`: null (1.0), a positive number or "extent"; else a one-line error."""
+    if value is None:
+        return 1.0
+    if isinstance(value, str) and value == "extent":
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise GrabsError(f"prior.objectness.input_scale is {value!r}: expected a positive number or \"extent\"")
+    return float(value)
+
+
 def build_verdict_settings(prior_cfg, chamfer_threshold: float) -> VerdictSettings:
     """From a `prior` config section and δ_c (`data.chamfer_threshold`)."""
     o, m = prior_cfg.objectness, prior_cfg.mesh
     return VerdictSettings(float(o.sdf_threshold), float(chamfer_threshold), bool(o.reweight_rounds),
                            int(o.min_candidate_points), int(m.grid_resolution), float(m.grid_extent),
-                           int(m.n_surface_samples), int(prior_cfg.diffusion.ddim_steps))
+                           int(m.n_surface_samples), int(prior_cfg.diffusion.ddim_steps),
+                           input_scale(o.get("input_scale")))
 
 
 def bundle_verdict_settings(bundle: dict) -> VerdictSettings:

@@ -98,7 +98,7 @@ class PriorService:
                  cut_height: float | None = None, min_height: float | None = None,
                  split_share: float | None = None, split_gap: float = 3.0,
                  side_margin: float | None = None, side_share: float = 0.05,
-                 cache: VerdictCache | None = None, seed: int = 0):
+                 cache: VerdictCache | None = None, seed: int = 0, input_scale: float | str = 1.0):
         self.orientation, self.prior = orientation.eval(), prior.eval()
         self.diffusion = None if diffusion is None else diffusion.eval()
         self.sdf_threshold, self.chamfer_threshold = float(sdf_threshold), float(chamfer_threshold)
@@ -122,6 +122,8 @@ class PriorService:
         self.side_margin = None if side_margin is None else float(side_margin)
         self.side_share = float(side_share)
         self.ddim_steps, self.cache, self.seed = int(ddim_steps), cache, int(seed)
+        # our option: the centred points' scale as the networks see them (priors/verdict_settings.py)
+        self.input_scale = input_scale
         # our option: candidates must also have a typical latent. latent_gate=False only measures
         # `typicality` (every candidate is reconstructed, positives are the paper's), so one pass
         # can report the verdict with and without the check (evaluation)
@@ -247,7 +249,7 @@ class PriorService:
         pts = points[rows]                                                    # (b', K, 3) scene frame (host)
         vd = v.to(self.device)
         x = torch.where(vd.unsqueeze(-1), pts.to(self.device), 0.0)           # the networks' device from here
-        x = x - _masked_mean(x, vd)
+        x = self._scaled(x - _masked_mean(x, vd), vd)
         with self._timed("orientation"):
             can = canonicalise(x, self.orientation(x, vd))                    # (b', K, 3)
         keep = vd.clone()
@@ -288,6 +290,17 @@ class PriorService:
             for j in np.flatnonzero(ok):
                 ok[j] = side_share(xyz[j][mask[j]], rad[j], self.side_margin) < self.side_share
         return rows, mask, ok, can
+
+    def _scaled(self, x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """Centred points (B, K, 3) in scene units -> the networks' units (`input_scale`); the masks the
+        verdict returns index points, so only its Chamfer is in these units."""
+        if self.input_scale == "extent":
+            big = torch.tensor(float("inf"), device=x.device)
+            lo = torch.where(valid.unsqueeze(-1), x, big).amin(1)
+            hi = torch.where(valid.unsqueeze(-1), x, -big).amax(1)
+            side = (hi - lo).amax(-1).clamp_min(1e-6)                         # (B,) largest bbox side
+            return torch.where(valid.unsqueeze(-1), x / side[:, None, None], 0.0)
+        return x if self.input_scale == 1.0 else x * float(self.input_scale)
 
     @torch.no_grad()
     def candidate_latents(self, points, valid) -> torch.Tensor:

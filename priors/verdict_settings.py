@@ -18,6 +18,7 @@ CONFIG_KEYS = {
     "grid_extent": "prior.mesh.grid_extent",
     "n_surface_samples": "prior.mesh.n_surface_samples",
     "ddim_steps": "prior.diffusion.ddim_steps",
+    "input_scale": "prior.objectness.input_scale",
 }
 
 
@@ -31,6 +32,9 @@ class VerdictSettings:
     grid_extent: float           # ... on [-extent, extent]^3 around the candidate's centre
     n_surface_samples: int       # dense samples of the reconstructed surface for the Chamfer
     ddim_steps: int              # diffusion prior only: DDIM steps of the latent sample
+    input_scale: float | str = 1.0   # our option (1.0 = paper): the centred points times this factor are the
+                                     # networks' input (scene metres -> the prior's units), or "extent": each
+                                     # set scaled so its largest bounding-box side is 1 (the objects' training size)
 
     def service_kwargs(self) -> dict:
         """Keyword arguments of `PriorService` (all fields but none else)."""

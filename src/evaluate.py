@@ -36,6 +36,13 @@ def main(argv: list[str] | None = None) -> int:
     prior.add_argument("--cache-dir", default=None, help="object cache (default: the training run's data.cache_dir)")
     prior.add_argument("--split", default="test", choices=["val", "test"],
                        help="objects and rooms to judge: choose thresholds on val, report test (default test)")
+    prior.add_argument("--scans", default=None,
+                       help="a folder of labelled real scans: judge crops of them (objects, parts, pairs, floor or wall) "
+                            "instead of the held-out objects (src/evaluation/prior_crops.py)")
+    prior.add_argument("--input-scale", default=None,
+                       help="with --scans: prior.objectness.input_scale for the verdict (a number or `extent`; "
+                            "default the bundle's)")
+    prior.add_argument("--crops-per-kind", type=int, default=40, help="with --scans: crops judged per kind")
     prior.add_argument("--no-progress", action="store_true")
     prior.add_argument("--device", default=CPU.type, help="where the prior's networks run: cpu | cuda | cuda:N")
     seg = sub.add_parser("seg", help="instance AP of a segmentation checkpoint on a split of its dataset, "
@@ -47,6 +54,10 @@ def main(argv: list[str] | None = None) -> int:
                                                 "ScanNet scene folders or S3DIS room folders")
     seg.add_argument("--chair-id", type=int, default=None,
                      help="chair mode with this semantic id (ScanNet 5, S3DIS 9); default class agnostic")
+    seg.add_argument("--classes", default=None,
+                     help="with --pred: the GT classes pooled into one class-agnostic class, as comma-separated "
+                          "semantic ids or `scannet18` (the ScanNet benchmark's 18 instance classes; others void); "
+                          "default every labelled instance")
     seg.add_argument("--match-labels", action="store_true",
                      help="with --chair-id: count only predictions whose label_id is the chair id")
     seg.add_argument("--label-map", default=None,
@@ -100,12 +111,34 @@ def main(argv: list[str] | None = None) -> int:
 
     bundle = load_prior_bundle(args.checkpoint, args.device)
     path = bundle["path"]
+    if args.scans is not None:
+        return _evaluate_prior_on_scans(args, bundle)
     default = path.parent.parent / "eval" if path.parent.name == "checkpoints" else Path("results") / "priors" / path.stem
     out = Path(args.out) if args.out else default if args.split == "test" else default / args.split
     summary = evaluate_prior(bundle, out, args.objects_per_class, args.non_objects_per_kind, args.cache_dir,
                              progress=not args.no_progress, split=args.split)
     print(format_prior_table(summary))
     print(f"\nwrote {out / 'prior_eval.json'}, {out / 'prior_eval.md'}")
+    return 0
+
+
+def _evaluate_prior_on_scans(args, bundle) -> int:
+    from src.evaluation.prior_crops import evaluate_prior_on_scans, format_crop_table
+
+    if args.out is None:
+        raise GrabsError("evaluate prior --scans needs --out DIR")
+    if args.crops_per_kind < 1:
+        raise GrabsError(f"--crops-per-kind is {args.crops_per_kind}: expected an integer >= 1")
+    scale = args.input_scale
+    if scale is not None and scale != "extent":
+        try:
+            scale = float(scale)
+        except ValueError:
+            raise GrabsError(f"--input-scale {scale!r}: expected a positive number or `extent`") from None
+    summary = evaluate_prior_on_scans(bundle, args.scans, Path(args.out), args.crops_per_kind, scale=scale,
+                                      progress=not args.no_progress)
+    print(format_crop_table(summary))
+    print(f"\nwrote {Path(args.out) / 'prior_scans.json'}")
     return 0
 
 
@@ -154,8 +187,9 @@ def _evaluate_seg(args) -> int:
         raise GrabsError("evaluate seg needs exactly one of CHECKPOINT or --pred DIR --gt DIR")
     if args.checkpoint is None:
         return _evaluate_pred_folder(args)
-    if args.chair_id is not None or args.match_labels or args.label_map or args.method:
-        raise GrabsError("--chair-id, --match-labels, --label-map and --method go with --pred/--gt, not a checkpoint")
+    if args.chair_id is not None or args.match_labels or args.label_map or args.method or args.classes:
+        raise GrabsError("--chair-id, --classes, --match-labels, --label-map and --method go with --pred/--gt, "
+                         "not a checkpoint")
     from omegaconf import OmegaConf
 
     from src.evaluation.seg import evaluate_model, load_seg_bundle, method_label, write_seg_eval
@@ -172,13 +206,13 @@ def _evaluate_seg(args) -> int:
 
 
 def _evaluate_pred_folder(args) -> int:
-    from src.evaluation.scannet_export import evaluate_prediction_folder
+    from src.evaluation.scannet_export import evaluate_prediction_folder, parse_class_ids
     from src.evaluation.seg import write_seg_eval
 
     if args.pred is None or args.gt is None:
         raise GrabsError("--pred and --gt go together")
     result = evaluate_prediction_folder(args.pred, args.gt, args.chair_id, args.min_points, args.match_labels,
-                                        args.label_map)
+                                        args.label_map, parse_class_ids(args.classes))
     out = Path(args.out) if args.out else Path(args.pred) / "seg_eval"
     json_path, md_path = write_seg_eval(result, out, args.method or Path(args.pred).resolve().name)
     print(md_path.read_text(), end="")

@@ -69,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
         if ranks.is_main:
             print(f"run directory: {run_dir}")
         module, function = STAGES[args.stage]
+        if args.stage == "pipeline" and cfg.data.kind == "scans":   # your own scans: src/stages/scans_pipeline.py
+            module, function = "src.stages.scans_pipeline", "run_scans_pipeline"
         result = getattr(importlib.import_module(module), function)(cfg, run_dir)
         if ranks.is_main:
             for key, value in (result or {}).items():

@@ -52,4 +52,5 @@ segmentation:              # dataset defaults the seg config refers to when its 
   n_queries: 50
   min_points: 100
   eval_class_ids: null     # null = class agnostic (all instances); [id, ...] = those classes only (chair mode)
+  chair_class_id: null     # data=scans: the semantic id of the table's chair-mode rows (null: none)
 scenes: {train: 4000, val: 200, test: 1000}   # rooms generated (synthetic) or scenes used (real)

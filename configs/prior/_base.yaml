@@ -101,6 +101,9 @@ objectness:                # the reward test (docs/design.md §2, steps 1-4) use
   sdf_threshold: 0.02      # δ_d (δ_c depends on the data: data.chamfer_threshold)
   reweight_rounds: true    # two rounds: exp(-5|sdf|) cut 0.2, then exp(-20|sdf|) cut 0.15
   min_candidate_points: 50
+  input_scale: null        # our option (null = off, paper: the points as they are): the centred points times this
+                           # number are the networks' input (scene metres -> the prior's unit-size objects), or
+                           # extent: each set scaled so that its largest bounding-box side is 1
   latent_check:            # our option (off = paper): the candidate's latent must also be typical of single
     enabled: false         # objects (priors/latent_reference.py), fitted on training objects after training
     k: 5                   # neighbours of the mean k-NN distance

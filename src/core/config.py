@@ -135,7 +135,7 @@ def load_config(overrides: Iterable[str] = (), config_dir: Path | str = CONFIG_D
 
     Returns a read-only, struct-mode `DictConfig` with `choices` recording the group selection.
     """
-    config_dir = Path(config_dir)
+    config_dir, overrides = Path(config_dir), list(overrides)
     base = _read_yaml(config_dir / "default.yaml")
     choices = dict(OmegaConf.to_container(base.pop("defaults")))
     dotted: list[tuple[str, str]] = []
@@ -148,6 +148,17 @@ def load_config(overrides: Iterable[str] = (), config_dir: Path | str = CONFIG_D
         else:
             dotted.append((key, value))
 
+    named = {key for key, _ in map(_split_token, overrides)}
+    chain = _experiment_chain(config_dir, choices[EXPERIMENT_GROUP])
+    for name, experiment in chain:   # an experiment's own `defaults:` choose groups the command line leaves alone
+        own = experiment.pop("defaults", None)
+        for group, choice in (OmegaConf.to_container(own) if own is not None else {}).items():
+            if group not in choices or group == EXPERIMENT_GROUP:
+                raise GrabsError(f"experiment '{name}': defaults may choose {', '.join(c for c in choices if c != EXPERIMENT_GROUP)}"
+                                 f", not {group!r}")
+            if group not in named:
+                choices[group] = str(choice)
+
     cfg = base
     for group, choice in choices.items():
         valid = group_choices(group, config_dir)
@@ -157,7 +168,7 @@ def load_config(overrides: Iterable[str] = (), config_dir: Path | str = CONFIG_D
             cfg[group] = _read_group(config_dir / group, choice)
     cfg["choices"] = choices
     OmegaConf.set_struct(cfg, True)
-    for name, experiment in _experiment_chain(config_dir, choices[EXPERIMENT_GROUP]):
+    for name, experiment in chain:
         cfg = _merge_checked(cfg, experiment, f"experiment '{name}'")
     if dotted:
         cli = OmegaConf.from_dotlist([f"{k}={v}" for k, v in dotted])

@@ -5,6 +5,9 @@
   kind=scannet   : <data.root>/scans/<scene>/ with data.label_map (default: <root>/scannetv2-labels.combined.tsv);
                    an optional <data.root>/scannetv2_<split>.txt lists the split's scenes
   kind=s3dis     : <data.root>/Area_<N>/<room>/ for N in data.areas
+  kind=scans     : every scan in <data.root> (src/data/loaders/scans.py: .npz, .ply, VoteNet *_vert.npy, ScanNet
+                   and S3DIS scene folders), labelled or not, for every split: discovery and self-training use
+                   the scans' points and colours, and only the test split (the evaluation) keeps their labels
 """
 from __future__ import annotations
 
@@ -12,7 +15,8 @@ from pathlib import Path
 from typing import Iterator
 
 from src.data.loaders import list_s3dis_rooms, list_scannet_scenes, load_s3dis_room, load_scannet_scene
-from src.data.scene import Scene, load_scene
+from src.data.loaders.scans import load_scan, scan_sources
+from src.data.scene import Scene, load_scene, without_labels
 from src.core.errors import GrabsError
 
 
@@ -43,12 +47,20 @@ def scene_sources(data_cfg, split: str, seed: int = 0) -> list[Path]:
         return scenes
     if kind == "s3dis":
         return list_s3dis_rooms(root, list(data_cfg.areas))
-    raise GrabsError(f"unknown data.kind '{kind}'; valid: synthetic, npz, scannet, s3dis")
+    if kind == "scans":
+        return list(scan_sources(root).values())
+    raise GrabsError(f"unknown data.kind '{kind}'; valid: synthetic, npz, scannet, s3dis, scans")
 
 
-def load_source(data_cfg, source: Path) -> Scene:
-    if data_cfg.kind in ("synthetic", "npz"):
+def load_source(data_cfg, source: Path, split: str | None = None) -> Scene:
+    """One scene of `scene_sources`; for `kind=scans` the labels stay only on the test split (`split`)."""
+    if data_cfg.kind == "scans":
+        scene = load_scan(source, data_cfg.get("label_map"))
+        return scene if split == "test" else without_labels(scene)
+    if data_cfg.kind == "synthetic":
         return load_scene(source)
+    if data_cfg.kind == "npz":   # a room without labels is a scan to discover in, not an error
+        return load_scene(source, labels_required=False)
     if data_cfg.kind == "scannet":
         label_map = data_cfg.label_map or Path(data_cfg.root) / "scannetv2-labels.combined.tsv"
         return load_scannet_scene(source, label_map)
@@ -59,4 +71,4 @@ def iter_scenes(data_cfg, split: str, seed: int = 0, limit: int | None = None) -
     """Scenes of `split` (at most `limit`, default `data.scenes[split]`)."""
     limit = int(data_cfg.scenes[split]) if limit is None else limit
     for source in scene_sources(data_cfg, split, seed)[:limit]:
-        yield load_source(data_cfg, source)
+        yield load_source(data_cfg, source, split)

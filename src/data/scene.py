@@ -53,6 +53,13 @@ class Scene:
         return len(self.points)
 
 
+def without_labels(scene: Scene) -> Scene:
+    """The scene with instance and semantic 0 everywhere (what discovery and self-training may see)."""
+    zeros = np.zeros(scene.num_points, np.int32)
+    return Scene(scene.scene_id, scene.points, zeros, zeros.copy(), colors=scene.colors, superpoints=scene.superpoints,
+                 meta={**scene.meta, "labels_withheld": True})
+
+
 def validate_points(points: np.ndarray, what: str) -> None:
     """Raise `GrabsError` unless `points` is a non-empty, finite (N, 3) array."""
     if points.ndim != 2 or points.shape[1] != 3:

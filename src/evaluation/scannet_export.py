@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from src.core.atomic import write_text
-from src.data.loaders import load_any_scene
+from src.data.loaders.scannet import SCANNET_INSTANCE_IDS
+from src.data.loaders.scans import LABEL_MAP, load_scan, scan_sources
 from src.data.scene import Scene
 from src.core.errors import GrabsError
 from src.evaluation.metrics import InstanceEvaluator
 
 MASK_DIR = "predicted_masks"
-LABEL_MAP = "scannetv2-labels.combined.tsv"
 
 
 def write_scannet_predictions(out_dir: str | Path, scene_id: str, masks: np.ndarray, scores: np.ndarray,
@@ -104,21 +104,9 @@ def prediction_scenes(pred_dir: str | Path) -> list[str]:
 
 
 def gt_sources(gt_dir: str | Path) -> dict[str, Path]:
-    """Scene id -> source in a GT folder: room `.npz` files (id = file stem), ScanNet scene folders
-    (`<scene>/<scene>_vh_clean_2.ply`, directly or under `scans/`) and S3DIS rooms (`<room>/Annotations/`)."""
-    gt_dir = Path(gt_dir)
-    if not gt_dir.is_dir():
-        raise GrabsError(f"ground-truth folder not found: {gt_dir}")
-    sources = {p.stem: p for p in sorted(gt_dir.glob("*.npz"))}
-    for parent in (gt_dir, gt_dir / "scans"):
-        for d in sorted(parent.iterdir()) if parent.is_dir() else ():
-            if (d / f"{d.name}_vh_clean_2.ply").is_file():
-                sources.setdefault(d.name, d)
-            elif (d / "Annotations").is_dir():
-                sources.setdefault(f"{d.parent.name}_{d.name}", d)  # S3DIS ids are <Area_N>_<room>
-    if not sources:
-        raise GrabsError(f"{gt_dir}: no ground-truth scenes (room .npz files, ScanNet or S3DIS scene folders)")
-    return sources
+    """Scene id -> source of every scan in a GT folder (`src/data/loaders/scans.py`: room `.npz` files,
+    VoteNet `_vert.npy` scans, ScanNet and S3DIS scene folders, ...)."""
+    return scan_sources(gt_dir)
 
 
 def _label_map(gt_dir: Path, label_map: str | Path | None) -> Path | None:
@@ -128,13 +116,28 @@ def _label_map(gt_dir: Path, label_map: str | Path | None) -> Path | None:
     return found[0] if found else None
 
 
+def parse_class_ids(text: str | None) -> tuple[int, ...] | None:
+    """`--classes`: None -> None (every instance); `scannet18` -> the benchmark's 18 NYU40 ids; `3,5,7` -> (3, 5, 7)."""
+    if text is None:
+        return None
+    if text.strip().lower() == "scannet18":
+        return SCANNET_INSTANCE_IDS
+    try:
+        ids = tuple(int(t) for t in text.split(",") if t.strip())
+    except ValueError:
+        raise GrabsError(f"--classes {text!r}: expected `scannet18` or comma-separated integer ids") from None
+    if not ids:
+        raise GrabsError(f"--classes {text!r}: no class id given")
+    return ids
+
+
 def evaluate_prediction_folder(pred_dir: str | Path, gt_dir: str | Path, chair_id: int | None = None,
                                min_points: int = 100, match_labels: bool = False,
-                               label_map: str | Path | None = None) -> dict:
+                               label_map: str | Path | None = None, class_ids=None) -> dict:
     """Evaluate every scene of a ScanNet-format folder against the GT scene with the same id.
 
-    chair_id None: class agnostic (all instances, semantic 0 = walls/floor void); else chair mode
-    (non-chair GT void). Every prediction counts for the evaluated class (docs/design.md §4), unless
+    chair_id None: class agnostic (all instances, semantic 0 = walls/floor void; with `class_ids`, only
+    instances of those semantic ids, pooled, the rest void); else chair mode (non-chair GT void). Every prediction counts for the evaluated class (docs/design.md §4), unless
     `match_labels` keeps only those whose label_id is `chair_id` (the ScanNet script's behaviour).
     Returns InstanceEvaluator.compute() plus split, scenes, mode and gt_without_predictions."""
     if match_labels and chair_id is None:
@@ -145,15 +148,19 @@ def evaluate_prediction_folder(pred_dir: str | Path, gt_dir: str | Path, chair_i
     if missing:
         raise GrabsError(f"{len(missing)} predicted scene(s) have no ground truth in {gt_dir}: {', '.join(missing[:3])}")
     lmap = _label_map(Path(gt_dir), label_map)
-    evaluator = InstanceEvaluator(class_ids=None if chair_id is None else [int(chair_id)], min_points=min_points,
-                                  void_semantic_ids=(0,) if chair_id is None else ())
+    if chair_id is not None and class_ids is not None:
+        raise GrabsError("--chair-id and --classes exclude each other (chair mode is --classes <chair id>)")
+    if chair_id is not None:
+        class_ids = (int(chair_id),)
+    evaluator = InstanceEvaluator(class_ids=class_ids, min_points=min_points,
+                                  void_semantic_ids=(0,) if class_ids is None else ())
     for scene_id in scenes:
-        gt: Scene = load_any_scene(sources[scene_id], lmap)
+        gt: Scene = load_scan(sources[scene_id], lmap)
         masks, scores, labels = read_scannet_predictions(pred_dir, scene_id, gt.num_points)
         if match_labels:
             masks, scores = masks[labels == int(chair_id)], scores[labels == int(chair_id)]
         evaluator.add(masks, scores, gt.instance, gt.semantic)
     result = evaluator.compute()
     result.update(split=Path(gt_dir).name, scenes=len(scenes), gt_without_predictions=len(sources) - len(scenes),
-                  mode="class-agnostic" if chair_id is None else f"classes [{int(chair_id)}]")
+                  mode="class-agnostic" if class_ids is None else f"classes {list(class_ids)}")
     return result

@@ -50,7 +50,7 @@ def training_scenes(cfg: DictConfig, split: str = "train") -> list:
     sources = scene_sources(cfg.data, split, int(cfg.seed))[: int(cfg.data.scenes[split])]
     if not sources:
         raise GrabsError(f"no {split} scenes for data={cfg.data.name}")
-    return [partial(load_source, cfg.data, s) for s in sources]
+    return [partial(load_source, cfg.data, s, split) for s in sources]
 
 
 class RLTrainer:
