@@ -231,3 +231,31 @@ def test_split_check_rejects_two_objects_apart_and_keeps_one():
     assert second_piece_share(both, 3.0) == pytest.approx(0.3)
     assert second_piece_share(both[rng.permutation(1000)[:250]], 3.0) == pytest.approx(0.3, abs=0.05)  # sparser: same
     assert second_piece_share(big, 3.0) < 0.01 and second_piece_share(np.zeros((10, 3)), 3.0) == 0.0   # stray points
+
+
+def test_input_scale_maps_scene_units_to_the_priors(rng):
+    # a sphere 4x too big for the grid is reconstructed once scaled: by a number, or by each set's extent
+    small, big = _sphere(rng, 400, r=0.35), _sphere(rng, 400, r=1.4)
+    paper = _service().score(*_batch([small, big]))
+    assert paper.positive[0] and not paper.positive[1]        # the grid spans +-0.6: no surface of radius 1.4
+    scaled = _service(input_scale=0.25).score(*_batch([big]))
+    assert scaled.positive[0]
+    np.testing.assert_allclose(scaled.chamfer[0], paper.chamfer[0], rtol=0.5)
+    extent = _service(input_scale="extent", grid_extent=0.75, grid_resolution=48, chamfer_threshold=0.1).score(
+        *_batch([small, big]))   # 400 points on a sphere of radius 0.5 lie sparser: δ_c at that size
+    assert extent.positive.all()                              # both are spheres of diameter 1 to the prior
+    np.testing.assert_allclose(extent.chamfer[0], extent.chamfer[1], rtol=0.5)
+
+
+def test_input_scale_is_validated():
+    from omegaconf import OmegaConf
+
+    from priors.build import build_verdict_settings
+    from src.core.config import load_config
+    from src.core.errors import GrabsError
+
+    prior = load_config([]).prior
+    assert build_verdict_settings(prior, 0.1).input_scale == 1.0
+    for bad in (0, -1.0, "metres", True):
+        with pytest.raises(GrabsError, match="input_scale"):
+            build_verdict_settings(OmegaConf.merge(prior, {"objectness": {"input_scale": bad}}), 0.1)
