@@ -226,6 +226,8 @@ class RLTrainer:
                         self.base.load_visit(visit)
                     stats = rollout_stats(rollout)
                     found, ok = self.store_positives(rollout)
+                    if not self.base.scene.instance.any():    # an unlabelled scan (data=scans): no diagnostic
+                        ok = float("nan")
                     positives, matched = positives + found, matched + ok
                     losses = self.update(rollout) if self.trainable else {}
                     if self.joint is not None:
