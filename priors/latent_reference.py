@@ -53,7 +53,7 @@ class LatentReference:
         return d <= self.threshold, d
 
     def state_dict(self) -> dict:
-        return {"latents": self.latents.numpy(), "k": self.k, "threshold": self.threshold}
+        return {"latents": self.latents.clone(), "k": self.k, "threshold": self.threshold}  # a tensor: bundles stay weights-only
 
     @classmethod
     def from_state_dict(cls, state: dict) -> "LatentReference":

@@ -27,7 +27,7 @@ def _torchrun(args, nproc=2):
 
 
 def _weights(run_dir):
-    return torch.load(run_dir / "checkpoints" / "seg_last.pt", weights_only=False)["model"]
+    return torch.load(run_dir / "checkpoints" / "seg_last.pt", weights_only=True)["model"]
 
 
 def test_seg_on_two_ranks_matches_one_process(smoke_rooms_cache, tmp_path):
@@ -58,7 +58,7 @@ def test_prior_on_two_ranks_matches_one_process_and_resumes(tmp_path):
         assert out.returncode == 0, out.stderr[-2000:]
     assert "generative_resumed_from: 2" in out.stdout
     for stage in ("orientation", "generative"):
-        one, two = (torch.load(tmp_path / d / "checkpoints" / f"{stage}.pt", weights_only=False)["model"] for d in ("one", "two"))
+        one, two = (torch.load(tmp_path / d / "checkpoints" / f"{stage}.pt", weights_only=True)["model"] for d in ("one", "two"))
         for key in one:
             torch.testing.assert_close(two[key], one[key], rtol=1e-3, atol=1e-4)
     rows = (tmp_path / "two" / "generative.csv").read_text().splitlines()

@@ -35,7 +35,7 @@ def test_the_bundle_holds_the_average_and_a_split_run_equals_a_straight_one(tmp_
     train_prior(load_config(_args(tmp_path, "straight", 4)), tmp_path / "straight")
     train_prior(load_config(_args(tmp_path, "split", 2)), tmp_path / "split")
     train_prior(load_config(_args(tmp_path, "split", 4)), tmp_path / "split")
-    states = {d: torch.load(tmp_path / d / "checkpoints" / "generative.pt", weights_only=False) for d in ("straight", "split")}
+    states = {d: torch.load(tmp_path / d / "checkpoints" / "generative.pt", weights_only=True) for d in ("straight", "split")}
     for key, value in states["straight"]["ema"].items():
         torch.testing.assert_close(states["split"]["ema"][key], value)
     bundle = load_prior_bundle(tmp_path / "straight")["shape_prior"].state_dict()

@@ -1,7 +1,14 @@
-"""Atomic checkpoints with clear errors for missing, corrupt or mismatched files."""
+"""Atomic checkpoints with clear errors for missing, corrupt, unsafe or mismatched files.
+
+Checkpoints are loaded with `torch.load(weights_only=True)`: tensors, numbers, strings and plain
+containers only. A file whose pickle names any other global (a class, `os.system`, `exec`) is
+refused before any of it runs, so a checkpoint from someone else cannot run code
+(docs/safety.md). What a bundle stores must therefore be plain: no numpy arrays, no dataclasses.
+"""
 from __future__ import annotations
 
 import os
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +34,13 @@ def load_checkpoint(path: str | os.PathLike, expected_format: str | None = None)
     if not path.is_file():
         raise GrabsError(f"checkpoint not found: {path}")
     try:
-        payload = torch.load(path, map_location=CPU, weights_only=False)
+        payload = torch.load(path, map_location=CPU, weights_only=True)
+    except pickle.UnpicklingError as exc:  # the restricted unpickler stopped: unsafe, or damaged
+        unsafe = _unsafe_globals(path)
+        if unsafe:
+            raise GrabsError(f"{path}: refused: the checkpoint holds code or objects ({', '.join(unsafe[:3])}), not only "
+                             "weights (a checkpoint may hold tensors, numbers, strings, lists and dicts)") from None
+        raise GrabsError(f"{path}: corrupt checkpoint (UnpicklingError: {_reason(exc)})") from None
     except Exception as exc:  # pickle, zip and torch errors all mean a damaged file
         raise GrabsError(f"{path}: corrupt checkpoint ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})") from None
     if not isinstance(payload, dict):
@@ -35,6 +48,21 @@ def load_checkpoint(path: str | os.PathLike, expected_format: str | None = None)
     if expected_format is not None and payload.get("format") != expected_format:
         raise GrabsError(f"{path}: checkpoint format is {payload.get('format')!r}, expected {expected_format!r}")
     return payload
+
+
+def _unsafe_globals(path: Path) -> list[str]:
+    """The globals outside the weights-only set that a checkpoint's pickle names, read without running any."""
+    try:
+        return list(torch.serialization.get_unsafe_globals_in_checkpoint(path))
+    except Exception:  # not even a readable pickle: damaged, not unsafe
+        return []
+
+
+def _reason(exc: Exception) -> str:
+    """The line of torch's many-line weights-only error that names the problem."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()] or [type(exc).__name__]
+    after = [i + 1 for i, line in enumerate(lines[:-1]) if line.startswith("Please file an issue") or line.endswith("WeightsUnpickler error:")]
+    return lines[after[-1] if after else 0][:120]
 
 
 def load_weights(module: nn.Module, state: dict, path: str | os.PathLike, what: str) -> None:

@@ -216,14 +216,14 @@ def test_init_from_starts_from_a_bundle_and_rejects_other_networks(tmp_path):
     train_prior(load_config(base + ["run.name=a"]), tmp_path / "a")
     bundle = tmp_path / "a" / "checkpoints" / "prior.pt"
     start = PriorTrainer(load_config(base + ["run.name=b", f"prior.init_from={bundle}"]), tmp_path / "b")
-    saved = torch.load(bundle, weights_only=False)["shape_prior"]
+    saved = torch.load(bundle, weights_only=True)["shape_prior"]
     assert all(torch.equal(v, start.shape_prior.state_dict()[k]) for k, v in saved.items())
     with pytest.raises(GrabsError, match="shape"):
         PriorTrainer(load_config(base + ["run.name=c", f"prior.init_from={bundle}", "prior.decoder.width=48"]), tmp_path / "c")
     # only f_R from the bundle: f_G keeps its seeded initialisation, whatever its shape
     fr_only = PriorTrainer(load_config(base + ["run.name=d", f"prior.init_from={bundle}", "prior.init_networks=[orientation]",
                                                "prior.decoder.width=48"]), tmp_path / "d")
-    saved_fr = torch.load(bundle, weights_only=False)["orientation"]
+    saved_fr = torch.load(bundle, weights_only=True)["orientation"]
     assert all(torch.equal(v, fr_only.orientation.state_dict()[k]) for k, v in saved_fr.items())
     fresh = PriorTrainer(load_config(base + ["run.name=e", "prior.decoder.width=48"]), tmp_path / "e")
     assert all(torch.equal(v, fresh.shape_prior.state_dict()[k]) for k, v in fr_only.shape_prior.state_dict().items())

@@ -114,8 +114,8 @@ def test_resume_is_deterministic(tmp_path, cache):
     train_prior(load_config(args + ["run.name=straight"]), tmp_path / "straight")
     train_prior(load_config(args + ["run.name=split", "prior.orientation.iterations=2"]), tmp_path / "split")
     train_prior(load_config(args + ["run.name=split"]), tmp_path / "split")
-    a = torch.load(tmp_path / "straight" / "checkpoints" / "orientation.pt", weights_only=False)["model"]
-    b = torch.load(tmp_path / "split" / "checkpoints" / "orientation.pt", weights_only=False)["model"]
+    a = torch.load(tmp_path / "straight" / "checkpoints" / "orientation.pt", weights_only=True)["model"]
+    b = torch.load(tmp_path / "split" / "checkpoints" / "orientation.pt", weights_only=True)["model"]
     assert all(torch.allclose(a[k], b[k]) for k in a)
 
 
@@ -123,7 +123,7 @@ def test_corrupt_and_mismatched_checkpoints(tmp_path, cache):
     cfg = load_config(["experiment=smoke", f"data.cache_dir={cache}", f"run.root={tmp_path}", "run.name=r"])
     train_prior(cfg, tmp_path / "r")
     bundle = tmp_path / "r" / "checkpoints" / "prior.pt"
-    payload = torch.load(bundle, weights_only=False)
+    payload = torch.load(bundle, weights_only=True)
     payload["prior_cfg"]["decoder"]["width"] = 48  # the weights were built with width 32
     torch.save(payload, tmp_path / "mismatch.pt")
     with pytest.raises(GrabsError, match=r"mismatch.pt: shape prior weight '.*' has shape"):

@@ -100,7 +100,7 @@ def test_a_killed_run_resumes_with_its_buffer(cache, tmp_path):
         raise AssertionError(log.read_text()[-2000:])
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    state = torch.load(ckpt, weights_only=False)
+    state = torch.load(ckpt, weights_only=True)
     done, entries = int(state["iteration"]), int(state["buffer_total"])
     assert done >= 2
     out = subprocess.run(args + [f"rl.iterations={done + 1}"], env=env, capture_output=True, text=True, timeout=300)

@@ -87,8 +87,8 @@ def test_resume_is_deterministic(cache, tmp_path):
     SegTrainer(_cfg(tmp_path, cache, "seg.targets=gt", "seg.epochs=1", "run.name=split"), tmp_path / "split").train()
     resumed = SegTrainer(_cfg(tmp_path, cache, *args, "run.name=split"), tmp_path / "split")
     assert resumed.train()["resumed_from_epoch"] == 1
-    a = torch.load(tmp_path / "straight" / "checkpoints" / "seg_last.pt", weights_only=False)["model"]
-    b = torch.load(tmp_path / "split" / "checkpoints" / "seg_last.pt", weights_only=False)["model"]
+    a = torch.load(tmp_path / "straight" / "checkpoints" / "seg_last.pt", weights_only=True)["model"]
+    b = torch.load(tmp_path / "split" / "checkpoints" / "seg_last.pt", weights_only=True)["model"]
     assert all(torch.allclose(a[k], b[k]) for k in a)
 
 
@@ -122,7 +122,7 @@ def test_mismatched_checkpoint(cache, tmp_path):
     cfg = _cfg(tmp_path, cache, "seg.targets=gt", "seg.epochs=1")
     train_seg(cfg, tmp_path / "r")
     bundle = tmp_path / "r" / "checkpoints" / "seg.pt"
-    payload = torch.load(bundle, weights_only=False)
+    payload = torch.load(bundle, weights_only=True)
     payload["seg_cfg"]["backbone"]["out_dim"] = 24
     torch.save(payload, tmp_path / "mismatch.pt")
     with pytest.raises(GrabsError, match=r"mismatch.pt: segmentation weight '.*' has shape"):
