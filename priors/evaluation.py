@@ -39,7 +39,7 @@ def load_prior_bundle(path: str | Path, device=None) -> dict:
     path = Path(path)
     if path.is_dir():
         path = path / "checkpoints" / "prior.pt"
-    payload = load_checkpoint(path, "grabs-prior")
+    payload = load_checkpoint(path, "grabs-prior", ("kind", "prior_cfg", "data_cfg", "seed", "orientation", "shape_prior"))
     try:
         # options added after a bundle was written take their defaults (the paper's behaviour)
         defaults = load_config([f"prior={payload['kind']}"]).prior

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from src.core.device import CPU
 from src.core.errors import GrabsError, run_cli
+from src.evaluation.arguments import check_arguments
 from src.evaluation.inference_flags import add_inference_arguments, inference_overrides
 
 
@@ -83,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     curves.add_argument("--offset-hours", default=None,
                         help="comma-separated training hours before each run's first row (e.g. the prior it was fine-tuned from)")
     args = p.parse_args(argv)
+    check_arguments(args)
     if args.what == "curves":
         from priors.curves import plot_curves
 
@@ -182,9 +184,6 @@ def _evaluate_pred_folder(args) -> int:
     out = Path(args.out) if args.out else Path(args.pred) / "seg_eval"
     json_path, md_path = write_seg_eval(result, out, args.method or Path(args.pred).resolve().name)
     print(md_path.read_text(), end="")
-    if result["gt_without_predictions"]:
-        print(f"note: {result['gt_without_predictions']} ground-truth scene(s) in {args.gt} have no predictions "
-              "and were not evaluated")
     print(f"\nwrote {json_path}, {md_path}, {out.with_suffix('.csv')}")
     return 0
 

@@ -37,6 +37,7 @@ from src.data.loaders import load_any_scene
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene, load_scene
 from src.core.errors import GrabsError, run_cli
+from src.core.paths import output_folder
 from src.evaluation.inference_flags import add_inference_arguments, inference_overrides
 from src.evaluation.scannet_export import LABEL_MAP, write_scannet_predictions
 
@@ -154,10 +155,10 @@ def main(argv: list[str] | None = None) -> int:
 
     from src.evaluation.seg import load_seg_bundle
 
+    out = output_folder(args.out)
     device = resolve_device(args.device)  # a missing GPU: one line, exit 2, before the bundle is read
     model, payload = load_seg_bundle(args.ckpt, device, inference_overrides(args))
     label_id = bundle_label_id(payload)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     sources = expand_inputs(args.inputs)
     failed, done = [], {}

@@ -151,5 +151,5 @@ def test_network_seeds_below_one_are_refused(tmp_path):
     from src.stages.pipeline import Pipeline
 
     for bad in ("0", "1.5"):
-        with pytest.raises(GrabsError, match="seg.network_seeds must be an integer >= 1"):
+        with pytest.raises(GrabsError, match=r"seg.network_seeds=.* is out of range: expects an integer >= 1"):
             Pipeline(load_config(["experiment=smoke", f"seg.network_seeds={bad}"]), tmp_path)

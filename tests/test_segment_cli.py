@@ -241,6 +241,6 @@ def test_the_shipped_model_segments_the_example_room(tmp_path):
                   for i in np.unique(instance[instance > 0])]
     assert code == 0 and not (paper.shape == masks.shape and np.array_equal(paper, masks))
     assert all(iou >= 0.25 for iou in paper_best) and sum(iou >= 0.5 for iou in paper_best) >= 3
-    with pytest.raises(GrabsError, match="--piece-gap takes a number or null"):
+    with pytest.raises(GrabsError, match=r"--piece-gap 'wide' is not a number: expects a finite number > 1, or null"):
         segment_main([str(room), "--ckpt", str(repo / "weights" / "seg_synthetic.pt"), "--out", str(tmp_path / "b"),
                       "--piece-gap", "wide"])

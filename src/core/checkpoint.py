@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import pickle
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 import torch
 from torch import nn
@@ -27,9 +27,11 @@ def save_checkpoint(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
     return Path(path)
 
 
-def load_checkpoint(path: str | os.PathLike, expected_format: str | None = None) -> dict[str, Any]:
-    """Load a checkpoint dict onto the CPU (networks copy it to their own device); raise `GrabsError` naming the file when it is missing or unreadable,
-    or when its `format` is not `expected_format`."""
+def load_checkpoint(path: str | os.PathLike, expected_format: str | None = None,
+                    required: Iterable[str] = ()) -> dict[str, Any]:
+    """Load a checkpoint dict onto the CPU (networks copy it to their own device); raise `GrabsError`
+    naming the file when it is missing, unreadable or unsafe, when its `format` is not
+    `expected_format`, or when it lacks one of the `required` keys."""
     path = Path(path)
     if not path.is_file():
         raise GrabsError(f"checkpoint not found: {path}")
@@ -47,6 +49,9 @@ def load_checkpoint(path: str | os.PathLike, expected_format: str | None = None)
         raise GrabsError(f"{path}: not a grabs checkpoint (holds a {type(payload).__name__})")
     if expected_format is not None and payload.get("format") != expected_format:
         raise GrabsError(f"{path}: checkpoint format is {payload.get('format')!r}, expected {expected_format!r}")
+    missing = [k for k in required if k not in payload]
+    if missing:
+        raise GrabsError(f"{path}: incomplete {payload.get('format') or 'grabs'} checkpoint: no {', '.join(missing)}")
     return payload
 
 

@@ -2,7 +2,9 @@
 
 Command-line tokens are either a group choice (`policy=pointnet`, `experiment=smoke`) or a
 dotted override of an existing key (`rl.ppo.clip=0.2`). Keys that do not exist, group choices
-without a file and values of the wrong kind fail with one line that lists the valid options.
+without a file and values of the wrong kind fail with one line that lists the valid options; a
+value outside its kind's range (a count below 1, a probability above 1) fails with one line
+naming its range (`src/core/config_ranges.py`).
 The experiment file is applied last, over the whole tree: it shrinks sizes, never the method.
 """
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import Any, Iterable
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from src.core.config_ranges import check_ranges
 from src.core.errors import GrabsError
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
@@ -166,6 +169,7 @@ def load_config(overrides: Iterable[str] = (), config_dir: Path | str = CONFIG_D
         OmegaConf.resolve(cfg)
     except OmegaConfBaseException as exc:
         raise GrabsError(f"config interpolation failed: {str(exc).splitlines()[0]}") from exc
+    check_ranges(_flatten(cfg))
     OmegaConf.set_struct(cfg, True)
     OmegaConf.set_readonly(cfg, True)
     return cfg

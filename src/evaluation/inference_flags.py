@@ -2,7 +2,7 @@
 by `python -m src.evaluate seg` and `python -m src.segment` (light: no torch import)."""
 from __future__ import annotations
 
-from src.core.errors import GrabsError
+from src.core.config_ranges import range_of
 
 INFERENCE_FLAGS = (("--mask-threshold", "mask_threshold", "a point is in a query's mask above this probability"),
                    ("--piece-gap", "piece_gap", "split each mask into its pieces at this gap in median spacings, "
@@ -17,17 +17,7 @@ def add_inference_arguments(parser) -> None:
 
 
 def inference_overrides(args) -> dict:
-    """Parsed flags of `add_inference_arguments` -> {seg.inference key: number or None} for those given."""
-    out = {}
-    for flag, key, _ in INFERENCE_FLAGS:
-        value = getattr(args, key)
-        if value is None:
-            continue
-        if str(value).lower() in ("null", "none"):
-            out[key] = None
-            continue
-        try:
-            out[key] = float(value)
-        except ValueError:
-            raise GrabsError(f"{flag} takes a number or null, got {value!r}") from None
-    return out
+    """Parsed flags of `add_inference_arguments` -> {seg.inference key: number or None} for those
+    given, each in the range of its config key (src/core/config_ranges.py)."""
+    return {key: range_of(f"seg.inference.{key}").parse(flag, getattr(args, key))
+            for flag, key, _ in INFERENCE_FLAGS if getattr(args, key) is not None}

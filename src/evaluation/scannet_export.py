@@ -136,7 +136,9 @@ def evaluate_prediction_folder(pred_dir: str | Path, gt_dir: str | Path, chair_i
     chair_id None: class agnostic (all instances, semantic 0 = walls/floor void); else chair mode
     (non-chair GT void). Every prediction counts for the evaluated class (docs/design.md §4), unless
     `match_labels` keeps only those whose label_id is `chair_id` (the ScanNet script's behaviour).
-    Returns InstanceEvaluator.compute() plus split, scenes, mode and gt_without_predictions."""
+    A ground-truth scene without a `<scene>.txt` counts as one with no detections (its instances are
+    all missed), as the benchmark counts it; the table says how many. Returns
+    InstanceEvaluator.compute() plus split, scenes (every GT scene), mode and gt_without_predictions."""
     if match_labels and chair_id is None:
         raise GrabsError("--match-labels needs --chair-id (class-agnostic evaluation ignores label ids)")
     scenes = prediction_scenes(pred_dir)
@@ -147,13 +149,16 @@ def evaluate_prediction_folder(pred_dir: str | Path, gt_dir: str | Path, chair_i
     lmap = _label_map(Path(gt_dir), label_map)
     evaluator = InstanceEvaluator(class_ids=None if chair_id is None else [int(chair_id)], min_points=min_points,
                                   void_semantic_ids=(0,) if chair_id is None else ())
-    for scene_id in scenes:
+    for scene_id in sorted(sources):
         gt: Scene = load_any_scene(sources[scene_id], lmap)
-        masks, scores, labels = read_scannet_predictions(pred_dir, scene_id, gt.num_points)
+        if scene_id in scenes:
+            masks, scores, labels = read_scannet_predictions(pred_dir, scene_id, gt.num_points)
+        else:                                                    # no detections
+            masks, scores, labels = np.zeros((0, gt.num_points), bool), np.zeros(0), np.zeros(0, np.int64)
         if match_labels:
             masks, scores = masks[labels == int(chair_id)], scores[labels == int(chair_id)]
         evaluator.add(masks, scores, gt.instance, gt.semantic)
     result = evaluator.compute()
-    result.update(split=Path(gt_dir).name, scenes=len(scenes), gt_without_predictions=len(sources) - len(scenes),
+    result.update(split=Path(gt_dir).name, scenes=len(sources), gt_without_predictions=len(sources) - len(scenes),
                   mode="class-agnostic" if chair_id is None else f"classes [{int(chair_id)}]")
     return result

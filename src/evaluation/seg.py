@@ -26,6 +26,7 @@ from src.data.render import render_comparison
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
 
 SEG_FORMAT = "grabs-seg"
+SEG_KEYS = ("targets", "seg_cfg", "data_cfg", "seed", "model")   # what `write_seg_bundle` stores
 
 
 def load_seg_bundle(path: str | Path, device=None, inference: dict | None = None) -> tuple[SegmentationModel, dict]:
@@ -39,7 +40,7 @@ def load_seg_bundle(path: str | Path, device=None, inference: dict | None = None
     path = Path(path)
     if path.is_dir():
         path = path / "checkpoints" / "seg.pt"
-    payload = load_checkpoint(path, SEG_FORMAT)
+    payload = load_checkpoint(path, SEG_FORMAT, SEG_KEYS)
     seg_cfg, data_cfg = OmegaConf.create(payload["seg_cfg"]), OmegaConf.create(payload["data_cfg"])
     if inference:
         unknown = sorted(set(inference) - {"mask_threshold", "min_points", "nms_iou", "piece_gap"})
@@ -121,7 +122,9 @@ def write_seg_eval(result: dict, out_stem: Path, method: str) -> tuple[Path, Pat
                "per_threshold": {str(k): v for k, v in result.get("per_threshold", {}).items()}}
     json_path, md_path = out_stem.with_suffix(".json"), out_stem.with_suffix(".md")
     write_json(json_path, payload)
-    write_text(md_path, f"{result['split']} split, {result['scenes']} scenes, {result['mode']}\n\n"
+    unpredicted = result.get("gt_without_predictions") or 0
+    note = f" ({unpredicted} without predictions, counted as no detections)" if unpredicted else ""
+    write_text(md_path, f"{result['split']} split, {result['scenes']} scenes{note}, {result['mode']}\n\n"
                         + format_table({method: result}) + "\n")
     buf = io.StringIO()
     cell = lambda v: "" if v is None or not np.isfinite(v) else f"{100.0 * v:.6g}"  # noqa: E731

@@ -37,6 +37,7 @@ from src.core.weight_average import copy_average_into, make_average, weights_of
 from src.stages.prior_selection import BestValidated
 
 PRIOR_FORMAT = "grabs-prior"
+STAGE_KEYS = ("stage", "iteration", "model", "optimiser", "numpy_rng", "torch_rng")   # a stage checkpoint
 STAGES = ("orientation", "generative", "diffusion")
 
 
@@ -105,7 +106,8 @@ class PriorTrainer:
         unknown = sorted(set(networks) - {"orientation", "generative"})
         if unknown or not networks:
             raise GrabsError(f"prior.init_networks must list orientation and/or generative, got {networks}")
-        payload = load_checkpoint(path, PRIOR_FORMAT)
+        payload = load_checkpoint(path, PRIOR_FORMAT, [{"orientation": "orientation", "generative": "shape_prior"}[n]
+                                                      for n in networks])
         if "orientation" in networks:
             load_weights(self.orientation, payload["orientation"], path, "orientation")
         if "generative" in networks:
@@ -195,7 +197,7 @@ class PriorTrainer:
         path = self.ckpt_dir / f"{stage}.pt"
         start, clock, state = 0, 0.0, {}  # clock: training wall seconds of this stage over every start
         if path.exists():  # resume
-            state = load_checkpoint(path, f"{PRIOR_FORMAT}-stage")
+            state = load_checkpoint(path, f"{PRIOR_FORMAT}-stage", STAGE_KEYS)
             load_weights(model, state["model"], path, stage)
             optimiser.load_state_dict(state["optimiser"])
             rng.bit_generator.state = state["numpy_rng"]
@@ -274,7 +276,7 @@ class PriorTrainer:
                                        **({} if average is None else {"ema": average.state_dict()})})
         self.sampler.clutter_strength = 1.0
         if start >= iterations and path.exists():
-            load_weights(model, load_checkpoint(path, f"{PRIOR_FORMAT}-stage")["model"], path, stage)
+            load_weights(model, load_checkpoint(path, f"{PRIOR_FORMAT}-stage", STAGE_KEYS)["model"], path, stage)
         if average is not None:  # the stage's result (and the bundle's weights) is the average
             copy_average_into(model, average)
         selected = None if best is None else best.load_into(model)   # our option: the best validated weights

@@ -16,6 +16,7 @@ import torch
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 
 BEST_FORMAT = "grabs-prior-best-v1"
+BEST_KEYS = ("iteration", "value", "model")
 METRICS = {"orientation": ("median_of_class_median_yaw_symmetric_deg", -1.0),
            "generative": ("verdict_auc", 1.0), "diffusion": ("verdict_auc", 1.0)}
 
@@ -28,7 +29,7 @@ class BestValidated:
         self.metric, self.sign = METRICS[stage]
         self.iteration, self.value = None, None
         if self.path.exists():
-            state = load_checkpoint(self.path, BEST_FORMAT)
+            state = load_checkpoint(self.path, BEST_FORMAT, BEST_KEYS)
             self.iteration, self.value = int(state["iteration"]), float(state["value"])
 
     def offer(self, iteration: int, metrics: dict, model: torch.nn.Module) -> bool:
@@ -45,5 +46,5 @@ class BestValidated:
         """Load the best weights into `model`; returns their iteration (None: nothing validated yet)."""
         if not self.path.exists():
             return None
-        load_weights(model, load_checkpoint(self.path, BEST_FORMAT)["model"], self.path, self.stage)
+        load_weights(model, load_checkpoint(self.path, BEST_FORMAT, BEST_KEYS)["model"], self.path, self.stage)
         return self.iteration

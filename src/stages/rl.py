@@ -62,9 +62,7 @@ class RLTrainer:
         self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
         torch.manual_seed(derive_seed(int(cfg.seed), "rl-init"))
         self.scenes = scenes if scenes is not None else training_scenes(cfg)
-        self.workers = int(rl.collector.workers)
-        if self.workers < 1:
-            raise GrabsError(f"rl.collector.workers must be >= 1, got {self.workers}")
+        self.workers = int(rl.collector.workers)      # >= 1 (src/core/config_ranges.py)
         if self.workers == 1:
             self.service = service if service is not None else build_reward_service(cfg, rl.prior_checkpoint)
             self.env = make_env(cfg, self.scenes, self.service)
@@ -128,10 +126,7 @@ class RLTrainer:
     def resume(self) -> bool:
         if not self.ckpt.exists():
             return False
-        state = load_checkpoint(self.ckpt, RL_FORMAT)
-        missing = [k for k in ("iteration", "env", "rng", "torch_rng", "buffer_total") if k not in state]
-        if missing:
-            raise GrabsError(f"{self.ckpt}: incomplete RL checkpoint (no {', '.join(missing)}); start a new run.name")
+        state = load_checkpoint(self.ckpt, RL_FORMAT, ("iteration", "env", "rng", "torch_rng", "buffer_total"))
         for k, m in self._modules().items():
             if k not in state:
                 raise GrabsError(f"{self.ckpt}: no {k} weights (was it written with another policy kind?)")

@@ -133,7 +133,7 @@ class SegTrainer:
         path = self.ckpt_dir / "seg_last.pt"
         if not path.exists():
             return 0, 0
-        state = load_checkpoint(path, f"{SEG_FORMAT}-state")
+        state = load_checkpoint(path, f"{SEG_FORMAT}-state", ("epoch", "step", "model", "optimiser"))
         load_weights(self.model, state["model"], path, "segmentation")  # CPU tensors copied to the model's device
         self.optimiser.load_state_dict(state["optimiser"])              # its state follows the parameters' device
         if self.scaler.is_enabled() and state.get("scaler"):

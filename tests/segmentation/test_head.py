@@ -328,9 +328,11 @@ def test_model_takes_nms_from_config_and_old_bundles_keep_the_paper_postprocessi
     assert build_model(OmegaConf.create(old), cfg.data).nms_iou is None
     assert build_model(OmegaConf.create(old), cfg.data).piece_gap is None
     assert build_model(load_config(["experiment=smoke", "seg.inference.piece_gap=3"]).seg, cfg.data).piece_gap == 3.0
-    with pytest.raises(GrabsError, match="piece_gap must be > 1"):
-        build_model(load_config(["experiment=smoke", "seg.inference.piece_gap=0.5"]).seg, cfg.data)
     assert build_model(load_config(["experiment=smoke", "seg.inference.mask_threshold=0.2"]).seg, cfg.data).mask_threshold == 0.2
-    for bad in ("0", "1.5", "null"):
+    # a bundle's own seg config (not read through load_config's ranges) is checked when it is built
+    seg = OmegaConf.to_container(cfg.seg)
+    with pytest.raises(GrabsError, match="piece_gap must be > 1"):
+        build_model(OmegaConf.create({**seg, "inference": {**seg["inference"], "piece_gap": 0.5}}), cfg.data)
+    for bad in (0.0, 1.5, None):
         with pytest.raises(GrabsError, match="mask_threshold must be a probability"):
-            build_model(load_config(["experiment=smoke", f"seg.inference.mask_threshold={bad}"]).seg, cfg.data)
+            build_model(OmegaConf.create({**seg, "inference": {**seg["inference"], "mask_threshold": bad}}), cfg.data)

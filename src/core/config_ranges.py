@@ -1,0 +1,125 @@
+"""The valid range of every size, count, rate and probability in the config: one rule per kind.
+
+`check_ranges(cfg)` runs where the config is read (`load_config`), so a bad value is one line
+naming the key, the value and the valid range, before any work starts:
+
+    error: seg.batch_size=0 is out of range: expects an integer >= 1
+
+A key is listed under exactly one kind (shell-style patterns: `*.lr` is every learning rate).
+`null` is valid only where the key's kind says "or null" (an option that null turns off).
+The same kinds check command-line flags (`Range.parse`, e.g. `--limit`, `--nms-iou`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from fnmatch import fnmatchcase
+from typing import Any, Callable, Iterable
+
+from src.core.errors import GrabsError
+
+
+def _integer(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+@dataclass(frozen=True)
+class Range:
+    """A kind of value: the test it must pass and that test in words."""
+    words: str
+    accepts: Callable[[Any], bool]
+    integer: bool = False
+    nullable: bool = False
+
+    def or_null(self) -> "Range":
+        return replace(self, words=f"{self.words}, or null", nullable=True)
+
+    def valid(self, value: Any) -> bool:
+        return self.nullable if value is None else bool(self.accepts(value))
+
+    def check(self, key: str, value: Any) -> Any:
+        """`value`, or a GrabsError naming `key`, the value and the range."""
+        if not self.valid(value):
+            raise GrabsError(f"{key}={'null' if value is None else repr(value)} is out of range: expects {self.words}")
+        return value
+
+    def parse(self, flag: str, text: str | None) -> Any:
+        """A command-line flag's text -> its value in this range (None stays None: the flag was not given)."""
+        if text is None:
+            return None
+        if self.nullable and str(text).lower() in ("null", "none"):
+            return None
+        try:
+            value = int(text) if self.integer else float(text)
+        except ValueError:
+            raise GrabsError(f"{flag} {text!r} is not a number: expects {self.words}") from None
+        return self.check(flag, value)
+
+
+COUNT = Range("an integer >= 1", lambda v: _integer(v) and v >= 1, integer=True)
+NON_NEGATIVE_COUNT = Range("an integer >= 0", lambda v: _integer(v) and v >= 0, integer=True)
+POSITIVE = Range("a finite number > 0", lambda v: _number(v) and v > 0)
+NON_NEGATIVE = Range("a finite number >= 0", lambda v: _number(v) and v >= 0)
+PROBABILITY = Range("a number in [0, 1]", lambda v: _number(v) and 0 <= v <= 1)
+OPEN_UNIT = Range("a number in (0, 1)", lambda v: _number(v) and 0 < v < 1)
+ABOVE_ONE = Range("a finite number > 1", lambda v: _number(v) and v > 1)          # gaps in median point spacings
+PORT = Range("an integer in [1, 65535]", lambda v: _integer(v) and 1 <= v <= 65535, integer=True)
+
+# kind -> the keys (patterns) it governs
+RANGES: dict[Range, tuple[str, ...]] = {
+    COUNT: (
+        "*.batch_size", "*.epochs", "*.iterations", "*.checkpoint_every", "prior.log_every",
+        "rl.n_agents", "rl.max_steps", "rl.ppo.minibatch_size", "rl.collector.workers", "rl.masks.min_hits",
+        "rl.buffer.capacity", "rl.buffer.max_scene_points", "rl.container.structure.max_planes",
+        "seg.network_seeds", "seg.backbone.out_dim", "seg.backbone.blocks_per_level", "seg.head.hidden_dim",
+        "seg.head.n_heads", "seg.head.ffn_dim", "seg.head.n_layers", "seg.head.max_attention_points",
+        "policy.n_points", "policy.feature_dim", "policy.n_queries", "policy.n_heads", "policy.n_layers",
+        "prior.latent_dim", "prior.encoder.n_points", "prior.sdf_loss.n_queries", "prior.diffusion.timesteps",
+        "prior.diffusion.ddim_steps", "data.rooms.n_points", "data.segmentation.n_queries",
+        "baselines.hdbscan.min_cluster_size", "baselines.hdbscan.min_samples", "baselines.efem.n_seeds",
+        "baselines.random_containers.per_scene", "prior.evaluation.objects_per_class",
+        "prior.evaluation.non_objects_per_kind"),
+    COUNT.or_null(): ("seg.head.n_queries",),
+    NON_NEGATIVE_COUNT: (
+        "prior.validation.every", "prior.clutter_warmup", "prior.kl_warmup", "rl.ppo.drop_failed_min",
+        "rl.container.min_points", "seg.evaluation.min_points", "data.segmentation.min_points",
+        "prior.objectness.min_candidate_points", "data.scenes.*"),
+    NON_NEGATIVE_COUNT.or_null(): ("seg.inference.min_points",),
+    POSITIVE: (
+        "*.lr", "*.grad_clip", "seg.backbone.voxel_size", "rl.block_radius", "rl.container.init_radius",
+        "rl.container.min_radius", "rl.container.max_radius", "rl.move_step", "rl.ppo.clip",
+        "data.chamfer_threshold", "prior.objectness.sdf_threshold", "prior.service.lipschitz"),
+    POSITIVE.or_null(): ("rl.container.max_height", "data.container_max_height"),
+    ABOVE_ONE: ("rl.reward.split.gap",),
+    ABOVE_ONE.or_null(): ("seg.inference.piece_gap",),
+    NON_NEGATIVE: (
+        "*.weight_decay", "seg.loss.*", "rl.ppo.entropy_coef", "rl.ppo.critic_coef", "prior.kl_weight"),
+    NON_NEGATIVE.or_null(): (
+        "rl.reward.cap_margin", "rl.reward.min_height", "rl.container.floor_margin", "rl.container.structure.distance",
+        "rl.reward.side.margin"),
+    PROBABILITY: (
+        "rl.ppo.gamma", "rl.ppo.gae_lambda", "rl.ppo.drop_failed_fraction", "rl.masks.merge_iou", "rl.masks.containment",
+        "rl.reward.side.share", "baselines.hdbscan.max_fraction", "prior.objectness.latent_check.quantile",
+        "prior.oracle.coverage", "prior.oracle.purity", "prior.sdf_loss.near_fraction", "prior.negatives.p", "prior.negatives.*.p", "prior.negatives.*.p_*",
+        "data.objects.clutter.p_*"),
+    PROBABILITY.or_null(): ("seg.inference.nms_iou", "rl.reward.split.share"),
+    OPEN_UNIT: ("seg.inference.mask_threshold", "rl.resize_ratio"),
+    PORT: ("rl.collector.tcp_port", "rl.collector.priors_port"),
+}
+
+
+def range_of(key: str) -> Range | None:
+    """The kind governing the dotted `key`, or None for a key no rule covers."""
+    return next((kind for kind, patterns in RANGES.items() if any(fnmatchcase(key, p) for p in patterns)), None)
+
+
+def check_ranges(values: Iterable[tuple[str, Any]]) -> None:
+    """(dotted key, value) pairs of a resolved config: a GrabsError for the first value out of its range."""
+    for key, value in values:
+        kind = range_of(key)
+        if kind is not None:
+            kind.check(key, value)

@@ -1,0 +1,137 @@
+"""Every bad value is one line naming it, with exit 2, before any work: config values out of their
+kind's range (src/core/config_ranges.py), flags of `evaluate` and `segment`, outputs that cannot be
+written, checkpoints of the right format with keys missing."""
+import json
+import os
+from fnmatch import fnmatchcase
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from src.core.config import _flatten, group_choices, load_config
+from src.core.config_ranges import RANGES, range_of
+from src.core.errors import GrabsError, run_cli
+from src.evaluate import main as evaluate_main
+from src.evaluation.metrics import InstanceEvaluator
+from src.evaluation.scannet_export import write_scannet_predictions
+from src.segment import main as segment_main
+from src.train import main as train_main
+
+ROOT = Path(__file__).resolve().parents[1]
+SEG = str(ROOT / "weights" / "seg_synthetic.pt")
+ROOM = str(ROOT / "examples" / "synthetic_room.npz")
+
+
+def _one_line(main, argv, capsys) -> str:
+    """Run an entry point as its CLI does; it must exit 2 with one `error:` line, which is returned."""
+    with pytest.raises(SystemExit) as stop:
+        run_cli(main, argv)
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err.count("\n") == 1 and err.startswith("error: "), err
+    return err.strip()
+
+
+@pytest.mark.parametrize("stage,token,words", [
+    ("seg", "seg.batch_size=0", "an integer >= 1"), ("seg", "seg.batch_size=-2", "an integer >= 1"),
+    ("seg", "seg.lr=-1", "a finite number > 0"), ("seg", "seg.checkpoint_every=0", "an integer >= 1"),
+    ("seg", "seg.epochs=-3", "an integer >= 1"), ("seg", "seg.epochs=2.5", "an integer >= 1"),
+    ("seg", "seg.lr=null", "a finite number > 0"), ("seg", "seg.inference.nms_iou=5", "a number in [0, 1], or null"),
+    ("rl", "rl.n_agents=0", "an integer >= 1"), ("rl", "rl.n_agents=-2", "an integer >= 1"),
+    ("rl", "rl.checkpoint_every=0", "an integer >= 1"), ("rl", "rl.iterations=-1", "an integer >= 1"),
+    ("rl", "rl.ppo.gamma=1.5", "a number in [0, 1]"), ("rl", "rl.collector.workers=0", "an integer >= 1"),
+    ("prior", "prior.iterations=0", "an integer >= 1"),
+])
+def test_a_config_value_out_of_range_is_one_line_before_any_work(tmp_path, capsys, stage, token, words):
+    key, value = token.split("=")
+    err = _one_line(train_main, [stage, "experiment=smoke", f"run.root={tmp_path / 'runs'}", token], capsys)
+    assert err.startswith(f"error: {key}=") and value.rstrip("0").rstrip(".") in err and err.endswith(f"expects {words}")
+    assert not (tmp_path / "runs").exists()                  # no run folder: nothing started
+
+
+def test_the_ranges_cover_real_keys_once_and_every_shipped_config_is_in_range():
+    keys = [k for k, _ in _flatten(load_config([]))]
+    for patterns in RANGES.values():
+        assert all(any(fnmatchcase(k, p) for k in keys) for p in patterns), patterns
+    for key in keys:
+        assert sum(any(fnmatchcase(key, p) for p in patterns) for patterns in RANGES.values()) <= 1, key
+    assert range_of("seg.lr") is not None and range_of("seg.targets") is None
+    for name in group_choices("experiment"):                  # raises on any value out of range
+        load_config([f"experiment={name}"])
+    assert load_config(["seg.inference.nms_iou=null", "rl.ppo.gamma=1"]).rl.ppo.gamma == 1
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["seg", SEG, "--limit", "-1"], "--limit=-1 is out of range: expects an integer >= 1, or null"),
+    (["seg", SEG, "--limit", "0"], "--limit=0 is out of range"),
+    (["seg", SEG, "--min-points", "-5"], "--min-points=-5 is out of range: expects an integer >= 0"),
+    (["seg", SEG, "--nms-iou", "5"], "--nms-iou=5.0 is out of range: expects a number in [0, 1], or null"),
+    (["seg", SEG, "--mask-threshold", "1.5"], "--mask-threshold=1.5 is out of range: expects a number in (0, 1)"),
+    (["seg", SEG, "--split", "bogus"], "--split bogus: unknown split; valid: train, val, test"),
+    (["prior", str(ROOT / "weights" / "prior_synthetic.pt"), "--objects-per-class", "0"], "--objects-per-class=0"),
+    (["baseline", "hdbscan", "--limit", "-1"], "--limit=-1 is out of range"),
+])
+def test_evaluate_flags_out_of_range(capsys, argv, words):
+    assert words in _one_line(evaluate_main, argv, capsys)
+
+
+def test_segment_flag_out_of_range(tmp_path, capsys):
+    err = _one_line(segment_main, [ROOM, "--ckpt", SEG, "--out", str(tmp_path / "o"), "--nms-iou", "5"], capsys)
+    assert "--nms-iou=5.0 is out of range" in err and not (tmp_path / "o").exists()
+
+
+def test_outputs_that_cannot_be_written(tmp_path, capsys, monkeypatch):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    err = _one_line(segment_main, [ROOM, "--ckpt", SEG, "--out", str(a_file)], capsys)
+    assert f"--out {a_file}: exists and is not a folder" in err
+    err = _one_line(segment_main, [ROOM, "--ckpt", SEG, "--out", str(a_file / "sub")], capsys)
+    assert f"{a_file} is a file, not a folder" in err
+    err = _one_line(evaluate_main, ["seg", SEG, "--out", str(a_file / "stem")], capsys)
+    assert f"{a_file} is a file, not a folder" in err
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    if os.geteuid() == 0:       # root may write anywhere: deny this folder as a read-only file system would
+        real = os.access
+        monkeypatch.setattr(os, "access", lambda p, mode: False if Path(p) == locked else real(p, mode))
+    err = _one_line(segment_main, [ROOM, "--ckpt", SEG, "--out", str(locked / "out")], capsys)
+    assert f"--out {locked / 'out'}: {locked} is not writable" in err
+
+
+def test_a_checkpoint_of_the_right_format_with_keys_missing(tmp_path, capsys):
+    torch.save({"format": "grabs-seg", "model": {}}, tmp_path / "seg.pt")
+    torch.save({"format": "grabs-prior", "kind": "vae"}, tmp_path / "prior.pt")
+    err = _one_line(evaluate_main, ["seg", str(tmp_path / "seg.pt")], capsys)
+    assert err.endswith("seg.pt: incomplete grabs-seg checkpoint: no targets, seg_cfg, data_cfg, seed")
+    err = _one_line(segment_main, [ROOM, "--ckpt", str(tmp_path / "seg.pt"), "--out", str(tmp_path / "o")], capsys)
+    assert "incomplete grabs-seg checkpoint" in err
+    err = _one_line(evaluate_main, ["prior", str(tmp_path / "prior.pt")], capsys)
+    assert err.endswith("prior.pt: incomplete grabs-prior checkpoint: no prior_cfg, data_cfg, seed, orientation, shape_prior")
+
+
+def test_a_labelled_scene_without_predictions_counts_as_no_detections(tmp_path):
+    """A --pred folder holding one of two labelled rooms: the other's objects are all missed, and
+    the table says so."""
+    from src.data.scene import load_scene
+
+    gt = tmp_path / "gt"
+    gt.mkdir()
+    room = load_scene(ROOM)
+    np.savez(gt / "a.npz", points=room.points, instance=room.instance, semantic=room.semantic)
+    np.savez(gt / "b.npz", points=room.points, instance=room.instance, semantic=room.semantic)
+    ids = np.unique(room.instance[room.instance > 0])
+    masks = np.stack([room.instance == i for i in ids])
+    scores = np.linspace(0.9, 0.5, len(ids))
+    write_scannet_predictions(tmp_path / "pred", "a", masks, scores, 1)
+    stem = tmp_path / "eval"
+    assert evaluate_main(["seg", "--pred", str(tmp_path / "pred"), "--gt", str(gt), "--out", str(stem)]) == 0
+    expected = InstanceEvaluator(min_points=100, void_semantic_ids=(0,))
+    expected.add(masks, scores, room.instance, room.semantic)
+    expected.add(np.zeros((0, room.num_points), bool), np.zeros(0), room.instance, room.semantic)
+    expected = expected.compute()
+    got = json.loads(stem.with_suffix(".json").read_text())
+    assert got["scenes"] == 2 and got["gt_without_predictions"] == 1 and got["AP50"] == pytest.approx(expected["AP50"])
+    assert got["num_gt"] == 2 * len(ids) and got["AP50"] < 0.75        # half the objects are missed
+    assert "2 scenes (1 without predictions, counted as no detections)" in stem.with_suffix(".md").read_text()
