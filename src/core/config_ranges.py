@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from fnmatch import fnmatchcase
+from functools import lru_cache
 from typing import Any, Callable, Iterable
 
 from src.core.errors import GrabsError
@@ -76,14 +77,14 @@ RANGES: dict[Range, tuple[str, ...]] = {
         "rl.n_agents", "rl.max_steps", "rl.ppo.minibatch_size", "rl.collector.workers", "rl.masks.min_hits",
         "rl.buffer.capacity", "rl.buffer.max_scene_points", "rl.container.structure.max_planes",
         "seg.network_seeds", "seg.backbone.out_dim", "seg.backbone.blocks_per_level", "seg.head.hidden_dim",
-        "seg.head.n_heads", "seg.head.ffn_dim", "seg.head.n_layers", "seg.head.max_attention_points",
+        "seg.head.n_heads", "seg.head.ffn_dim", "seg.head.n_layers",
         "policy.n_points", "policy.feature_dim", "policy.n_queries", "policy.n_heads", "policy.n_layers",
         "prior.latent_dim", "prior.encoder.n_points", "prior.sdf_loss.n_queries", "prior.diffusion.timesteps",
         "prior.diffusion.ddim_steps", "data.rooms.n_points", "data.segmentation.n_queries",
         "baselines.hdbscan.min_cluster_size", "baselines.hdbscan.min_samples", "baselines.efem.n_seeds",
         "baselines.random_containers.per_scene", "prior.evaluation.objects_per_class",
         "prior.evaluation.non_objects_per_kind"),
-    COUNT.or_null(): ("seg.head.n_queries",),
+    COUNT.or_null(): ("seg.head.n_queries", "seg.head.max_attention_points"),
     NON_NEGATIVE_COUNT: (
         "prior.validation.every", "prior.clutter_warmup", "prior.kl_warmup", "rl.ppo.drop_failed_min",
         "rl.container.min_points", "seg.evaluation.min_points", "data.segmentation.min_points",
@@ -112,6 +113,7 @@ RANGES: dict[Range, tuple[str, ...]] = {
 }
 
 
+@lru_cache(maxsize=None)             # the same keys come back with every config read
 def range_of(key: str) -> Range | None:
     """The kind governing the dotted `key`, or None for a key no rule covers."""
     return next((kind for kind, patterns in RANGES.items() if any(fnmatchcase(key, p) for p in patterns)), None)
