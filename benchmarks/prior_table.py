@@ -27,7 +27,7 @@ from src.core.atomic import write_json, write_text  # noqa: E402
 from src.core.config import load_config  # noqa: E402
 from src.stages.pipeline import StageClock  # noqa: E402
 from src.stages.prior import train_prior  # noqa: E402
-from src.core.run_dir import create_run_dir  # noqa: E402
+from src.core.run_dir import open_run_dir  # noqa: E402
 
 KINDS = ("vae", "ae", "diffusion")
 REUSE = {"vae": (), "ae": ("orientation",), "diffusion": ("orientation", "generative")}
@@ -53,16 +53,17 @@ def main(argv=None) -> None:
     for kind in [k for k in KINDS if k in args.kinds]:
         cfg = load_config([f"prior={kind}", f"experiment={args.experiment}", f"run.root={args.runs}",
                            f"run.name=prior-table-{args.experiment}-{kind}", *args.overrides])
-        run_dir = create_run_dir(cfg, "prior")
-        for stage in REUSE[kind]:  # start from the VAE run's finished stage checkpoints
-            src = vae_dir / "checkpoints" / f"{stage}.pt"
-            if not (run_dir / "checkpoints" / f"{stage}.pt").exists():
-                if not src.exists():
-                    raise SystemExit(f"prior_table: {kind} starts from the VAE run's {src}, which is missing: "
-                                     "run --kinds vae first")
-                shutil.copy2(src, run_dir / "checkpoints" / f"{stage}.pt")
-        with StageClock(run_dir / "elapsed.json") as clock:  # whole training time, across resumed starts
-            train_prior(cfg, run_dir)
+        run_dir, lock = open_run_dir(cfg, "prior")
+        with lock:                 # one process per run folder while it trains
+            for stage in REUSE[kind]:  # start from the VAE run's finished stage checkpoints
+                src = vae_dir / "checkpoints" / f"{stage}.pt"
+                if not (run_dir / "checkpoints" / f"{stage}.pt").exists():
+                    if not src.exists():
+                        raise SystemExit(f"prior_table: {kind} starts from the VAE run's {src}, which is missing: "
+                                         "run --kinds vae first")
+                    shutil.copy2(src, run_dir / "checkpoints" / f"{stage}.pt")
+            with StageClock(run_dir / "elapsed.json") as clock:  # whole training time, across resumed starts
+                train_prior(cfg, run_dir)
         t_train = clock.seconds()
         if set(args.kinds) != set(KINDS):
             continue  # training only: the table comes from a call with every kind

@@ -22,6 +22,8 @@ run:
   progress: true         # tqdm progress bars
   deterministic: true    # torch's deterministic algorithms: the same seed gives the same run (false: maybe faster on a GPU)
   results: results       # the pipeline writes its table to <results>/<experiment>/
+  allow_config_change: false  # true: resume a run whose config.yaml differs in keys that change the result
+                         # (otherwise a one-line error naming them; docs/safety.md)
 
 baselines:               # rows of the results table besides the method (python -m src.train pipeline)
   paper_reward: true     # the row of the agent trained with the paper's reward alone (stages rl_paper, seg_paper),

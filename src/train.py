@@ -10,7 +10,8 @@
   python -m src.train data policy=pointnet rl.ppo.clip=0.2 experiment=smoke --print-config
 
 Each run gets a run directory under `run.root` with the resolved `config.yaml`, CSV logs and
-checkpoints. Stages are added here as they are built.
+checkpoints, locked while it runs; starting the same `run.name` again resumes it with the same
+config (src/core/run_dir.py). Stages are added here as they are built.
 
   torchrun --nproc-per-node 2 -m src.train seg ...          # data-parallel training (seg, prior)
 """
@@ -22,7 +23,7 @@ import importlib
 from src.core import distributed
 from src.core.config import config_to_yaml, load_config
 from src.core.errors import GrabsError, run_cli
-from src.core.run_dir import create_run_dir
+from src.core.run_dir import open_run_dir, record_config
 from src.core.seeding import seed_everything
 
 
@@ -39,6 +40,9 @@ STAGES = {
     "pipeline": ("src.stages.pipeline", "run_pipeline"),
     "random_masks": ("src.baselines.random_containers", "run_random_containers"),
 }
+# stages whose parts train in folders of their own, with configs of their own, each checked and
+# recorded there: the whole run's config.yaml is written here, as it is, once it has finished
+WHOLE_RUN_CONFIG = ("pipeline",)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,16 +64,21 @@ def main(argv: list[str] | None = None) -> int:
     if distributed.world_size() > 1 and args.stage not in DATA_PARALLEL:
         raise GrabsError(f"stage '{args.stage}' runs in one process; under torchrun: {', '.join(DATA_PARALLEL)}")
     ranks, device = distributed.init_distributed(cfg.device)
+    lock = None
     try:
         if device != cfg.device:                               # cuda -> cuda:LOCAL_RANK under torchrun
             cfg = load_config([*args.overrides, f"device={device}"])
         seed_everything(int(cfg.seed), bool(cfg.run.deterministic))
-        # rank 0 makes the run directory (its name may hold the time) and tells the others
-        run_dir = ranks.broadcast(create_run_dir(cfg, args.stage) if ranks.is_main else None)
+        # rank 0 makes and locks the run directory (its name may hold the time) and tells the others
+        if ranks.is_main:
+            run_dir, lock = open_run_dir(cfg, args.stage)
+        run_dir = ranks.broadcast(run_dir if ranks.is_main else None)
         if ranks.is_main:
             print(f"run directory: {run_dir}")
         module, function = STAGES[args.stage]
         result = getattr(importlib.import_module(module), function)(cfg, run_dir)
+        if ranks.is_main and args.stage in WHOLE_RUN_CONFIG:
+            record_config(run_dir, cfg, compare=False)
         if ranks.is_main:
             for key, value in (result or {}).items():
                 print(f"  {key}: {value:.4g}" if isinstance(value, float) else f"  {key}: {value}")
@@ -78,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         ranks.barrier()
     finally:
         distributed.shutdown()
+        if lock is not None:
+            lock.release()
     return 0
 
 

@@ -12,25 +12,16 @@ import torch
 
 from src.core.config import _flatten, group_choices, load_config
 from src.core.config_ranges import RANGES, range_of
-from src.core.errors import GrabsError, run_cli
 from src.evaluate import main as evaluate_main
 from src.evaluation.metrics import InstanceEvaluator
 from src.evaluation.scannet_export import write_scannet_predictions
 from src.segment import main as segment_main
 from src.train import main as train_main
+from tests.conftest import one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 SEG = str(ROOT / "weights" / "seg_synthetic.pt")
 ROOM = str(ROOT / "examples" / "synthetic_room.npz")
-
-
-def _one_line(main, argv, capsys) -> str:
-    """Run an entry point as its CLI does; it must exit 2 with one `error:` line, which is returned."""
-    with pytest.raises(SystemExit) as stop:
-        run_cli(main, argv)
-    err = capsys.readouterr().err
-    assert stop.value.code == 2 and err.count("\n") == 1 and err.startswith("error: "), err
-    return err.strip()
 
 
 @pytest.mark.parametrize("stage,token,words", [
@@ -45,7 +36,7 @@ def _one_line(main, argv, capsys) -> str:
 ])
 def test_a_config_value_out_of_range_is_one_line_before_any_work(tmp_path, capsys, stage, token, words):
     key, value = token.split("=")
-    err = _one_line(train_main, [stage, "experiment=smoke", f"run.root={tmp_path / 'runs'}", token], capsys)
+    err = one_line_error(train_main, [stage, "experiment=smoke", f"run.root={tmp_path / 'runs'}", token], capsys)
     assert err.startswith(f"error: {key}=") and value.rstrip("0").rstrip(".") in err and err.endswith(f"expects {words}")
     assert not (tmp_path / "runs").exists()                  # no run folder: nothing started
 
@@ -73,22 +64,22 @@ def test_the_ranges_cover_real_keys_once_and_every_shipped_config_is_in_range():
     (["baseline", "hdbscan", "--limit", "-1"], "--limit=-1 is out of range"),
 ])
 def test_evaluate_flags_out_of_range(capsys, argv, words):
-    assert words in _one_line(evaluate_main, argv, capsys)
+    assert words in one_line_error(evaluate_main, argv, capsys)
 
 
 def test_segment_flag_out_of_range(tmp_path, capsys):
-    err = _one_line(segment_main, [ROOM, "--ckpt", SEG, "--out", str(tmp_path / "o"), "--nms-iou", "5"], capsys)
+    err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", str(tmp_path / "o"), "--nms-iou", "5"], capsys)
     assert "--nms-iou=5.0 is out of range" in err and not (tmp_path / "o").exists()
 
 
 def test_outputs_that_cannot_be_written(tmp_path, capsys, monkeypatch):
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
-    err = _one_line(segment_main, [ROOM, "--ckpt", SEG, "--out", str(a_file)], capsys)
+    err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", str(a_file)], capsys)
     assert f"--out {a_file}: exists and is not a folder" in err
-    err = _one_line(segment_main, [ROOM, "--ckpt", SEG, "--out", str(a_file / "sub")], capsys)
+    err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", str(a_file / "sub")], capsys)
     assert f"{a_file} is a file, not a folder" in err
-    err = _one_line(evaluate_main, ["seg", SEG, "--out", str(a_file / "stem")], capsys)
+    err = one_line_error(evaluate_main, ["seg", SEG, "--out", str(a_file / "stem")], capsys)
     assert f"{a_file} is a file, not a folder" in err
     locked = tmp_path / "locked"
     locked.mkdir()
@@ -96,18 +87,18 @@ def test_outputs_that_cannot_be_written(tmp_path, capsys, monkeypatch):
     if os.geteuid() == 0:       # root may write anywhere: deny this folder as a read-only file system would
         real = os.access
         monkeypatch.setattr(os, "access", lambda p, mode: False if Path(p) == locked else real(p, mode))
-    err = _one_line(segment_main, [ROOM, "--ckpt", SEG, "--out", str(locked / "out")], capsys)
+    err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", str(locked / "out")], capsys)
     assert f"--out {locked / 'out'}: {locked} is not writable" in err
 
 
 def test_a_checkpoint_of_the_right_format_with_keys_missing(tmp_path, capsys):
     torch.save({"format": "grabs-seg", "model": {}}, tmp_path / "seg.pt")
     torch.save({"format": "grabs-prior", "kind": "vae"}, tmp_path / "prior.pt")
-    err = _one_line(evaluate_main, ["seg", str(tmp_path / "seg.pt")], capsys)
+    err = one_line_error(evaluate_main, ["seg", str(tmp_path / "seg.pt")], capsys)
     assert err.endswith("seg.pt: incomplete grabs-seg checkpoint: no targets, seg_cfg, data_cfg, seed")
-    err = _one_line(segment_main, [ROOM, "--ckpt", str(tmp_path / "seg.pt"), "--out", str(tmp_path / "o")], capsys)
+    err = one_line_error(segment_main, [ROOM, "--ckpt", str(tmp_path / "seg.pt"), "--out", str(tmp_path / "o")], capsys)
     assert "incomplete grabs-seg checkpoint" in err
-    err = _one_line(evaluate_main, ["prior", str(tmp_path / "prior.pt")], capsys)
+    err = one_line_error(evaluate_main, ["prior", str(tmp_path / "prior.pt")], capsys)
     assert err.endswith("prior.pt: incomplete grabs-prior checkpoint: no prior_cfg, data_cfg, seed, orientation, shape_prior")
 
 

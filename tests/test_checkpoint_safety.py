@@ -13,10 +13,11 @@ import pytest
 import torch
 
 from src.core.checkpoint import load_checkpoint
-from src.core.errors import GrabsError, run_cli
+from src.core.errors import GrabsError
 from src.evaluate import main as evaluate_main
 from src.segment import main as segment_main
 from src.train import main as train_main
+from tests.conftest import one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,13 +37,6 @@ def _malicious(path, marker, fmt):
     code = f"open({str(marker)!r}, 'w').write('ran')"
     torch.save({"format": fmt, "model": {}, "seed": 0, "hook": _Payload(code)}, path)
     return path
-
-
-def _exit_line(main, argv, capsys):
-    with pytest.raises(SystemExit) as stop:
-        run_cli(main, argv)
-    err = capsys.readouterr().err
-    return stop.value.code, err
 
 
 def test_the_payload_runs_code_when_loaded_as_a_full_pickle(tmp_path):
@@ -71,8 +65,7 @@ def test_entry_points_refuse_it(smoke_rooms_cache, tmp_path, capsys, fmt, argv):
     marker = tmp_path / "ran"
     ckpt = _malicious(tmp_path / "evil.pt", marker, fmt)
     main, args = argv(ckpt, tmp_path, smoke_rooms_cache)
-    code, err = _exit_line(main, args, capsys)
-    assert code == 2 and err.count("\n") == 1 and err.startswith("error: ") and "refused" in err, err
+    assert "refused" in one_line_error(main, args, capsys)
     assert not marker.exists()
 
 
@@ -84,8 +77,7 @@ def test_a_planted_resume_checkpoint_is_refused(smoke_rooms_cache, tmp_path, cap
     _malicious(ckpts / "seg_last.pt", marker, "grabs-seg-state")
     args = ["seg", "experiment=smoke", "seg.targets=gt", f"data.cache_dir={smoke_rooms_cache}",
             f"run.root={tmp_path / 'runs'}", "run.name=r"]
-    code, err = _exit_line(train_main, args, capsys)
-    assert code == 2 and err.count("\n") == 1 and "seg_last.pt: refused" in err, err
+    assert "seg_last.pt: refused" in one_line_error(train_main, args, capsys)
     assert not marker.exists()
 
 

@@ -6,7 +6,7 @@ from omegaconf import OmegaConf
 
 from src.core.config import CONFIG_DIR, group_choices, load_config
 from src.core.errors import GrabsError
-from src.core.run_dir import create_run_dir
+from src.core.run_dir import open_run_dir, record_config
 from src.core.run_logger import RunLogger
 
 
@@ -60,8 +60,11 @@ def test_config_is_read_only():
 
 def test_run_dir_and_csv_logger(tmp_path):
     cfg = load_config(["experiment=smoke", f"run.root={tmp_path}", "run.name=r1"])
-    run_dir = create_run_dir(cfg, "data")
+    run_dir, lock = open_run_dir(cfg, "data")
+    assert not (run_dir / "config.yaml").exists()          # written when the stage starts its work
+    record_config(run_dir, cfg)
     assert OmegaConf.load(run_dir / "config.yaml").choices.experiment == "smoke"
+    lock.release()
     log = RunLogger(run_dir, cfg, mode="disabled")
     log.log("train", 0, loss=1.5, acc=0.1)
     log.log("train", 1, loss=1.0, acc=0.2)

@@ -19,6 +19,7 @@ import torch
 from src.baselines.containers import score_cylinders
 from src.data.scene import Scene
 from src.core.mask_buffer import PseudoMaskBuffer
+from src.core.run_dir import check_config, record_config
 from src.core.seeding import derive_seed, make_rng
 
 
@@ -79,10 +80,12 @@ def run_random_containers(cfg, run_dir, service=None) -> dict:
 
         random_cfg = OmegaConf.merge(cfg, {"policy": {"kind": "random"}})
         return RLTrainer(random_cfg, run_dir, service=service).train() | {"mode": mode}
+    check_config(run_dir, cfg)
     if service is None:
         from envs.build import build_reward_service
 
         service = build_reward_service(cfg, cfg.rl.prior_checkpoint)
+    record_config(run_dir, cfg)                           # the baseline has started
     root = Path(run_dir) / "pseudo_masks"
     if root.exists():  # an unfinished earlier start: the baseline is redone from its first scene
         print(f"[random_masks] {root} holds an unfinished start: written again from the first scene")

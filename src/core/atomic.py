@@ -13,13 +13,26 @@ from typing import Any, Iterator
 
 import numpy as np
 
+TEMP_MARK = ".tmp-"   # temporaries are `.<target name>.tmp-<random><suffix>`, beside their target
+
+
+def remove_temporaries(folder: str | os.PathLike, recursive: bool = False) -> list[Path]:
+    """Delete the temporaries a killed writer left in `folder` (and below it, `recursive`); returns them.
+    Only for a folder this process owns (its lock held): another writer's temporary would go too."""
+    folder = Path(folder)
+    pattern = f".*{TEMP_MARK}*"
+    stale = [p for p in (folder.rglob(pattern) if recursive else folder.glob(pattern)) if p.is_file()]
+    for path in stale:
+        path.unlink()
+    return stale
+
 
 @contextmanager
 def atomic_path(target: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path in the target's folder; on success it replaces `target`."""
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or ".tmp", dir=target.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}{TEMP_MARK}", suffix=suffix or ".tmp", dir=target.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:

@@ -15,7 +15,7 @@
         padded to max_scene_points), n_points (int64), score (float32, 10 - Chamfer), iteration (int64);
         <key>.memmap + meta.json (tensordict) + storage_metadata.json (torchrl). Reload it by hand with
         `s = LazyMemmapStorage(capacity, scratch_dir=root/"stream"); s.loads(root/"stream")` (zero-copy).
-    .lock                          flock of the one writer
+    .lock                          flock of the one writer (src/core/folder_lock.py)
 
 Semantics. `add` merges into an in-memory copy of the scene (`merge_mask` with the buffer's thresholds: IoU >= 0.5
 keeps the higher score, > 80% containment drops the smaller) and queues the entry; nothing reaches the disk until
@@ -30,7 +30,6 @@ proportion to the entries since the last one: the storage files are sparse and w
 """
 from __future__ import annotations
 
-import fcntl
 import json
 import logging
 import os
@@ -42,8 +41,9 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import LazyMemmapStorage, ReplayBuffer
 
-from src.core.atomic import atomic_path, save_npz, write_json
+from src.core.atomic import atomic_path, remove_temporaries, save_npz, write_json
 from src.core.errors import GrabsError
+from src.core.folder_lock import FolderLock
 from src.core.pseudo_masks import (PseudoMaskStore, check_thresholds, merge_mask, open_folder, read_scene, scene_path,
                                    stored_scene_ids, unpack)
 
@@ -68,25 +68,18 @@ class PseudoMaskBuffer:
                  merge_iou: float = 0.5, containment: float = 0.8):
         self.root = Path(root)
         self._merge = check_thresholds(merge_iou, containment)
-        self.root.mkdir(parents=True, exist_ok=True)
-        self._lock = open(self.root / ".lock", "w")
-        try:
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            self._lock.close()
-            raise GrabsError(f"{self.root}: another process has this pseudo-mask buffer open") from None
+        self._lock = FolderLock(self.root, "pseudo-mask buffer")
         try:
             self._load(capacity, max_scene_points)
         except BaseException:
-            self._lock.close()
+            self._lock.release()
             raise
 
     def _load(self, capacity: int | None, max_scene_points: int | None) -> None:
         open_folder(self.root, create=True)
         self._meta, self._stream = self.root / "buffer.json", self.root / "stream"
-        for stale in [*self.root.glob(".*.*"), *self._stream.glob(".*.*"), *(self.root / "scenes").glob(".*")]:
-            if stale.name != ".lock":
-                stale.unlink()                                  # temporaries of a killed writer
+        for folder in (self.root, self._stream, self.root / "scenes"):
+            remove_temporaries(folder)                          # of a killed writer
         if self._meta.exists():
             self._state = self._read_state()
             for key, want in (("capacity", capacity), ("max_scene_points", max_scene_points)):
@@ -317,7 +310,7 @@ class PseudoMaskBuffer:
     def close(self) -> None:
         """Flush, then release the folder."""
         self.flush()
-        self._lock.close()
+        self._lock.release()
 
     def __enter__(self) -> "PseudoMaskBuffer":
         return self

@@ -66,16 +66,35 @@ class RunLogger:
         with open(path, newline="") as fh:
             rows = list(csv.DictReader(fh))
         columns += extra
-        with atomic_path(path, suffix=".csv") as tmp:
-            with open(tmp, "w", newline="") as fh:
-                writer = csv.DictWriter(fh, fieldnames=columns)
-                writer.writeheader()
-                writer.writerows(rows)
+        _rewrite(path, columns, rows)
+
+    def truncate(self, stream: str, step: int, **match: Any) -> None:
+        """Drop the rows of `stream` after `step` (those whose columns equal `match`, where given): a
+        resumed run's log then ends at its checkpoint, and the steps it trains again are logged once."""
+        path = self.run_dir / f"{stream}.csv"
+        if not path.exists():
+            return
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            columns, rows = list(reader.fieldnames or []), list(reader)
+        later = lambda r: int(r["step"]) > step and all(r.get(k) == str(v) for k, v in match.items())  # noqa: E731
+        kept = [r for r in rows if not later(r)]
+        if len(kept) < len(rows):
+            _rewrite(path, columns, kept)
 
     def close(self) -> None:
         if self._wandb is not None:
             self._wandb.finish()
             self._wandb = None
+
+
+def _rewrite(path: Path, columns: list[str], rows: list[dict]) -> None:
+    """Replace the CSV `path` (atomically) with `columns` as its header and `rows`."""
+    with atomic_path(path, suffix=".csv") as tmp:
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=columns)
+            writer.writeheader()
+            writer.writerows(rows)
 
 
 def _scalar(value: Any) -> Any:

@@ -7,6 +7,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from src.core.atomic import write_json
+from src.core.run_dir import check_config, record_config
 from src.data.generate import generate_objects, generate_rooms, save_object_gallery
 from src.data.object_store import ObjectStore
 from src.data.render import render_scene
@@ -23,7 +24,9 @@ def rooms_dir(cfg: DictConfig) -> Path:
 def run_data_stage(cfg: DictConfig, run_dir: Path) -> dict:
     if cfg.data.kind != "synthetic":
         raise GrabsError(f"the data stage generates synthetic data; data.kind is '{cfg.data.kind}' (use data=synthetic)")
+    check_config(run_dir, cfg)
     logger = RunLogger(run_dir, cfg, mode=cfg.run.wandb)
+    record_config(run_dir, cfg)                           # the stage has started
     seed, progress = int(cfg.seed), bool(cfg.run.progress)
     summary: dict = {"rooms_dir": str(rooms_dir(cfg)), "cache_dir": str(cfg.data.cache_dir)}
     t0 = time.perf_counter()

@@ -31,6 +31,7 @@ from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.core.config import repo_path
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.core.errors import GrabsError
+from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed
 from src.core.weight_average import copy_average_into, make_average, weights_of
@@ -39,6 +40,13 @@ from src.stages.prior_selection import BestValidated
 PRIOR_FORMAT = "grabs-prior"
 STAGE_KEYS = ("stage", "iteration", "model", "optimiser", "numpy_rng", "torch_rng")   # a stage checkpoint
 STAGES = ("orientation", "generative", "diffusion")
+
+
+def prior_final(cfg: DictConfig) -> tuple[str, ...]:
+    """Keys applied afresh when the bundle is written (the verdict's settings and its latent
+    reference) or it is evaluated: a resumed run may change them, the verdict's only while no
+    validation during training has used them."""
+    return ("prior.evaluation.*",) if int(cfg.prior.validation.every) else ("prior.objectness.*", "prior.evaluation.*")
 
 
 def _stage_settings(cfg: DictConfig, stage: str) -> tuple[int, float, int]:
@@ -82,6 +90,7 @@ class PriorTrainer:
     def __init__(self, cfg: DictConfig, run_dir: Path):
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.ckpt_dir = self.run_dir / "checkpoints"
+        check_config(self.run_dir, cfg, prior_final(cfg))   # a resumed run keeps its config
         self.sampler = PriorBatchSampler(cfg.data, cfg.prior, int(cfg.seed), "train", cfg.data.cache_dir)
         torch.manual_seed(derive_seed(int(cfg.seed), "prior-init"))  # same seed, same initial weights
         self.orientation = build_orientation(cfg.prior)
@@ -213,6 +222,10 @@ class PriorTrainer:
         average = make_average(model, float(self.cfg.prior.get("ema_decay", 0.0)))
         if average is not None and "ema" in state:
             average.load_state_dict(state["ema"])
+        if self.ranks.is_main:                           # iterations after the checkpoint are trained again
+            self.logger.truncate(stage, start)
+            self.logger.truncate("validation", start if start else -1, stage=stage)   # step 0 is validated again
+            record_config(self.run_dir, self.cfg, prior_final(self.cfg))   # the stage has started
         step_loss = self.ranks.wrap(_StageLoss(self, stage))  # after resuming: DDP starts from rank 0's weights
         every, log_every = int(self.cfg.prior.checkpoint_every), int(self.cfg.prior.log_every)
         metrics: dict = {}

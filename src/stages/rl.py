@@ -39,6 +39,7 @@ from src.data.datasets import load_source, scene_sources
 from src.core.errors import GrabsError
 from src.core.mask_buffer import PseudoMaskBuffer
 from src.stages.rl_rollout import keep_transitions, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
+from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed, make_rng
 
@@ -59,6 +60,7 @@ class RLTrainer:
     def __init__(self, cfg: DictConfig, run_dir: Path, scenes: list | None = None, service=None):
         self.cfg, self.run_dir, rl = cfg, Path(run_dir), cfg.rl
         self.ckpt = self.run_dir / "checkpoints" / "rl_last.pt"
+        check_config(self.run_dir, cfg)                  # a resumed run keeps its config
         self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
         torch.manual_seed(derive_seed(int(cfg.seed), "rl-init"))
         self.scenes = scenes if scenes is not None else training_scenes(cfg)
@@ -207,6 +209,8 @@ class RLTrainer:
         rl = self.cfg.rl
         if self.resume():
             print(f"resumed from {self.ckpt} at iteration {self.iteration} ({len(self.buffer)} buffer entries)")
+        self.logger.truncate("rl", self.iteration)       # iterations after the checkpoint are run again
+        record_config(self.run_dir, self.cfg)             # the run has started
         total = int(rl.iterations)
         bar = tqdm(total=total, initial=self.iteration, desc="rl", disable=not self.cfg.run.progress)
         t0, positives, matched = time.time(), 0, 0

@@ -36,9 +36,13 @@ from src.data.datasets import iter_scenes
 from src.data.scene import Scene
 from src.core.errors import GrabsError
 from src.core.pseudo_masks import PseudoMaskStore
+from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed
 from src.evaluation.seg import SEG_FORMAT, evaluate_model, method_label, write_seg_eval
+
+# keys applied afresh when the bundle is written and evaluated: a resumed run may change them
+SEG_FINAL = ("seg.inference.*", "seg.evaluation.*")
 
 
 def gt_instance_masks(scene: Scene, class_ids=None) -> np.ndarray:
@@ -88,6 +92,7 @@ class SegTrainer:
     def __init__(self, cfg: DictConfig, run_dir: Path):
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.ckpt_dir = self.run_dir / "checkpoints"
+        check_config(self.run_dir, cfg, SEG_FINAL)       # a resumed run keeps its config
         s = cfg.seg
         if s.targets not in ("pseudo", "gt"):
             raise GrabsError(f"seg.targets must be pseudo or gt, got {s.targets!r}")
@@ -144,6 +149,8 @@ class SegTrainer:
         s = self.cfg.seg
         epochs, bs = int(s.epochs), int(s.batch_size)
         start_epoch, step = self._resume()
+        if self.ranks.is_main:
+            self.logger.truncate("seg", start_epoch)     # epochs after the checkpoint are trained again
         net = self.ranks.wrap(self.model)  # after loading: DDP starts every rank from rank 0's weights
         by_id = {sc.scene_id: sc for sc in self.scenes}
         metrics: dict = {}
@@ -158,6 +165,8 @@ class SegTrainer:
             targets = self.targets()
             if not targets:
                 raise GrabsError("no scene has a pseudo mask yet; let `train rl` run longer")
+            if epoch == start_epoch and self.ranks.is_main:
+                record_config(self.run_dir, self.cfg, SEG_FINAL)   # the run has started
             order = [sorted(targets)[i] for i in rng.permutation(len(targets))]
             self.model.train()
             t0, losses, n_seen = time.perf_counter(), [], 0
@@ -219,6 +228,7 @@ def train_seg(cfg: DictConfig, run_dir: Path) -> dict:
                             int(cfg.seg.evaluation.min_points), progress=bool(cfg.run.progress),
                             pictures=run_dir / "pictures")
     write_seg_eval(result, run_dir / "seg_eval", method_label(str(cfg.seg.targets)))
+    trainer.logger.truncate("seg_test", int(cfg.seg.epochs) - 1)     # a finished run started again: one row
     trainer.logger.log("seg_test", int(cfg.seg.epochs), **{k: result[k] for k in ("AP", "AP50", "AP25")})
     trainer.logger.close()
     summary.update({k: result[k] for k in ("AP", "AP50", "AP25")})

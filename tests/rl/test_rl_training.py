@@ -1,8 +1,4 @@
 """CI smoke rollouts of `python -m src.train rl`: every policy, the buffer, resume after a kill."""
-import os
-import signal
-import subprocess
-import sys
 
 import pytest
 import torch
@@ -12,9 +8,10 @@ from src.core.device import CPU
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
 from src.core.errors import GrabsError
-from src.core.mask_buffer import PseudoMaskBuffer
+from src.core.mask_buffer import FIELDS, PseudoMaskBuffer
 from src.core.pseudo_masks import PseudoMaskStore
 from src.stages.rl import RLTrainer
+from tests.conftest import csv_rows, temporaries
 
 # a lenient oracle, so that smoke-size rollouts find objects
 ORACLE = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0"]
@@ -69,48 +66,33 @@ def test_joint_training_writes_a_segmentation_bundle(cache, tmp_path):
     assert any(not torch.equal(a, b) for a, b in zip(head_before, trainer.joint.model.head.parameters()))
 
 
-# the CLI, with every checkpoint reported on stdout: the parent kills the run right after a known
-# iteration's checkpoint (read from the pipe, no polling)
-_REPORTING_CLI = """
-import sys
-import src.stages.rl as rl
-_save = rl.RLTrainer.save
-def save(self):
-    _save(self)
-    print("checkpoint", self.iteration, flush=True)
-rl.RLTrainer.save = save
-from src.train import main
-main(sys.argv[1:])
-"""
-
-
 @pytest.mark.slow
-def test_a_killed_run_resumes_with_its_buffer(cache, tmp_path):
-    args = [sys.executable, "-m", "src.train", "rl", *_cfg_args(tmp_path, cache)]
-    env = dict(os.environ, OMP_NUM_THREADS="1")
-    log = tmp_path / "child.err"
-    with open(log, "w") as err:  # a file, not a pipe: the progress bars never block the child
-        proc = subprocess.Popen([sys.executable, "-c", _REPORTING_CLI, "rl", *_cfg_args(tmp_path, cache),
-                                 "rl.iterations=1000"], env=env, stdout=subprocess.PIPE, stderr=err, text=True)
-    ckpt = tmp_path / "r" / "checkpoints" / "rl_last.pt"
-    for line in proc.stdout:
-        if line.startswith("checkpoint ") and int(line.split()[1]) >= 2:
-            break
-    else:
-        raise AssertionError(log.read_text()[-2000:])
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    state = torch.load(ckpt, weights_only=True)
-    done, entries = int(state["iteration"]), int(state["buffer_total"])
-    assert done >= 2
-    out = subprocess.run(args + [f"rl.iterations={done + 1}"], env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert f"resumed from {ckpt} at iteration {done}" in out.stdout
-    buf = PseudoMaskBuffer.open(tmp_path / "r" / "pseudo_masks")
-    assert buf.total >= entries and all(int(i) < done + 1 for i in buf.entries()["iteration"])
-    logged = [line.split(",")[0] for line in (tmp_path / "r" / "rl.csv").read_text().splitlines()[1:]]
-    assert str(done + 1) in logged
+def test_a_kill_inside_the_checkpoint_write_resumes_like_an_uninterrupted_run(cache, tmp_path, kill_inside_save,
+                                                                              train_cli):
+    """SIGKILL inside iteration 2's checkpoint write (its buffer flush and log row done, the rename
+    not): the resumed run rolls the buffer back to the checkpoint and logs each iteration once, so
+    log and buffer equal an uninterrupted run's, and no temporary is left."""
+    args = lambda name: ["rl", *_cfg_args(tmp_path, cache), f"run.name={name}"]  # noqa: E731 (smoke: 2 iterations)
+    kill_inside_save("grabs-rl-checkpoint-v1", "iteration", 2, args("killed"))
+    killed = tmp_path / "killed"
+    state = torch.load(killed / "checkpoints" / "rl_last.pt", weights_only=True)
+    buf = PseudoMaskBuffer.open(killed / "pseudo_masks")
+    flushed = buf.total
     buf.close()
+    assert int(state["iteration"]) == 1 and flushed >= int(state["buffer_total"]) and temporaries(killed)
+    assert [r["step"] for r in csv_rows(killed / "rl.csv")] == ["1", "2"]
+    code, out, err = train_cli(args("killed"))
+    assert code == 0, err[-2000:]
+    assert f"resumed from {killed / 'checkpoints' / 'rl_last.pt'} at iteration 1" in out
+    assert train_cli(args("straight"))[0] == 0
+    assert csv_rows(killed / "rl.csv") == csv_rows(tmp_path / "straight" / "rl.csv")
+    assert [r["step"] for r in csv_rows(killed / "rl.csv")] == ["1", "2"]
+    buffers = [PseudoMaskBuffer.open(tmp_path / d / "pseudo_masks") for d in ("killed", "straight")]
+    (a, b), total = [buf.entries() for buf in buffers], {buf.total for buf in buffers}
+    assert len(total) == 1 and all(torch.equal(a[k], b[k]) for k in FIELDS)
+    for buf in buffers:
+        buf.close()
+    assert not temporaries(killed)
 
 
 def _cfg_args(tmp_path, cache):

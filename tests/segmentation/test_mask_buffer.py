@@ -55,7 +55,7 @@ def _random_adds(buf, rng, n, iteration=0):
 
 def _drop(buf):
     """A simulated crash: the process's files close (its lock goes), nothing is flushed."""
-    buf._lock.close()
+    buf._lock.release()
     gc.collect()
 
 
