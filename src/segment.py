@@ -37,7 +37,7 @@ from src.data.loaders import load_any_scene
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene, load_scene
 from src.core.errors import GrabsError, run_cli
-from src.core.paths import output_folder
+from src.core.paths import file_name, output_folder
 from src.evaluation.inference_flags import add_inference_arguments, inference_overrides
 from src.evaluation.scannet_export import LABEL_MAP, write_scannet_predictions
 
@@ -124,6 +124,7 @@ def write_outputs(out: Path, scene_id: str, scene: Scene, masks: np.ndarray, sco
     from src.evaluation.seg import masks_to_instance
 
     pred = masks_to_instance(masks, scores).astype(np.int32)
+    file_name(scene_id, "scene id")                        # it names every output below
     save_npz(out / f"{scene_id}.npz", points=scene.points, masks=masks, scores=scores.astype(np.float32),
              instance=pred, label_id=np.int64(label_id))
     write_ply(out / f"{scene_id}.ply", scene.points, pred)

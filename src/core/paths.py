@@ -1,8 +1,13 @@
-"""Paths from the command line: outputs checked before any work.
+"""Paths from the command line and from data: outputs checked before any work, and names kept
+inside the folder they belong to.
 
 An output that cannot be written (`--out` naming an existing file, a parent that is a file or
 not writable, a read-only file system) is one line before anything is computed. The checks
 create nothing: a command that fails later leaves no empty folder behind.
+
+A name that comes from data or a config (a scene id that names a picture, `run.name`, a mask
+file in a prediction index) may not leave its folder: an absolute path, `..` or a separator
+where one file name belongs is one line, never a file written or read elsewhere.
 """
 from __future__ import annotations
 
@@ -42,3 +47,30 @@ def output_stem(stem: str | os.PathLike, suffixes: tuple[str, ...] = (".md", ".c
     for suffix in suffixes:
         output_file(stem.with_suffix(suffix), what)
     return stem
+
+
+def file_name(name: str, what: str) -> str:
+    """`name` as one file name: no separator, not empty, not starting with `.` (so never `..`, and
+    never hidden among an atomic writer's temporaries); else a GrabsError naming `what`."""
+    text = str(name)
+    if not text or text.startswith(".") or any(c in text for c in "/\\\0") or not text.isprintable():
+        raise GrabsError(f"{what} {text!r} cannot name a file (one name: no '/', not starting with '.')")
+    return text
+
+
+def scene_file(folder: str | os.PathLike, scene_id: str, suffix: str) -> Path:
+    """`<folder>/<scene_id><suffix>`, the scene id checked by `file_name` (ids come from data)."""
+    return Path(folder) / f"{file_name(scene_id, 'scene id')}{suffix}"
+
+
+def inside(root: str | os.PathLike, relative: str, what: str) -> Path:
+    """`root / relative` where that stays inside `root` (after resolving `..` and links); else a
+    GrabsError naming `what`."""
+    root = Path(root)
+    if Path(relative).is_absolute():
+        raise GrabsError(f"{what}: {relative!r} is an absolute path; only paths inside {root} are allowed")
+    target = root / relative
+    if not target.resolve().is_relative_to(root.resolve()) or target.resolve() == root.resolve():
+        raise GrabsError(f"{what}: {relative!r} leads outside {root}" if not target.resolve().is_relative_to(root.resolve())
+                         else f"{what}: {relative!r} names {root} itself, not a path inside it")
+    return target

@@ -17,6 +17,7 @@ from src.core.atomic import write_text
 from src.data.loaders import load_any_scene
 from src.data.scene import Scene
 from src.core.errors import GrabsError
+from src.core.paths import inside, scene_file
 from src.evaluation.metrics import InstanceEvaluator
 
 MASK_DIR = "predicted_masks"
@@ -27,6 +28,7 @@ def write_scannet_predictions(out_dir: str | Path, scene_id: str, masks: np.ndar
                               label_id: int) -> Path:
     """masks (K, N) bool, scores (K,) -> `<out_dir>/<scene_id>.txt` (returned) and K mask files."""
     out_dir = Path(out_dir)
+    index = scene_file(out_dir, scene_id, ".txt")          # the id names files: one plain name
     masks, scores = np.asarray(masks, dtype=bool), np.asarray(scores, dtype=np.float64)
     if masks.ndim != 2 or scores.shape != (masks.shape[0],):
         raise GrabsError(f"scene {scene_id}: masks {masks.shape} and scores {scores.shape} must be (K, N) and (K,)")
@@ -40,7 +42,6 @@ def write_scannet_predictions(out_dir: str | Path, scene_id: str, masks: np.ndar
         body[:, 0], body[:, 1] = mask.astype(np.uint8) + ord("0"), ord("\n")
         (out_dir / rel).write_bytes(body.tobytes())
         lines.append(f"{rel} {int(label_id)} {float(score)!r}\n")  # repr: the float round-trips exactly
-    index = out_dir / f"{scene_id}.txt"
     write_text(index, "".join(lines))
     return index
 
@@ -66,7 +67,8 @@ def _read_mask(path: Path, n_points: int, where: str) -> np.ndarray:
 def read_scannet_predictions(pred_dir: str | Path, scene_id: str, n_points: int
                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`<pred_dir>/<scene_id>.txt` and its mask files -> masks (K, N) bool, scores (K,) float64,
-    label ids (K,) int64. Mask paths are relative to `pred_dir` (absolute ones are used as they are)."""
+    label ids (K,) int64. Mask paths are relative to `pred_dir` and stay inside it (an absolute path or
+    one leading out of it is a GrabsError: an index may not name any file on the machine)."""
     pred_dir = Path(pred_dir)
     index = pred_dir / f"{scene_id}.txt"
     if not index.is_file():
@@ -85,7 +87,7 @@ def read_scannet_predictions(pred_dir: str | Path, scene_id: str, n_points: int
             raise GrabsError(f"{where}: label_id must be an integer and confidence a number, got {line.strip()!r}") from None
         if not np.isfinite(score):
             raise GrabsError(f"{where}: confidence {fields[2]!r} is not finite")
-        masks.append(_read_mask(pred_dir / fields[0], n_points, where))
+        masks.append(_read_mask(inside(pred_dir, fields[0], f"{where}: mask file"), n_points, where))
         scores.append(score)
         labels.append(label)
     masks_arr = np.stack(masks) if masks else np.zeros((0, n_points), dtype=bool)

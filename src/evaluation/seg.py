@@ -21,6 +21,7 @@ from src.core.atomic import write_json, write_text
 from src.core.checkpoint import load_checkpoint, load_weights
 from src.core.device import CPU, module_device, resolve_device, to_device, to_numpy
 from src.core.errors import GrabsError
+from src.core.paths import scene_file
 from src.data.datasets import iter_scenes
 from src.data.render import render_comparison
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
@@ -105,7 +106,7 @@ def evaluate_predictor(predict, data_cfg, split: str, seed: int, min_points: int
             render_comparison(scene.points, [("input", np.zeros(scene.num_points, np.int64)),
                                              ("ground truth", scene.instance),
                                              ("prediction", masks_to_instance(masks, scores))],
-                              Path(pictures) / f"{scene.scene_id}.png", title=scene.scene_id)
+                              scene_file(pictures, scene.scene_id, ".png"), title=scene.scene_id)
     result = evaluator.compute()
     result.update(split=split, scenes=len(scenes), mode="class-agnostic" if data_cfg.segmentation.eval_class_ids is None
                   else f"classes {list(data_cfg.segmentation.eval_class_ids)}",
