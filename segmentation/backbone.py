@@ -20,6 +20,7 @@ from torch import nn
 
 from segmentation.sparse_conv import SparseConv3d, SparseConvTranspose3d, SubmanifoldConv3d
 from segmentation.sparse_tensor import SparseTensor
+from segmentation.scene_frame import scene_relative_features
 from segmentation.voxelize import batch_index_from_offset, check_points, collate, split_by_offset, voxel_mean, voxelize
 from src.core.errors import GrabsError
 
@@ -33,20 +34,6 @@ def make_norm(kind: str, channels: int) -> nn.Module:
     if kind == "batch":
         return nn.BatchNorm1d(channels)
     raise GrabsError(f"unknown norm '{kind}', expected one of {NORMS}")
-
-
-def scene_relative_features(points: torch.Tensor, batch_index: torch.Tensor, n_scenes: int) -> torch.Tensor:
-    """Default input features (N, 4): [x - cx, y - cy, z - z_min, 1] per scene.
-
-    (cx, cy) is the centre of the scene's xy bounding box and z_min its lowest point, so the
-    features do not change under the z-rotations, flips and xy shifts of the augmentation
-    (up to the rotation of xy itself) and height means height above the floor.
-    """
-    idx = batch_index.unsqueeze(1).expand(-1, 3)
-    lo = points.new_full((n_scenes, 3), float("inf")).scatter_reduce(0, idx, points, "amin")
-    hi = points.new_full((n_scenes, 3), float("-inf")).scatter_reduce(0, idx, points, "amax")
-    ref = torch.cat([(lo[:, :2] + hi[:, :2]) / 2, lo[:, 2:]], dim=1)  # (B, 3)
-    return torch.cat([points - ref[batch_index], points.new_ones(points.shape[0], 1)], dim=1)
 
 
 class NormReLU(nn.Module):

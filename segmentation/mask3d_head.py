@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from priors.point_ops import farthest_point_sample
+from segmentation.scene_frame import robust_box
 from src.core.device import CPU
 from src.core.errors import GrabsError
 
@@ -109,15 +110,17 @@ class Mask3DHead(nn.Module):
         self.class_head = nn.Linear(hidden_dim, 2)
         self.mask_embed = nn.Sequential(nn.Linear(hidden_dim, hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, hidden_dim))
 
-    def _subset(self, xyz: torch.Tensor, gen: torch.Generator | None) -> torch.Tensor:
-        """Indices (M,) of the points one scene's cross-attention sees."""
-        n, m = xyz.shape[0], self.max_attention_points
+    def _subset(self, xyz: torch.Tensor, near: torch.Tensor, gen: torch.Generator | None) -> torch.Tensor:
+        """Indices (M,) of the points one scene's cross-attention sees: its `near` points (N,) bool
+        (segmentation/scene_frame.py; all of a clean scene), or a subset of them."""
+        idx = torch.arange(xyz.shape[0], device=xyz.device) if bool(near.all()) else near.nonzero()[:, 0]
+        n, m = idx.shape[0], self.max_attention_points
         if m is None or n <= m:
-            return torch.arange(n, device=xyz.device)
+            return idx
         if self.subset_sampling == "fps":
-            return farthest_point_sample(xyz[None], m)[0]
+            return idx[farthest_point_sample(xyz[idx][None], m)[0]]
         # drawn on the CPU generator (seeded or global) then moved: the same subset on every device
-        return torch.randperm(n, generator=gen, device=CPU)[:m].to(xyz.device)
+        return idx[torch.randperm(n, generator=gen, device=CPU)[:m].to(xyz.device)]
 
     def _predict(self, q: torch.Tensor, mask_feats: Sequence[torch.Tensor]) -> dict:
         """Queries (B, Q, H) -> class logits (B, Q, 2) and per-scene mask logits (Q, N_i)."""
@@ -134,17 +137,18 @@ class Mask3DHead(nn.Module):
                 raise GrabsError(f"scene {i}: features {tuple(f.shape)} and xyz {tuple(p.shape)} "
                                  "must be (N, D) and (N, 3) with N > 0")
         b, dev = len(feats), feats[0].device
-        # normalise each scene to its bounding box so the encoding does not depend on scene size/offset
-        unit = []
+        # normalise each scene to its (robust) box so the encoding does not depend on scene size/offset
+        unit, near = [], []
         for p in xyz:
-            lo, hi = p.min(0).values, p.max(0).values
+            inside, lo, hi = robust_box(p)
             unit.append((p - lo) / (hi - lo).clamp_min(1e-6))
+            near.append(inside)
         mask_feats = [self.mask_feats(f) for f in feats]
         if self.mask_pos is not None:
             mask_feats = [m + self.mask_pos(u) for m, u in zip(mask_feats, unit)]
 
         gen = None if self.training else torch.Generator().manual_seed(self.eval_seed)
-        subsets = [self._subset(p, gen) for p in xyz]
+        subsets = [self._subset(p, n, gen) for p, n in zip(xyz, near)]
         m = max(len(s) for s in subsets)
         keys = feats[0].new_zeros(b, m, mask_feats[0].shape[1])
         k_pos = torch.zeros_like(keys)
@@ -158,7 +162,8 @@ class Mask3DHead(nn.Module):
         if self.query_init == "learned":
             q_pos = self.query_pos.weight.unsqueeze(0).expand(b, -1, -1)
         else:
-            q_pos = torch.stack([self.pos_enc(u[farthest_point_sample(u[None], self.n_queries)[0]]) for u in unit])
+            q_pos = torch.stack([self.pos_enc(u[n][farthest_point_sample(u[n][None], self.n_queries)[0]])
+                                 for u, n in zip(unit, near)])
 
         stages = [self._predict(q, mask_feats)]
         for layer in self.layers:

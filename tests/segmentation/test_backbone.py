@@ -4,7 +4,8 @@ import math
 import pytest
 import torch
 
-from segmentation.backbone import SparseUNet, scene_relative_features
+from segmentation.backbone import SparseUNet
+from segmentation.scene_frame import scene_relative_features
 from segmentation.build import build_backbone
 from segmentation.voxelize import batch_index_from_offset, collate, voxelize
 from src.core.errors import GrabsError
