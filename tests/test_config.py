@@ -33,9 +33,22 @@ def test_group_base_is_merged():
 
 
 def test_experiment_applies_to_every_data_choice():
-    for data in group_choices("data"):
-        for exp in group_choices("experiment"):
-            load_config([f"data={data}", f"experiment={exp}"])
+    """Every experiment composes with every data choice: the data group is the chosen one, and each
+    key the experiment (and those it extends) sets has the experiment's value."""
+    from src.core.config import _experiment_chain, _flatten
+
+    for exp in group_choices("experiment"):
+        expected: dict = {}
+        for _, part in _experiment_chain(CONFIG_DIR, exp):
+            expected.update(_flatten(part))
+        for data in group_choices("data"):
+            cfg = load_config([f"data={data}", f"experiment={exp}"])
+            assert cfg.choices.data == data and cfg.data.name == OmegaConf.load(CONFIG_DIR / "data" / f"{data}.yaml").name
+            for key, value in expected.items():
+                if not (isinstance(value, str) and value.startswith("${")):
+                    got = OmegaConf.select(cfg, key)
+                    got = OmegaConf.to_container(got) if OmegaConf.is_config(got) else got
+                    assert got == value, (exp, data, key)
 
 
 @pytest.mark.parametrize("tokens, message", [
@@ -127,19 +140,54 @@ def _leaf_keys(node, prefix=""):
             yield f"{prefix}{key}"
 
 
-def test_every_config_key_is_read_by_code():
-    """Each key of every group choice and experiment is read by name somewhere in the package code
-    (as `.key` or `"key"`): a key that nothing reads is a setting that does nothing."""
+def _reads(name: str):
+    """Code that reads the key `name`: as an attribute (`.name`, not a call) or as a string."""
     import re
+
+    return re.compile(r"\.{0}\b(?!\s*\()|[\"']{0}[\"']".format(re.escape(name)))
+
+
+def unread_keys(keys, texts) -> list[str]:
+    """The dotted keys no code text reads. A leaf counts as read only together with its parent: in
+    a file that reads the parent too (`s = cfg.seg` ... `s.lr`), qualified by it (`seg.lr`), as a
+    string key of a mapping made of its parent elsewhere (`bounds["min_spread"]`), or through
+    its parent indexed by a variable (`object_splits[split]`). So `x.lr` does not pass because
+    some other `.lr` is read."""
+    import re
+
+    unread = []
+    for key in keys:
+        *parents, leaf = key.split(".")
+        if not parents:
+            found = any(_reads(leaf).search(t) for t in texts)
+        else:
+            parent, leaf_re = parents[-1], _reads(leaf)
+            qualified = re.compile(rf"\b{re.escape(parent)}\.{re.escape(leaf)}\b|\b{re.escape(parent)}\[")
+            as_string = re.compile(r"[\"']{0}[\"']".format(re.escape(leaf)))
+            found = any(qualified.search(t) or (leaf_re.search(t) and _reads(parent).search(t)) for t in texts) or (
+                any(as_string.search(t) for t in texts) and any(_reads(parent).search(t) for t in texts))
+        if not found:
+            unread.append(key)
+    return unread
+
+
+# read by nothing today: the objects are always procedural (src/data reads no source yet)
+KNOWN_UNREAD = ["data.objects.source"]
+
+
+def test_every_config_key_is_read_by_code():
+    """Each key of every group choice and experiment is read by name somewhere in the package code,
+    with its parent (`unread_keys`): a key that nothing reads is a setting that does nothing."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    code = "\n".join(p.read_text() for d in ("src", "envs", "policies", "priors", "segmentation")
-                     for p in (root / d).rglob("*.py"))
+    texts = [p.read_text() for d in ("src", "envs", "policies", "priors", "segmentation") for p in (root / d).rglob("*.py")]
     configs = [load_config([f"{group}={choice}"]) for group in ("data", "policy", "prior", "rl", "seg")
                for choice in group_choices(group) if not choice.startswith("_")]
     configs += [load_config([f"experiment={name}"]) for name in group_choices("experiment")]
-    keys = sorted({k for cfg in configs for k in _leaf_keys(cfg)})
+    keys = sorted({k for cfg in configs for k in _leaf_keys(cfg) if not k.startswith("choices.")})  # choices: a record
     assert len(keys) > 200
-    unread = [k for k in keys if not re.search(r"\.{0}\b(?!\s*\()|[\"']{0}[\"']".format(re.escape(k.split(".")[-1])), code)]
+    assert unread_keys(["seg.lr", "nowhere.lr", "seg.nowhere"], texts) == ["nowhere.lr", "seg.nowhere"]
+    assert unread_keys(KNOWN_UNREAD, texts) == KNOWN_UNREAD              # read now: drop it from the list
+    unread = [k for k in unread_keys(keys, texts) if k not in KNOWN_UNREAD]
     assert unread == [], f"config keys no code reads: {unread}"

@@ -62,6 +62,7 @@ collector:                 # our option: collection across processes (src/stages
   priors: local            # workers > 1: local (a priors service in each worker) | shared (the trainer serves the prior
                            # to all workers over torch.distributed.rpc and batches their requests: priors/shared_service.py)
   priors_port: 10013       # priors=shared: the trainer's RPC port
+                           # (unauthenticated pickle over torch RPC: keep it on a trusted network; docs/safety.md)
 joint: false               # true: a segmentation step on the buffer's masks after every PPO update (shared backbone)
 buffer:                    # the pseudo-mask replay buffer (src/core/mask_buffer.py)
   capacity: 100000         # stream entries (then the oldest are overwritten; the merged store keeps all)

@@ -37,7 +37,10 @@ from src.core.errors import GrabsError
 
 
 def priors_host(cfg) -> str:
-    """Where the workers reach the trainer's shared priors service: this host, or its name on a cluster."""
+    """Where the workers reach the trainer's shared priors service: localhost, or this host's name when
+    the workers are SLURM jobs elsewhere. Torch RPC carries unauthenticated pickle, so whoever reaches
+    the service can run code in the trainer: it stays on localhost unless a cluster needs otherwise,
+    and a cluster's network must be trusted (docs/safety.md)."""
     import socket
 
     c = cfg.rl.collector

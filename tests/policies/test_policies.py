@@ -189,8 +189,23 @@ def test_bad_config():
 def test_builds_from_the_config_files(kind):
     folder = Path(__file__).resolve().parents[2] / "configs" / "policy"
     cfg = OmegaConf.merge(OmegaConf.load(folder / "_base.yaml"), OmegaConf.load(folder / f"{kind}.yaml"))
-    actor, critic = build_actor_critic(cfg, make_encoder())
-    assert actor is not None and critic is not None
+    enc = make_encoder()
+    actor, critic = build_actor_critic(cfg, enc)
+    td = TensorDict(make_obs(A), batch_size=[A])
+    with torch.no_grad():
+        actor(td)
+        value = critic(td)["state_value"]
+    move, size = td[ACTION_KEYS[0]], td[ACTION_KEYS[1]]
+    assert ((move >= 0) & (move < 5)).all() and ((size >= 0) & (size < 3)).all() and value.shape == (A, 1)
+    if kind == "random":          # uniform over 5 moves and 3 sizes, a zero critic, nothing to train
+        torch.testing.assert_close(td[LOG_PROB_KEYS[0]], torch.full((A,), -math.log(5)))
+        torch.testing.assert_close(td[LOG_PROB_KEYS[1]], torch.full((A,), -math.log(3)))
+        assert (value == 0).all() and not list(actor.parameters())
+    else:                         # the file's sizes built the networks: its feature width is in them
+        shared = {id(p) for p in enc.parameters()}
+        own = [p for p in actor.parameters() if id(p) not in shared]
+        assert own and any(int(cfg.feature_dim) in p.shape for p in own)
+        assert torch.isfinite(value).all() and (td[LOG_PROB_KEYS[0]] < 0).all()
 
 
 def test_shared_grad_pass_runs_the_backbone_once_per_update():

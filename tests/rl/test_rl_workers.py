@@ -152,3 +152,16 @@ def test_a_shared_priors_service_gives_the_workers_own_verdicts(smoke_rooms_cach
     assert sorted(shared) == sorted(local)
     for scene in local:
         np.testing.assert_array_equal(shared[scene][0], local[scene][0])
+
+
+def test_the_shared_priors_service_stays_on_localhost_unless_the_workers_are_cluster_jobs():
+    """Torch RPC carries unauthenticated pickle (docs/safety.md): only SLURM workers on other hosts
+    make the trainer reachable beyond this machine."""
+    import socket
+
+    from src.stages.rl_collection import priors_host
+
+    assert priors_host(load_config([])) == "localhost"
+    assert priors_host(load_config(["rl.collector.backend=distributed", "rl.collector.launcher=mp"])) == "localhost"
+    cluster = load_config(["rl.collector.backend=distributed", "rl.collector.launcher=submitit"])
+    assert priors_host(cluster) == socket.gethostname()
