@@ -32,13 +32,15 @@ def smoke_rooms_cache(tmp_path_factory):
     return cache
 
 
-# A child that runs `python -m src.train ARGS` and kills itself with SIGKILL inside the checkpoint
-# write whose payload has `format` FORMAT and KEY == VALUE: the temporary is written, the rename
-# has not happened (and the log row of that step, written before the save, is there).
+# A child that runs `python -m src.train ARGS` with THREADS torch threads and kills itself with
+# SIGKILL inside the checkpoint write whose payload has `format` FORMAT and KEY == VALUE: the
+# temporary is written, the rename has not happened (and the log row of that step, written
+# before the save, is there).
 _KILLED_INSIDE_SAVE = """
 import os, signal, sys
 import torch
 fmt, key, value = sys.argv[1], sys.argv[2], int(sys.argv[3])
+torch.set_num_threads(int(sys.argv[4]))
 _save = torch.save
 def save(obj, f, *args, **kwargs):
     _save(obj, f, *args, **kwargs)
@@ -46,21 +48,25 @@ def save(obj, f, *args, **kwargs):
         os.kill(os.getpid(), signal.SIGKILL)
 torch.save = save
 from src.train import main
-main(sys.argv[4:])
+main(sys.argv[5:])
 """
 
 
 @pytest.fixture
 def kill_inside_save(tmp_path):
     """`kill_inside_save(format, key, value, train_args)`: run `src.train` in a child killed inside that
-    checkpoint write. The child has this process's threads, so its sums equal an in-process run's."""
+    checkpoint write. The child has this process's torch threads (a test module may have set them),
+    so its sums equal an in-process run's."""
     import signal
     import subprocess
     import sys
 
+    import torch
+
     def run(fmt: str, key: str, value: int, argv: list[str]) -> None:
         with open(tmp_path / "child.err", "w") as err:
-            proc = subprocess.run([sys.executable, "-c", _KILLED_INSIDE_SAVE, fmt, key, str(value), *argv],
+            proc = subprocess.run([sys.executable, "-c", _KILLED_INSIDE_SAVE, fmt, key, str(value),
+                                   str(torch.get_num_threads()), *argv],
                                   stdout=subprocess.DEVNULL, stderr=err, timeout=600)
         assert proc.returncode == -signal.SIGKILL, (tmp_path / "child.err").read_text()[-2000:]
     return run

@@ -141,18 +141,19 @@ def _leaf_keys(node, prefix=""):
 
 
 def _reads(name: str):
-    """Code that reads the key `name`: as an attribute (`.name`, not a call) or as a string."""
+    """Code that reads the key `name`: as an attribute (`.name`, not a call) or as a string that is
+    not a dict literal's key (`["name"]`, `.get("name")`, `_get(cfg, "name")`; not `{"name": ...}`)."""
     import re
 
-    return re.compile(r"\.{0}\b(?!\s*\()|[\"']{0}[\"']".format(re.escape(name)))
+    return re.compile(r"\.{0}\b(?!\s*\()|[\"']{0}[\"'](?!\s*:)".format(re.escape(name)))
 
 
 def unread_keys(keys, texts) -> list[str]:
     """The dotted keys no code text reads. A leaf counts as read only together with its parent: in
-    a file that reads the parent too (`s = cfg.seg` ... `s.lr`), qualified by it (`seg.lr`), as a
-    string key of a mapping made of its parent elsewhere (`bounds["min_spread"]`), or through
-    its parent indexed by a variable (`object_splits[split]`). So `x.lr` does not pass because
-    some other `.lr` is read."""
+    a file that reads the parent too (`s = cfg.seg` ... `s.lr`), qualified by it (`seg.lr`),
+    through its parent indexed by a variable (`object_splits[split]`), or as a string key
+    (`bounds["min_spread"]`, not a dict literal's) where the parent is read elsewhere (a mapping
+    made of it). So `x.lr` does not pass because some other `.lr` is read."""
     import re
 
     unread = []
@@ -163,9 +164,9 @@ def unread_keys(keys, texts) -> list[str]:
         else:
             parent, leaf_re = parents[-1], _reads(leaf)
             qualified = re.compile(rf"\b{re.escape(parent)}\.{re.escape(leaf)}\b|\b{re.escape(parent)}\[")
-            as_string = re.compile(r"[\"']{0}[\"']".format(re.escape(leaf)))
+            as_key = re.compile(r"[\"']{0}[\"'](?!\s*:)".format(re.escape(leaf)))
             found = any(qualified.search(t) or (leaf_re.search(t) and _reads(parent).search(t)) for t in texts) or (
-                any(as_string.search(t) for t in texts) and any(_reads(parent).search(t) for t in texts))
+                any(as_key.search(t) for t in texts) and any(_reads(parent).search(t) for t in texts))
         if not found:
             unread.append(key)
     return unread

@@ -93,22 +93,22 @@ RANGES: dict[Range, tuple[str, ...]] = {
     POSITIVE: (
         "*.lr", "*.grad_clip", "seg.backbone.voxel_size", "rl.block_radius", "rl.container.init_radius",
         "rl.container.min_radius", "rl.container.max_radius", "rl.move_step", "rl.ppo.clip",
-        "data.chamfer_threshold", "prior.objectness.sdf_threshold", "prior.service.lipschitz"),
-    POSITIVE.or_null(): ("rl.container.max_height", "data.container_max_height"),
+        "data.chamfer_threshold", "prior.objectness.sdf_threshold"),
+    POSITIVE.or_null(): ("rl.container.max_height", "data.container_max_height", "rl.reward.side.margin"),
     ABOVE_ONE: ("rl.reward.split.gap",),
     ABOVE_ONE.or_null(): ("seg.inference.piece_gap",),
     NON_NEGATIVE: (
-        "*.weight_decay", "seg.loss.*", "rl.ppo.entropy_coef", "rl.ppo.critic_coef", "prior.kl_weight"),
+        "*.weight_decay", "seg.loss.*", "rl.ppo.entropy_coef", "rl.ppo.critic_coef", "prior.kl_weight",
+        "prior.service.lipschitz"),
     NON_NEGATIVE.or_null(): (
-        "rl.reward.cap_margin", "rl.reward.min_height", "rl.container.floor_margin", "rl.container.structure.distance",
-        "rl.reward.side.margin"),
+        "rl.reward.cap_margin", "rl.reward.min_height", "rl.container.floor_margin", "rl.container.structure.distance"),
     PROBABILITY: (
         "rl.ppo.gamma", "rl.ppo.gae_lambda", "rl.ppo.drop_failed_fraction", "rl.masks.merge_iou", "rl.masks.containment",
-        "rl.reward.side.share", "baselines.hdbscan.max_fraction", "prior.objectness.latent_check.quantile",
+        "baselines.hdbscan.max_fraction", "prior.objectness.latent_check.quantile",
         "prior.oracle.coverage", "prior.oracle.purity", "prior.sdf_loss.near_fraction", "prior.negatives.p", "prior.negatives.*.p", "prior.negatives.*.p_*",
         "data.objects.clutter.p_*"),
     PROBABILITY.or_null(): ("seg.inference.nms_iou", "rl.reward.split.share"),
-    OPEN_UNIT: ("seg.inference.mask_threshold", "rl.resize_ratio"),
+    OPEN_UNIT: ("seg.inference.mask_threshold", "rl.resize_ratio", "rl.reward.side.share"),
     PORT: ("rl.collector.tcp_port", "rl.collector.priors_port"),
 }
 

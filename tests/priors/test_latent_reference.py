@@ -76,7 +76,7 @@ def test_bundle_carries_the_reference_to_evaluation_and_reward(tmp_path):
     assert plain.cut_height is None and plain.min_height is None and plain.split_share is None and plain.side_margin is None
     with pytest.raises(GrabsError, match=r"rl.reward.split needs share in \(0, 0.5\]"):
         build_reward_service(load_config(["experiment=smoke", "rl.reward.split.share=0.8"]), tmp_path / "r")
-    with pytest.raises(GrabsError, match=r"rl.reward.side needs margin > 0"):
+    with pytest.raises(GrabsError, match=r"rl.reward.side.margin=-0.1 is out of range: expects a finite number > 0, or null"):
         build_reward_service(load_config(["experiment=smoke", "rl.reward.side.margin=-0.1"]), tmp_path / "r")
     with pytest.raises(GrabsError, match="cap_margin needs a container height cap"):
         build_reward_service(load_config(["experiment=smoke", "rl.reward.cap_margin=0.03",
