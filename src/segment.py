@@ -35,6 +35,7 @@ from src.data.loaders.scans import expand_sources, load_scan
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene
 from src.core.errors import GrabsError, run_cli
+from src.core.paths import file_name, output_folder
 from src.evaluation.inference_flags import add_inference_arguments, inference_overrides
 from src.evaluation.scannet_export import write_scannet_predictions
 
@@ -58,6 +59,7 @@ def write_outputs(out: Path, scene_id: str, scene: Scene, masks: np.ndarray, sco
     from src.evaluation.seg import masks_to_instance
 
     pred = masks_to_instance(masks, scores).astype(np.int32)
+    file_name(scene_id, "scene id")                        # it names every output below
     save_npz(out / f"{scene_id}.npz", points=scene.points, masks=masks, scores=scores.astype(np.float32),
              instance=pred, label_id=np.int64(label_id))
     write_ply(out / f"{scene_id}.ply", scene.points, pred)
@@ -89,10 +91,10 @@ def main(argv: list[str] | None = None) -> int:
 
     from src.evaluation.seg import load_seg_bundle
 
+    out = output_folder(args.out)
     device = resolve_device(args.device)  # a missing GPU: one line, exit 2, before the bundle is read
     model, payload = load_seg_bundle(args.ckpt, device, inference_overrides(args))
     label_id = bundle_label_id(payload)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     sources = expand_sources(args.inputs)
     failed, done = [], {}

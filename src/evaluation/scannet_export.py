@@ -18,6 +18,7 @@ from src.data.loaders.scannet import SCANNET_INSTANCE_IDS
 from src.data.loaders.scans import LABEL_MAP, load_scan, scan_sources
 from src.data.scene import Scene
 from src.core.errors import GrabsError
+from src.core.paths import inside, scene_file
 from src.evaluation.metrics import InstanceEvaluator
 
 MASK_DIR = "predicted_masks"
@@ -27,6 +28,7 @@ def write_scannet_predictions(out_dir: str | Path, scene_id: str, masks: np.ndar
                               label_id: int) -> Path:
     """masks (K, N) bool, scores (K,) -> `<out_dir>/<scene_id>.txt` (returned) and K mask files."""
     out_dir = Path(out_dir)
+    index = scene_file(out_dir, scene_id, ".txt")          # the id names files: one plain name
     masks, scores = np.asarray(masks, dtype=bool), np.asarray(scores, dtype=np.float64)
     if masks.ndim != 2 or scores.shape != (masks.shape[0],):
         raise GrabsError(f"scene {scene_id}: masks {masks.shape} and scores {scores.shape} must be (K, N) and (K,)")
@@ -40,7 +42,6 @@ def write_scannet_predictions(out_dir: str | Path, scene_id: str, masks: np.ndar
         body[:, 0], body[:, 1] = mask.astype(np.uint8) + ord("0"), ord("\n")
         (out_dir / rel).write_bytes(body.tobytes())
         lines.append(f"{rel} {int(label_id)} {float(score)!r}\n")  # repr: the float round-trips exactly
-    index = out_dir / f"{scene_id}.txt"
     write_text(index, "".join(lines))
     return index
 
@@ -66,7 +67,8 @@ def _read_mask(path: Path, n_points: int, where: str) -> np.ndarray:
 def read_scannet_predictions(pred_dir: str | Path, scene_id: str, n_points: int
                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`<pred_dir>/<scene_id>.txt` and its mask files -> masks (K, N) bool, scores (K,) float64,
-    label ids (K,) int64. Mask paths are relative to `pred_dir` (absolute ones are used as they are)."""
+    label ids (K,) int64. Mask paths are relative to `pred_dir` and stay inside it (an absolute path or
+    one leading out of it is a GrabsError: an index may not name any file on the machine)."""
     pred_dir = Path(pred_dir)
     index = pred_dir / f"{scene_id}.txt"
     if not index.is_file():
@@ -85,7 +87,7 @@ def read_scannet_predictions(pred_dir: str | Path, scene_id: str, n_points: int
             raise GrabsError(f"{where}: label_id must be an integer and confidence a number, got {line.strip()!r}") from None
         if not np.isfinite(score):
             raise GrabsError(f"{where}: confidence {fields[2]!r} is not finite")
-        masks.append(_read_mask(pred_dir / fields[0], n_points, where))
+        masks.append(_read_mask(inside(pred_dir, fields[0], f"{where}: mask file"), n_points, where))
         scores.append(score)
         labels.append(label)
     masks_arr = np.stack(masks) if masks else np.zeros((0, n_points), dtype=bool)
@@ -139,7 +141,9 @@ def evaluate_prediction_folder(pred_dir: str | Path, gt_dir: str | Path, chair_i
     chair_id None: class agnostic (all instances, semantic 0 = walls/floor void; with `class_ids`, only
     instances of those semantic ids, pooled, the rest void); else chair mode (non-chair GT void). Every prediction counts for the evaluated class (docs/design.md §4), unless
     `match_labels` keeps only those whose label_id is `chair_id` (the ScanNet script's behaviour).
-    Returns InstanceEvaluator.compute() plus split, scenes, mode and gt_without_predictions."""
+    A ground-truth scene without a `<scene>.txt` counts as one with no detections (its instances are
+    all missed), as the benchmark counts it; the table says how many. Returns
+    InstanceEvaluator.compute() plus split, scenes (every GT scene), mode and gt_without_predictions."""
     if match_labels and chair_id is None:
         raise GrabsError("--match-labels needs --chair-id (class-agnostic evaluation ignores label ids)")
     scenes = prediction_scenes(pred_dir)
@@ -154,13 +158,16 @@ def evaluate_prediction_folder(pred_dir: str | Path, gt_dir: str | Path, chair_i
         class_ids = (int(chair_id),)
     evaluator = InstanceEvaluator(class_ids=class_ids, min_points=min_points,
                                   void_semantic_ids=(0,) if class_ids is None else ())
-    for scene_id in scenes:
+    for scene_id in sorted(sources):
         gt: Scene = load_scan(sources[scene_id], lmap)
-        masks, scores, labels = read_scannet_predictions(pred_dir, scene_id, gt.num_points)
+        if scene_id in scenes:
+            masks, scores, labels = read_scannet_predictions(pred_dir, scene_id, gt.num_points)
+        else:                                                    # no detections
+            masks, scores, labels = np.zeros((0, gt.num_points), bool), np.zeros(0), np.zeros(0, np.int64)
         if match_labels:
             masks, scores = masks[labels == int(chair_id)], scores[labels == int(chair_id)]
         evaluator.add(masks, scores, gt.instance, gt.semantic)
     result = evaluator.compute()
-    result.update(split=Path(gt_dir).name, scenes=len(scenes), gt_without_predictions=len(sources) - len(scenes),
+    result.update(split=Path(gt_dir).name, scenes=len(sources), gt_without_predictions=len(sources) - len(scenes),
                   mode="class-agnostic" if class_ids is None else f"classes {list(class_ids)}")
     return result
