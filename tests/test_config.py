@@ -39,7 +39,7 @@ def test_experiment_applies_to_every_data_choice():
 
     for exp in group_choices("experiment"):
         expected: dict = {}
-        for _, part in _experiment_chain(CONFIG_DIR, exp):
+        for _, part, _ in _experiment_chain(CONFIG_DIR, exp):
             expected.update(_flatten(part))
         for data in group_choices("data"):
             cfg = load_config([f"data={data}", f"experiment={exp}"])

@@ -115,9 +115,9 @@ def _merge_checked(cfg: DictConfig, extra: DictConfig, origin: str) -> DictConfi
         raise GrabsError(f"{origin}: {exc}".splitlines()[0]) from exc
 
 
-def _experiment_chain(config_dir: Path, name: str) -> list[tuple[str, DictConfig]]:
+def _experiment_chain(config_dir: Path, name: str) -> list[tuple[str, DictConfig, dict]]:
     """The experiment file `name` and the ones it `extends:` (a parent experiment's name), parents
-    first, each without the `extends` key."""
+    first: (name, its keys without `extends` and `defaults`, its `defaults` group choices)."""
     chain, seen = [], []
     while name is not None:
         if name in seen:
@@ -128,7 +128,8 @@ def _experiment_chain(config_dir: Path, name: str) -> list[tuple[str, DictConfig
         seen.append(name)
         cfg = _read_yaml(config_dir / EXPERIMENT_GROUP / f"{name}.yaml")
         parent = cfg.pop("extends", None)
-        chain.insert(0, (name, cfg))
+        own = cfg.pop("defaults", None)
+        chain.insert(0, (name, cfg, {} if own is None else dict(OmegaConf.to_container(own))))
         name = None if parent is None else str(parent)
     return chain
 
@@ -153,9 +154,8 @@ def load_config(overrides: Iterable[str] = (), config_dir: Path | str = CONFIG_D
 
     named = {key for key, _ in map(_split_token, overrides)}
     chain = _experiment_chain(config_dir, choices[EXPERIMENT_GROUP])
-    for name, experiment in chain:   # an experiment's own `defaults:` choose groups the command line leaves alone
-        own = experiment.pop("defaults", None)
-        for group, choice in (OmegaConf.to_container(own) if own is not None else {}).items():
+    for name, _, own in chain:   # an experiment's own `defaults:` choose groups the command line leaves alone
+        for group, choice in own.items():
             if group not in choices or group == EXPERIMENT_GROUP:
                 raise GrabsError(f"experiment '{name}': defaults may choose {', '.join(c for c in choices if c != EXPERIMENT_GROUP)}"
                                  f", not {group!r}")
@@ -171,7 +171,7 @@ def load_config(overrides: Iterable[str] = (), config_dir: Path | str = CONFIG_D
             cfg[group] = _read_group(config_dir / group, choice)
     cfg["choices"] = choices
     OmegaConf.set_struct(cfg, True)
-    for name, experiment in chain:
+    for name, experiment, _ in chain:
         cfg = _merge_checked(cfg, experiment, f"experiment '{name}'")
     if dotted:
         cli = OmegaConf.from_dotlist([f"{k}={v}" for k, v in dotted])

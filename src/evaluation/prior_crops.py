@@ -33,14 +33,14 @@ MIN_CROP_POINTS = 200
 
 def scene_crops(scene, class_ids, rng: np.random.Generator) -> dict[str, list[np.ndarray]]:
     """{kind: [points (M, 3)]} of one labelled scene (module docstring)."""
-    objects = []
+    instances = []
     for k in np.unique(scene.instance[scene.instance > 0]):
         sel = scene.instance == k
         if np.bincount(scene.semantic[sel]).argmax() in class_ids and sel.sum() >= MIN_CROP_POINTS:
-            objects.append(scene.points[sel])
+            instances.append(scene.points[sel])
     crops: dict[str, list[np.ndarray]] = {k: [] for k in CROP_KINDS}
-    centres = np.array([o.mean(0) for o in objects]).reshape(-1, 3)
-    for i, obj in enumerate(objects):
+    centres = np.array([o.mean(0) for o in instances]).reshape(-1, 3)
+    for i, obj in enumerate(instances):
         crops["object"].append(obj)
         d = rng.normal(size=2)
         t = (obj[:, :2] - obj[:, :2].mean(0)) @ (d / np.linalg.norm(d))
@@ -49,10 +49,10 @@ def scene_crops(scene, class_ids, rng: np.random.Generator) -> dict[str, list[np
             crops["part"].append(part)
         dist = np.linalg.norm(centres[:, :2] - centres[i, :2], axis=1)
         dist[i] = np.inf
-        if len(objects) > 1 and dist.min() < 1.5:
-            crops["pair"].append(np.concatenate([obj, objects[int(dist.argmin())]]))
+        if len(instances) > 1 and dist.min() < 1.5:
+            crops["pair"].append(np.concatenate([obj, instances[int(dist.argmin())]]))
     structure = scene.points[np.isin(scene.semantic, STRUCTURE_IDS)]
-    for _ in range(len(objects) if len(structure) else 0):
+    for _ in range(len(instances) if len(structure) else 0):
         c = structure[rng.integers(len(structure))]
         sel = np.linalg.norm(structure[:, :2] - c[:2], axis=1) < rng.uniform(0.4, 0.8)
         if sel.sum() >= MIN_CROP_POINTS:
