@@ -30,6 +30,7 @@ from tqdm import tqdm
 from segmentation.augment import augment_points
 from segmentation.model import SegmentationModel
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core.config import repo_path
 from src.core import distributed
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.data.datasets import iter_scenes
@@ -39,7 +40,7 @@ from src.core.pseudo_masks import PseudoMaskStore
 from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed
-from src.evaluation.seg import SEG_FORMAT, evaluate_model, method_label, write_seg_eval
+from src.evaluation.seg import SEG_FORMAT, SEG_KEYS, evaluate_model, method_label, write_seg_eval
 
 # keys applied afresh when the bundle is written and evaluated: a resumed run may change them
 SEG_FINAL = ("seg.inference.*", "seg.evaluation.*")
@@ -106,6 +107,8 @@ class SegTrainer:
         torch.manual_seed(derive_seed(network_seed(cfg), "seg-init"))
         # built (and initialised) on the CPU, then moved: the same initial weights on every device
         self.model = to_device(build_model(s, cfg.data), self.device)
+        if s.get("init_from"):
+            self._init_from(repo_path(str(s.init_from)))
         self.criterion = build_criterion(s.loss)
         self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=float(s.lr), weight_decay=float(s.weight_decay))
         self.scaler = grad_scaler(self.device, self.amp)  # fp16 on CUDA only; a pass-through otherwise
@@ -128,6 +131,14 @@ class SegTrainer:
             if len(masks):
                 out[scene.scene_id] = masks
         return out
+
+    def _init_from(self, path: Path) -> None:
+        """`seg.init_from`: a segmentation bundle's weights start this run (fine-tuning); its network
+        must be the one `seg.backbone` and `seg.head` build. A resumed run's checkpoint replaces them."""
+        if path.is_dir():
+            path = path / "checkpoints" / "seg.pt"
+        payload = load_checkpoint(path, SEG_FORMAT, SEG_KEYS)
+        load_weights(self.model, payload["model"], path, "segmentation (seg.init_from)")
 
     def _save(self, epoch: int, step: int) -> None:
         save_checkpoint(self.ckpt_dir / "seg_last.pt", {

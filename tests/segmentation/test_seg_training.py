@@ -129,6 +129,20 @@ def test_mismatched_checkpoint(cache, tmp_path):
         load_seg_bundle(tmp_path / "mismatch.pt")
 
 
+def test_init_from_starts_the_network_from_a_bundle(cache, tmp_path):
+    cfg = _cfg(tmp_path, cache, "seg.targets=gt", "seg.epochs=1")
+    train_seg(cfg, tmp_path / "r")
+    trained = load_seg_bundle(tmp_path / "r")[0].state_dict()
+    fresh = SegTrainer(_cfg(tmp_path, cache, "seg.targets=gt", "seg.seed=7"), tmp_path / "fresh").model.state_dict()
+    tuned = SegTrainer(_cfg(tmp_path, cache, "seg.targets=gt", "seg.seed=7", f"seg.init_from={tmp_path / 'r'}"),
+                       tmp_path / "tuned").model.state_dict()
+    assert all(torch.equal(tuned[k], v) for k, v in trained.items())
+    assert any(not torch.equal(fresh[k], v) for k, v in trained.items())
+    with pytest.raises(GrabsError, match=r"seg.pt: segmentation \(seg.init_from\) weight '.*' has shape"):
+        SegTrainer(_cfg(tmp_path, cache, "seg.targets=gt", "seg.backbone.out_dim=24", f"seg.init_from={tmp_path / 'r'}"),
+                   tmp_path / "other")
+
+
 def test_augmentation_is_rigid_up_to_scale_and_seeded():
     pts = np.random.default_rng(0).uniform(-2, 2, (500, 3)).astype(np.float32)
     cfg = load_config(["experiment=smoke"]).seg.augment
