@@ -84,7 +84,7 @@ RANGES: dict[Range, tuple[str, ...]] = {
         "baselines.hdbscan.min_cluster_size", "baselines.hdbscan.min_samples", "baselines.efem.n_seeds",
         "baselines.random_containers.per_scene", "prior.evaluation.objects_per_class",
         "prior.evaluation.non_objects_per_kind"),
-    COUNT.or_null(): ("seg.head.n_queries", "seg.head.max_attention_points"),
+    COUNT.or_null(): ("seg.head.n_queries", "seg.head.max_attention_points", "data.rooms.scan_views"),
     NON_NEGATIVE_COUNT: (
         "prior.validation.every", "prior.clutter_warmup", "prior.kl_warmup", "rl.ppo.drop_failed_min",
         "rl.container.min_points", "seg.evaluation.min_points", "data.segmentation.min_points",

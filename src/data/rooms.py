@@ -3,7 +3,8 @@
 4-8 objects, each scaled to unit size and rotated about z, placed one by one on a ground plane
 of aspect U(0.6, 1.0) without xy bounding-box overlap (at most 1000 attempts per object, else the
 room is dropped and drawn again from the next seed), four walls, surfaces sampled by area and
-reduced to exactly `n_points` by farthest-point sampling; xyz only. Train rooms use train-split
+reduced to exactly `n_points` by farthest-point sampling (with `scan_views`, our option, only the points
+seen from that many cameras inside the room: src/data/scan_views.py); xyz only. Train rooms use train-split
 objects, test rooms test-split objects.
 """
 from __future__ import annotations
@@ -22,6 +23,7 @@ from scipy.spatial import cKDTree
 from src.data.object_store import GENERATOR_VERSION, ObjectKey, ObjectStore, object_seed
 from src.data.primitives import rotation_zyx
 from src.data.procedural_classes import CATEGORY_IDS
+from src.data.scan_views import room_cameras, visible_points
 from src.data.scene import Scene
 from src.core.errors import GrabsError
 from src.core.seeding import make_rng
@@ -48,7 +50,10 @@ class PlacedObject:
 
 def room_params(data_cfg) -> dict:
     """Everything that determines a room besides its seed (hashed into the cache check)."""
-    return {"version": GENERATOR_VERSION, "rooms": OmegaConf.to_container(data_cfg.rooms, resolve=True),
+    rooms = OmegaConf.to_container(data_cfg.rooms, resolve=True)
+    if rooms.get("scan_views") is None:     # the option off: the same hash as rooms made before it existed
+        rooms.pop("scan_views", None)
+    return {"version": GENERATOR_VERSION, "rooms": rooms,
             "categories": list(data_cfg.categories), "per_class": dict(data_cfg.objects.per_class)}
 
 
@@ -141,6 +146,9 @@ def generate_room(store: ObjectStore, data_cfg, split: str, index: int) -> Scene
         inst.append(np.full(len(local), k + 1, np.int32))
         sem.append(np.full(len(local), CATEGORY_IDS[p.key.category], np.int32))
     points, instance, semantic = np.concatenate(clouds), np.concatenate(inst), np.concatenate(sem)
+    if rc.get("scan_views"):
+        seen = visible_points(points, room_cameras(rng, length, width, height, int(rc.scan_views)))
+        points, instance, semantic = points[seen], instance[seen], semantic[seen]
     if len(points) < rc.n_points:
         raise GrabsError(f"room {split}/{index}: only {len(points)} samples for {rc.n_points} points; raise data.rooms.oversample")
     order = rng.permutation(len(points))  # FPS starts at index 0: make that a random point

@@ -76,3 +76,34 @@ def test_rooms_can_draw_from_another_object_pool():
     cfg = load_config(["data.rooms.object_splits.train=val"])  # the paper's choice for training rooms
     room = generate_room(ObjectStore(cfg.data, 0), cfg.data, "train", 0)
     assert {o["split"] for o in room.meta["objects"]} == {"val"}
+
+
+def test_scan_views_keep_only_what_a_camera_sees():
+    from src.data.scan_views import room_cameras, visible_points
+
+    rng = np.random.default_rng(0)
+    sphere = rng.normal(size=(4000, 3))
+    sphere /= np.linalg.norm(sphere, axis=1, keepdims=True)
+    seen = visible_points(sphere, np.array([[0.0, 0.0, 5.0]]))
+    assert seen[sphere[:, 2] > 0.3].mean() > 0.9 and not seen[sphere[:, 2] < -0.3].any()   # the far side is hidden
+    cameras = room_cameras(rng, 6.0, 4.0, 2.5, 50)
+    assert (np.abs(cameras[:, 0]) < 3.0).all() and (np.abs(cameras[:, 1]) < 2.0).all()
+    assert ((cameras[:, 2] > 0) & (cameras[:, 2] < 2.5)).all()
+
+
+def test_a_scan_like_room_hides_the_undersides(room_cfg):
+    from omegaconf import OmegaConf
+
+    data = OmegaConf.merge(room_cfg.data, {"rooms": {"scan_views": 3, "oversample": 4.0}})
+    store = ObjectStore(data, 0)
+    scan = generate_room(store, data, "train", 0)
+    again = generate_room(ObjectStore(data, 0), data, "train", 0)
+    assert np.array_equal(scan.points, again.points) and len(scan.points) == data.rooms.n_points
+    full = generate_room(ObjectStore(room_cfg.data, 0), room_cfg.data, "train", 0)
+    placement = lambda room: [{k: v for k, v in o.items() if k != "n_points"} for o in room.meta["objects"]]
+    assert placement(scan) == placement(full)                       # the same room, seen by cameras
+    for k in range(1, len(scan.meta["objects"]) + 1):               # an object's lowest tenth is mostly hidden
+        def low_share(room):
+            z = room.points[room.instance == k, 2]
+            return np.mean(z < z.min() + 0.1 * (z.max() - z.min()))
+        assert low_share(scan) <= low_share(full) + 0.05
