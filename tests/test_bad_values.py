@@ -41,16 +41,63 @@ def test_a_config_value_out_of_range_is_one_line_before_any_work(tmp_path, capsy
     assert not (tmp_path / "runs").exists()                  # no run folder: nothing started
 
 
-def test_the_ranges_cover_real_keys_once_and_every_shipped_config_is_in_range():
-    keys = [k for k, _ in _flatten(load_config([]))]
+@pytest.mark.parametrize("stage,token,shown,words", [
+    ("seg", "seg.augment.xy_shift=-1", "seg.augment.xy_shift=-1", "a finite number >= 0"),
+    ("seg", "seg.augment.scale=[1.2,0.8]", "seg.augment.scale=[1.2, 0.8]", "[low, high] with low <= high, each a finite number > 0"),
+    ("seg", "seg.backbone.widths=[32,0]", "seg.backbone.widths=[32, 0]", "a list of integers >= 1"),
+    ("prior", "prior.ema_decay=2", "prior.ema_decay=2", "a number in [0, 1)"),
+    ("prior", "prior.decoder.width=0", "prior.decoder.width=0", "an integer >= 1"),
+    ("prior", "prior.diffusion.beta_end=5", "prior.diffusion.beta_end=5", "a number in (0, 1)"),
+    ("prior", "prior.lr_decay=-1", "prior.lr_decay=-1", "a finite number > 0"),
+    ("prior", "prior.mesh.grid_resolution=0", "prior.mesh.grid_resolution=0", "an integer >= 2"),
+    ("prior", "prior.diffusion.denoiser_width=0", "prior.diffusion.denoiser_width=0", "an integer >= 1"),
+    ("data", "data.objects.per_class.train=0", "data.objects.per_class.train=0", "an integer >= 1"),
+    ("data", "data.objects.n_surface=0", "data.objects.n_surface=0", "an integer >= 1"),
+    ("rl", "rl.reward.positive=.nan", "rl.reward.positive=nan", "a finite number"),
+    ("rl", "rl.container.structure.min_fraction=7", "rl.container.structure.min_fraction=7", "a number in [0, 1]"),
+    ("rl", "policy.trunk_hidden=0", "policy.trunk_hidden=0", "an integer >= 1"),
+    ("rl", "seed=-1", "seed=-1", "an integer >= 0"),
+])
+def test_every_kind_of_key_out_of_range_is_one_line_before_any_work(tmp_path, capsys, stage, token, shown, words):
+    err = one_line_error(train_main, [stage, "experiment=smoke", f"run.root={tmp_path / 'runs'}", token], capsys)
+    assert err == f"error: {shown} is out of range: expects {words}"
+    assert not (tmp_path / "runs").exists()
+
+
+def _every_config():
+    """The config of every group choice and every experiment."""
+    configs = [load_config([f"{group}={choice}"]) for group in ("data", "policy", "prior", "rl", "seg")
+               for choice in group_choices(group)]
+    return configs + [load_config([f"experiment={name}"]) for name in group_choices("experiment")]
+
+
+def _numeric(value) -> bool:
+    number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)   # noqa: E731
+    return number(value) or (isinstance(value, list) and len(value) > 0 and all(map(number, value)))
+
+
+# numeric keys no range rule covers, each with the reason
+UNRULED: dict[str, str] = {}
+
+
+def test_every_numeric_key_of_every_config_has_a_range():
+    """Each number (or list of numbers) of every group choice and experiment is checked by a rule,
+    and every shipped config lies in its ranges (load_config raises otherwise)."""
+    numeric = {k for cfg in _every_config() for k, v in _flatten(cfg) if _numeric(v) and not k.startswith("choices.")}
+    assert len(numeric) > 200 and {"seed", "seg.augment.scale", "prior.encoder.sa_radii"} <= numeric
+    assert sorted(k for k in numeric if range_of(k) is None and k not in UNRULED) == []
+    assert all(range_of(k) is None for k in UNRULED)                   # covered now: drop it from the list
+
+
+def test_the_ranges_cover_real_keys_once():
+    keys = {k for cfg in _every_config() for k, _ in _flatten(cfg)}
     for patterns in RANGES.values():
         assert all(any(fnmatchcase(k, p) for k in keys) for p in patterns), patterns
     for key in keys:
         assert sum(any(fnmatchcase(key, p) for p in patterns) for patterns in RANGES.values()) <= 1, key
     assert range_of("seg.lr") is not None and range_of("seg.targets") is None
-    for name in group_choices("experiment"):                  # raises on any value out of range
-        load_config([f"experiment={name}"])
     assert load_config(["seg.inference.nms_iou=null", "rl.ppo.gamma=1"]).rl.ppo.gamma == 1
+    assert load_config(["prior.lr_milestones=[]", "prior.ema_decay=0"]).prior.lr_milestones == []
 
 
 @pytest.mark.parametrize("argv,words", [
