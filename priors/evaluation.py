@@ -25,7 +25,8 @@ from priors.symmetry import symmetric_yaw_error, yaw_matrix, yaw_symmetries
 from priors.training_data import PriorBatchSampler
 from src.core.atomic import write_json, write_text
 from src.core.checkpoint import load_checkpoint, load_weights
-from src.core.config import load_config
+from src.core.bundle_config import bundle_errors, stored_section
+from src.core.config import group_choices
 from src.data.object_store import ObjectKey
 from src.data.render import render_gallery
 from src.core.device import CPU, module_device, resolve_device
@@ -40,29 +41,28 @@ def load_prior_bundle(path: str | Path, device=None) -> dict:
     if path.is_dir():
         path = path / "checkpoints" / "prior.pt"
     payload = load_checkpoint(path, "grabs-prior", ("kind", "prior_cfg", "data_cfg", "seed", "orientation", "shape_prior"))
-    try:
-        # options added after a bundle was written take their defaults (the paper's behaviour)
-        defaults = load_config([f"prior={payload['kind']}"]).prior
-        prior_cfg = OmegaConf.merge(OmegaConf.to_container(defaults), payload["prior_cfg"])
-        data_cfg = OmegaConf.create(payload["data_cfg"])
-    except KeyError as exc:
-        raise GrabsError(f"{path}: prior bundle lacks {exc}") from None
-    orientation, shape_prior = build_orientation(prior_cfg), build_shape_prior(prior_cfg)
-    load_weights(orientation, payload["orientation"], path, "orientation")
-    load_weights(shape_prior, payload["shape_prior"], path, "shape prior")
-    diffusion = None
-    if payload.get("diffusion") is not None:
-        diffusion = build_diffusion(prior_cfg)
-        load_weights(diffusion, payload["diffusion"], path, "diffusion")
-        diffusion.eval()
-    reference = None
-    if payload.get("latent_reference") is not None:
-        reference = LatentReference.from_state_dict(payload["latent_reference"])
-    elif bool(prior_cfg.objectness.latent_check.enabled):
+    if payload["kind"] not in group_choices("prior"):
+        raise GrabsError(f"{path}: broken bundle: unknown prior kind {payload['kind']!r}; valid: {', '.join(group_choices('prior'))}")
+    prior_cfg = stored_section(path, payload, "prior_cfg", "prior", ("encoder", "decoder", "objectness"), payload["kind"])
+    data_cfg = stored_section(path, payload, "data_cfg", "data", ("kind",), choice_key="name")
+    with bundle_errors(path):
+        seed = int(payload["seed"])
+        orientation, shape_prior = build_orientation(prior_cfg), build_shape_prior(prior_cfg)
+        load_weights(orientation, payload["orientation"], path, "orientation")
+        load_weights(shape_prior, payload["shape_prior"], path, "shape prior")
+        diffusion = None
+        if payload.get("diffusion") is not None:
+            diffusion = build_diffusion(prior_cfg)
+            load_weights(diffusion, payload["diffusion"], path, "diffusion")
+            diffusion.eval()
+        reference = None
+        if payload.get("latent_reference") is not None:
+            reference = LatentReference.from_state_dict(payload["latent_reference"])
+    if reference is None and bool(prior_cfg.objectness.latent_check.enabled):
         raise GrabsError(f"{path}: prior.objectness.latent_check is on but the bundle has no latent reference; "
                          "start its training command again (finished stages are skipped) to write one")
     device = resolve_device(device or CPU)
-    return {"path": path, "latent_reference": reference, "prior_cfg": prior_cfg, "data_cfg": data_cfg, "seed": int(payload["seed"]),
+    return {"path": path, "latent_reference": reference, "prior_cfg": prior_cfg, "data_cfg": data_cfg, "seed": seed,
             "kind": payload["kind"], "orientation": orientation.to(device).eval(), "shape_prior": shape_prior.to(device).eval(),
             "diffusion": None if diffusion is None else diffusion.to(device)}
 

@@ -173,3 +173,55 @@ def test_a_labelled_scene_without_predictions_counts_as_no_detections(tmp_path):
     assert got["scenes"] == 2 and got["gt_without_predictions"] == 1 and got["AP50"] == pytest.approx(expected["AP50"])
     assert got["num_gt"] == 2 * len(ids) and got["AP50"] < 0.75        # half the objects are missed
     assert "2 scenes (1 without predictions, counted as no detections)" in stem.with_suffix(".md").read_text()
+
+
+def _broken_seg(payload):
+    payload["seg_cfg"] = {}
+    return "seg_cfg has no backbone, head, inference"
+
+
+def _seg_head_out_of_range(payload):
+    payload["seg_cfg"]["head"]["hidden_dim"] = "wide"
+    return "seg_cfg: seg.head.hidden_dim='wide' is out of range: expects an integer >= 1"
+
+
+def _seg_head_not_a_mapping(payload):
+    payload["seg_cfg"]["head"] = 5
+    return "broken bundle: its contents do not build (AttributeError: 'int' object has no attribute"
+
+
+def _seg_data_not_a_mapping(payload):
+    payload["data_cfg"] = "synthetic"
+    return "broken bundle: data_cfg is a str, not a mapping"
+
+
+def _seg_weights_not_a_mapping(payload):
+    payload["model"] = {k: "weights" for k in payload["model"]}
+    return "broken bundle: its contents do not build (AttributeError"
+
+
+@pytest.mark.parametrize("breaks", [_broken_seg, _seg_head_out_of_range, _seg_head_not_a_mapping, _seg_data_not_a_mapping,
+                                    _seg_weights_not_a_mapping])
+def test_a_seg_bundle_with_broken_contents_is_one_line(tmp_path, capsys, breaks):
+    payload = torch.load(SEG, weights_only=True)
+    words = breaks(payload)
+    torch.save(payload, tmp_path / "seg.pt")
+    err = one_line_error(evaluate_main, ["seg", str(tmp_path / "seg.pt"), "--no-progress"], capsys)
+    assert err.startswith(f"error: {tmp_path / 'seg.pt'}: ") and words in err
+    err = one_line_error(segment_main, [ROOM, "--ckpt", str(tmp_path / "seg.pt"), "--out", str(tmp_path / "o")], capsys)
+    assert words in err and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("key,value,words", [
+    ("prior_cfg", {}, "prior_cfg has no encoder, decoder, objectness"),
+    ("data_cfg", [], "data_cfg is a list, not a mapping"),
+    ("kind", "gan", "unknown prior kind 'gan'"),
+    ("seed", "abc", "its contents do not build (ValueError"),
+    ("orientation", 3, "its contents do not build (TypeError"),
+])
+def test_a_prior_bundle_with_broken_contents_is_one_line(tmp_path, capsys, key, value, words):
+    payload = torch.load(ROOT / "tests" / "fixtures" / "quick_prior.pt", weights_only=True)
+    payload[key] = value
+    torch.save(payload, tmp_path / "prior.pt")
+    err = one_line_error(evaluate_main, ["prior", str(tmp_path / "prior.pt"), "--no-progress"], capsys)
+    assert err.startswith(f"error: {tmp_path / 'prior.pt'}: broken bundle: ") and words in err

@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from segmentation.model import SegmentationModel
 from src.core.atomic import write_json, write_text
+from src.core.bundle_config import bundle_errors, stored_section
 from src.core.checkpoint import load_checkpoint, load_weights
 from src.core.device import CPU, module_device, resolve_device, to_device, to_numpy
 from src.core.errors import GrabsError
@@ -42,14 +43,16 @@ def load_seg_bundle(path: str | Path, device=None, inference: dict | None = None
     if path.is_dir():
         path = path / "checkpoints" / "seg.pt"
     payload = load_checkpoint(path, SEG_FORMAT, SEG_KEYS)
-    seg_cfg, data_cfg = OmegaConf.create(payload["seg_cfg"]), OmegaConf.create(payload["data_cfg"])
+    seg_cfg = stored_section(path, payload, "seg_cfg", "seg", ("backbone", "head", "inference"))
+    data_cfg = stored_section(path, payload, "data_cfg", "data", ("kind", "segmentation"), choice_key="name")
     if inference:
         unknown = sorted(set(inference) - {"mask_threshold", "min_points", "nms_iou", "piece_gap"})
         if unknown:
             raise GrabsError(f"unknown seg.inference key(s): {', '.join(unknown)}")
         seg_cfg.inference = OmegaConf.merge(seg_cfg.inference, dict(inference))
-    model = to_device(build_model(seg_cfg, data_cfg), device)
-    load_weights(model, payload["model"], path, "segmentation")
+    with bundle_errors(path):
+        model = to_device(build_model(seg_cfg, data_cfg), device)
+        load_weights(model, payload["model"], path, "segmentation")
     payload["path"] = path
     return model.eval(), payload
 
