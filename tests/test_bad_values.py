@@ -119,7 +119,7 @@ def test_segment_flag_out_of_range(tmp_path, capsys):
     assert "--nms-iou=5.0 is out of range" in err and not (tmp_path / "o").exists()
 
 
-def test_outputs_that_cannot_be_written(tmp_path, capsys, monkeypatch):
+def test_outputs_that_cannot_be_written(tmp_path, capsys):
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
     err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", str(a_file)], capsys)
@@ -128,14 +128,25 @@ def test_outputs_that_cannot_be_written(tmp_path, capsys, monkeypatch):
     assert f"{a_file} is a file, not a folder" in err
     err = one_line_error(evaluate_main, ["seg", SEG, "--out", str(a_file / "stem")], capsys)
     assert f"{a_file} is a file, not a folder" in err
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o500)
-    if os.geteuid() == 0:       # root may write anywhere: deny this folder as a read-only file system would
-        real = os.access
-        monkeypatch.setattr(os, "access", lambda p, mode: False if Path(p) == locked else real(p, mode))
-    err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", str(locked / "out")], capsys)
-    assert f"--out {locked / 'out'}: {locked} is not writable" in err
+    if os.geteuid() != 0:       # root may write to a folder without write permission
+        locked = tmp_path / "locked"
+        locked.mkdir()
+        locked.chmod(0o500)
+        err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", str(locked / "out")], capsys)
+        assert f"--out {locked / 'out'}: {locked} is not writable" in err
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="no /proc")
+def test_outputs_under_proc_are_not_writable_even_for_root(tmp_path, capsys):
+    """The check writes: os.access says /proc is writable to root, a file made there fails."""
+    err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", "/proc/self/grabs-out"], capsys)
+    assert err.startswith("error: --out /proc/self/grabs-out: /proc/self is not writable (")
+    gt = tmp_path / "gt"
+    gt.mkdir()
+    err = one_line_error(evaluate_main, ["seg", "--pred", "/proc/self", "--gt", str(gt)], capsys)   # default --out
+    assert err.startswith("error: --out /proc/self/seg_eval.md: /proc/self is not writable (")
+    err = one_line_error(train_main, ["seg", "experiment=smoke", "run.root=/proc/self/runs"], capsys)
+    assert err.startswith("error: run.root /proc/self/runs: /proc/self is not writable (")
 
 
 def test_a_checkpoint_of_the_right_format_with_keys_missing(tmp_path, capsys):

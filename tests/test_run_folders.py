@@ -78,3 +78,13 @@ def test_a_run_that_fails_at_once_writes_no_config(smoke_rooms_cache, tmp_path, 
     # so the corrected command is a new start, not a resume with another config
     assert _trained(root, smoke_rooms_cache, "seg.epochs=1", name="f")["resumed_from_epoch"] == 0
     assert OmegaConf.load(root / "f" / "config.yaml").seg.targets == "gt"
+
+
+def test_a_run_root_or_name_that_is_a_file_is_one_line(tmp_path, train_cli):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    code, _, err = train_cli(["seg", "experiment=smoke", f"run.root={a_file}"])
+    assert code == 2 and err == f"error: run.root {a_file}: exists and is not a folder\n"
+    code, _, err = train_cli(["seg", "experiment=smoke", f"run.root={tmp_path}", "run.name=a_file/r"])
+    assert code == 2 and err == f"error: run.name {a_file / 'r'}: {a_file} is a file, not a folder\n"
+    assert a_file.read_text() == "x"

@@ -2,8 +2,9 @@
 inside the folder they belong to.
 
 An output that cannot be written (`--out` naming an existing file, a parent that is a file or
-not writable, a read-only file system) is one line before anything is computed. The checks
-create nothing: a command that fails later leaves no empty folder behind.
+not writable, a read-only file system, /proc) is one line before anything is computed. The check
+is a real write: a temporary file made and removed in the nearest folder that exists, so it
+leaves nothing behind, not even an empty folder for a command that fails later.
 
 A name that comes from data or a config (a scene id that names a picture, `run.name`, a mask
 file in a prediction index) may not leave its folder: an absolute path, `..` or a separator
@@ -12,6 +13,7 @@ where one file name belongs is one line, never a file written or read elsewhere.
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 from src.core.errors import GrabsError
@@ -26,8 +28,12 @@ def output_folder(path: str | os.PathLike, what: str = "--out", shown: str | os.
     if not existing.is_dir():
         problem = "exists and is not a folder" if existing == shown else f"{existing} is a file, not a folder"
         raise GrabsError(f"{what} {shown}: {problem}")
-    if not os.access(existing, os.W_OK | os.X_OK):  # also false on a read-only file system, even for root
-        raise GrabsError(f"{what} {shown}: {existing} is not writable")
+    try:                        # os.access says yes to root on a read-only mount, /proc or /sys
+        fd, probe = tempfile.mkstemp(prefix=".grabs-write-check-", dir=existing)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise GrabsError(f"{what} {shown}: {existing} is not writable ({exc.strerror or type(exc).__name__})") from None
     return path
 
 

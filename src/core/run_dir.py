@@ -26,7 +26,7 @@ from src.core.atomic import remove_temporaries, write_text
 from src.core.config import config_to_yaml
 from src.core.errors import GrabsError
 from src.core.folder_lock import FolderLock
-from src.core.paths import inside
+from src.core.paths import inside, output_folder
 
 CONFIG_NAME = "config.yaml"
 # where and how a run reports, not what it computes (seg.network_seeds: read by the pipeline alone,
@@ -45,7 +45,8 @@ def open_run_dir(cfg: DictConfig, stage: str) -> tuple[Path, FolderLock]:
     stale temporaries, make `checkpoints/`. Returns the folder and its lock (hold it until the run
     ends). An explicit `run.name` that exists is resumed."""
     name = cfg.run.name or f"{stage}-{cfg.choices.experiment}-s{cfg.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
-    run_dir = inside(cfg.run.root, str(name), "run.name")   # never a folder outside run.root
+    output_folder(cfg.run.root, "run.root")                # a folder that exists or can be made, and written
+    run_dir = output_folder(inside(cfg.run.root, str(name), "run.name"), "run.name")   # never outside run.root
     lock = FolderLock(run_dir, "run folder")
     try:
         remove_temporaries(run_dir, recursive=True)

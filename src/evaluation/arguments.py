@@ -27,6 +27,8 @@ def check_arguments(args) -> None:
     if split is not None and split not in SPLITS:
         raise GrabsError(f"--split {split}: unknown split; valid: {', '.join(SPLITS)}")
     out = getattr(args, "out", None)
+    if out is None and args.what == "seg" and getattr(args, "pred", None) is not None:
+        out = Path(args.pred) / "seg_eval"             # its default: beside the predictions
     if out is None:
         return
     if args.what == "prior":
