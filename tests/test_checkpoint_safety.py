@@ -94,3 +94,20 @@ def test_the_compressed_training_state_loads_weights_only():
     with lzma.open(ROOT / "weights" / "prior_synthetic.generative.pt.xz") as fh:
         payload = torch.load(io.BytesIO(fh.read()), map_location="cpu", weights_only=True)
     assert payload["format"] == "grabs-prior-stage" and payload["stage"] == "generative"
+
+
+def test_a_plain_pickle_is_refused_in_one_line_without_warnings(tmp_path):
+    """A `pickle.dump` file (here one that would run code) is refused as not weights-only, and torch's
+    warning about its pickle protocol is not printed."""
+    import pickle
+    import warnings
+
+    marker = tmp_path / "ran"
+    with open(tmp_path / "plain.pt", "wb") as fh:
+        pickle.dump({"format": "grabs-seg", "hook": _Payload(f"open({str(marker)!r}, 'w')")}, fh)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(GrabsError) as info:
+            load_checkpoint(tmp_path / "plain.pt", "grabs-seg")
+    assert str(info.value) == f"{tmp_path / 'plain.pt'}: refused: not a weights-only checkpoint (a plain pickle, not a torch.save file)"
+    assert [str(w.message) for w in caught] == [] and not marker.exists()

@@ -65,3 +65,19 @@ def test_a_prediction_index_reads_only_inside_its_folder(tmp_path, capsys):
                                         "--out", str(tmp_path / "eval")], capsys)
         assert "s.txt:1: mask file:" in err and problem in err
     assert not (tmp_path / "eval.json").exists() and room.num_points > n
+
+
+def test_a_scene_id_cannot_place_a_data_stage_picture_outside_the_run(tmp_path, monkeypatch):
+    """The data stage draws the first test rooms into its run folder, each named by its scene id."""
+    import src.stages.data as data_stage
+    from src.core.config import load_config
+
+    cfg = load_config(["experiment=smoke", f"data.cache_dir={tmp_path / 'cache'}", f"run.root={tmp_path / 'runs'}"])
+    for name in ("generate_objects", "generate_rooms", "save_object_gallery", "ObjectStore"):
+        monkeypatch.setattr(data_stage, name, lambda *a, **k: [])       # the rooms are already there
+    _room(data_stage.rooms_dir(cfg) / "test" / "r.npz", scene_id="../escaped")
+    run_dir = tmp_path / "runs" / "d"
+    run_dir.mkdir(parents=True)
+    with pytest.raises(GrabsError, match=r"scene id '../escaped' cannot name a file"):
+        data_stage.run_data_stage(cfg, run_dir)
+    assert not list(tmp_path.rglob("escaped*"))

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 import pickle
+import warnings
+import zipfile
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -36,12 +38,16 @@ def load_checkpoint(path: str | os.PathLike, expected_format: str | None = None,
     if not path.is_file():
         raise GrabsError(f"checkpoint not found: {path}")
     try:
-        payload = torch.load(path, map_location=CPU, weights_only=True)
+        with warnings.catch_warnings():     # torch warns of a plain pickle's protocol before refusing it
+            warnings.filterwarnings("ignore", "Detected pickle protocol", UserWarning)
+            payload = torch.load(path, map_location=CPU, weights_only=True)
     except pickle.UnpicklingError as exc:  # the restricted unpickler stopped: unsafe, or damaged
         unsafe = _unsafe_globals(path)
         if unsafe:
             raise GrabsError(f"{path}: refused: the checkpoint holds code or objects ({', '.join(unsafe[:3])}), not only "
                              "weights (a checkpoint may hold tensors, numbers, strings, lists and dicts)") from None
+        if _plain_pickle(path):
+            raise GrabsError(f"{path}: refused: not a weights-only checkpoint (a plain pickle, not a torch.save file)") from None
         raise GrabsError(f"{path}: corrupt checkpoint (UnpicklingError: {_reason(exc)})") from None
     except Exception as exc:  # pickle, zip and torch errors all mean a damaged file
         raise GrabsError(f"{path}: corrupt checkpoint ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})") from None
@@ -53,6 +59,12 @@ def load_checkpoint(path: str | os.PathLike, expected_format: str | None = None,
     if missing:
         raise GrabsError(f"{path}: incomplete {payload.get('format') or 'grabs'} checkpoint: no {', '.join(missing)}")
     return payload
+
+
+def _plain_pickle(path: Path) -> bool:
+    """A pickle written by `pickle.dump` (or torch's old non-zip format), not a torch.save zip file."""
+    with open(path, "rb") as fh:
+        return fh.read(1) == pickle.PROTO and not zipfile.is_zipfile(path)
 
 
 def _unsafe_globals(path: Path) -> list[str]:

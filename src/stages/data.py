@@ -7,6 +7,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from src.core.atomic import write_json
+from src.core.paths import scene_file
 from src.core.run_dir import check_config, record_config
 from src.data.generate import generate_objects, generate_rooms, save_object_gallery
 from src.data.object_store import ObjectStore
@@ -44,7 +45,7 @@ def run_data_stage(cfg: DictConfig, run_dir: Path) -> dict:
     test_rooms = sorted((rooms_dir(cfg) / "test").glob("*.npz"))[:3]
     for path in test_rooms:
         scene = load_scene(path)
-        render_scene(scene.points, scene.instance, run_dir / f"{scene.scene_id}.png", title=scene.scene_id)
+        render_scene(scene.points, scene.instance, scene_file(run_dir, scene.scene_id, ".png"), title=scene.scene_id)
     save_object_gallery(ObjectStore(cfg.data, seed, cfg.data.cache_dir), keys, run_dir / "objects.png", seed=seed)
     write_json(run_dir / "data_summary.json", summary)
     logger.close()
