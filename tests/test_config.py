@@ -1,3 +1,4 @@
+import re
 import subprocess
 import sys
 
@@ -143,30 +144,71 @@ def _leaf_keys(node, prefix=""):
 def _reads(name: str):
     """Code that reads the key `name`: as an attribute (`.name`, not a call) or as a string that is
     not a dict literal's key (`["name"]`, `.get("name")`, `_get(cfg, "name")`; not `{"name": ...}`)."""
-    import re
-
     return re.compile(r"\.{0}\b(?!\s*\()|[\"']{0}[\"'](?!\s*:)".format(re.escape(name)))
 
 
-def unread_keys(keys, texts) -> list[str]:
-    """The dotted keys no code text reads. A leaf counts as read only together with its parent: in
-    a file that reads the parent too (`s = cfg.seg` ... `s.lr`), qualified by it (`seg.lr`),
-    through its parent indexed by a variable (`object_splits[split]`), or as a string key
-    (`bounds["min_spread"]`, not a dict literal's) where the parent is read elsewhere (a mapping
-    made of it). So `x.lr` does not pass because some other `.lr` is read."""
-    import re
+def _parent_ref(parent: str) -> str:
+    """A pattern of code that takes the section `parent`: `.parent`, `["parent"]`, `.get("parent")`,
+    or a name made of it (`prior_cfg`, `clutter_cfg`)."""
+    e = re.escape(parent)
+    return rf"(?:\.{e}\b(?!\s*\()|\[[\"']{e}[\"']\]|\.get\([\"']{e}[\"'][^)]*\)|\b\w*{e}_cfg\b)"
 
-    unread = []
+
+def _holders(parent: str, text: str) -> set[str]:
+    """Names that hold the section `parent` in `text`: assigned from it (`p = self.cfg.prior`, maybe
+    with a trailing condition), or named after it."""
+    ref = _parent_ref(parent)
+    names = set(re.findall(rf"^\s*(\w+)\s*=\s*[^\n=]*?{ref}(?:\s+if\b[^\n]*)?\s*(?:#[^\n]*)?$", text, re.M))
+    return names | set(re.findall(rf"\b(\w*{re.escape(parent)}_cfg)\b", text))
+
+
+def _params(function: str, text: str) -> set[str]:
+    """Parameter names of `def function`, or of `class function`'s __init__, in `text`."""
+    f = re.escape(function)
+    m = re.search(rf"\bdef {f}\((.*?)\)\s*(?:->[^:]*)?:", text, re.S) or re.search(
+        rf"\bclass {f}\b.*?\bdef __init__\((.*?)\)\s*(?:->[^:]*)?:", text, re.S)
+    return set(re.findall(r"(?:^|,)\s*\*{0,2}(\w+)", m.group(1))) if m else set()
+
+
+def _read_through(names: set[str], leaf: str, text: str) -> bool:
+    """`text` reads `leaf` from one of `names`: `v.leaf`, `v["leaf"]`, `v.get("leaf")`, `_get(v, "leaf")`,
+    or through an alias of `v.get`."""
+    lf = re.escape(leaf)
+    names = names | {g for v in names for g in re.findall(rf"^\s*(\w+)\s*=\s*{re.escape(v)}\.get\s*$", text, re.M)}
+    return any(re.search(rf"\b{re.escape(v)}(?:\.{lf}\b(?!\s*\()|\[[\"']{lf}[\"']\]|\.get\([\"']{lf}[\"']|\([\"']{lf}[\"'])"
+                         rf"|_get\({re.escape(v)}, [\"']{lf}[\"']", text) for v in names)
+
+
+def _readers(parent: str, texts) -> list[tuple[set[str], str]]:
+    """Where the section `parent` goes: (names holding it, text) pairs, including the parameters of
+    the functions and classes it is passed to, and the keywords it is passed as."""
+    held = [(_holders(parent, t), t) for t in texts]
+    ref = _parent_ref(parent)
+    passed = "|".join([ref] + [rf"\b{re.escape(v)}\b" for names, _ in held for v in names])
+    callees = {f for t in texts for f in re.findall(rf"\b([A-Za-z_]\w*)\((?:[^()]|\([^()]*\))*?(?:{passed})", t)}
+    defined = [(f, t) for f in callees for t in texts if re.search(rf"\b(?:def|class) {re.escape(f)}\b", t)]
+    keywords = {k for names, t in held for v in names for k in re.findall(rf"\b(\w+)=[^,\n]*\b{re.escape(v)}\b", t)}
+    return held + [(_params(f, t), t) for f, t in defined] + [(keywords, t) for t in texts]
+
+
+def unread_keys(keys, texts) -> list[str]:
+    """The dotted keys no code text reads. A leaf counts as read only through its parent: qualified
+    by it (`seg.lr`, also in a docstring), through its parent indexed by a variable
+    (`.object_splits[split]`), or from a name that holds the parent (`s = cfg.seg` ... `s.lr`;
+    `prior_cfg.lr`; the parameter of a function or class the parent is passed to, `augment(pts, s.augment)`
+    ... `def augment(points, cfg)` ... `cfg.flips`). So `rl.lr` does not pass because some `.lr` is read
+    in a file that also reads `.rl`."""
+    unread, readers = [], {}
     for key in keys:
         *parents, leaf = key.split(".")
         if not parents:
             found = any(_reads(leaf).search(t) for t in texts)
         else:
-            parent, leaf_re = parents[-1], _reads(leaf)
-            qualified = re.compile(rf"\b{re.escape(parent)}\.{re.escape(leaf)}\b|\b{re.escape(parent)}\[")
-            as_key = re.compile(r"[\"']{0}[\"'](?!\s*:)".format(re.escape(leaf)))
-            found = any(qualified.search(t) or (leaf_re.search(t) and _reads(parent).search(t)) for t in texts) or (
-                any(as_key.search(t) for t in texts) and any(_reads(parent).search(t) for t in texts))
+            parent = parents[-1]
+            qualified = re.compile(rf"\b{re.escape(parent)}\.{re.escape(leaf)}\b|\.{re.escape(parent)}\[[a-z_]+\]")
+            if parent not in readers:
+                readers[parent] = _readers(parent, texts)
+            found = any(qualified.search(t) for t in texts) or any(_read_through(names, leaf, t) for names, t in readers[parent])
         if not found:
             unread.append(key)
     return unread
@@ -188,7 +230,8 @@ def test_every_config_key_is_read_by_code():
     configs += [load_config([f"experiment={name}"]) for name in group_choices("experiment")]
     keys = sorted({k for cfg in configs for k in _leaf_keys(cfg) if not k.startswith("choices.")})  # choices: a record
     assert len(keys) > 200
-    assert unread_keys(["seg.lr", "nowhere.lr", "seg.nowhere"], texts) == ["nowhere.lr", "seg.nowhere"]
+    fakes = ["nowhere.lr", "seg.nowhere", "rl.lr", "policy.lr", "data.lr", "data.rooms.lr", "rl.batch_size", "policy.epochs"]
+    assert unread_keys(["seg.lr", *fakes], texts) == fakes
     assert unread_keys(KNOWN_UNREAD, texts) == KNOWN_UNREAD              # read now: drop it from the list
     unread = [k for k in unread_keys(keys, texts) if k not in KNOWN_UNREAD]
     assert unread == [], f"config keys no code reads: {unread}"
