@@ -3,7 +3,7 @@
 Checkpoints are loaded with `torch.load(weights_only=True)`: tensors, numbers, strings and plain
 containers only. A file whose pickle names any other global (a class, `os.system`, `exec`) is
 refused before any of it runs, so a checkpoint from someone else cannot run code
-(docs/safety.md). What a bundle stores must therefore be plain: no numpy arrays, no dataclasses.
+(docs/safety.md); a plain pickle (`pickle.dump`) is refused as not a weights-only checkpoint. What a bundle stores must therefore be plain: no numpy arrays, no dataclasses.
 """
 from __future__ import annotations
 

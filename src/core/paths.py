@@ -28,7 +28,7 @@ def output_folder(path: str | os.PathLike, what: str = "--out", shown: str | os.
     if not existing.is_dir():
         problem = "exists and is not a folder" if existing == shown else f"{existing} is a file, not a folder"
         raise GrabsError(f"{what} {shown}: {problem}")
-    try:                        # os.access says yes to root on a read-only mount, /proc or /sys
+    try:                        # os.access says yes to root on /proc and /sys, where no file can be made
         fd, probe = tempfile.mkstemp(prefix=".grabs-write-check-", dir=existing)
         os.close(fd)
         os.unlink(probe)
