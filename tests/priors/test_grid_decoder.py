@@ -9,6 +9,7 @@ from priors.coarse_to_fine import sdf_volume_coarse_to_fine, sdf_volume_dense
 from priors.grid_decoder import GridSDFDecoder
 from priors.sdf_decoder import SDFDecoder
 from src.core.config import load_config
+from src.core.errors import GrabsError
 
 
 def test_the_paper_keeps_the_mlp_decoder():
@@ -20,9 +21,10 @@ def test_the_paper_keeps_the_mlp_decoder():
     assert isinstance(grid, GridSDFDecoder) and len(grid.upsample) == 1  # 4 -> 8
 
 
-@pytest.mark.parametrize("overrides", [["prior.decoder.kind=voxels"], ["prior.decoder.kind=grid", "prior.decoder.grid.resolution=12"]])
-def test_bad_decoder_settings_are_named(overrides):
-    with pytest.raises(ValueError, match="prior.decoder"):
+@pytest.mark.parametrize("overrides,error", [(["prior.decoder.kind=voxels"], ValueError),
+                                             (["prior.decoder.kind=grid", "prior.decoder.grid.resolution=12"], GrabsError)])   # refused as the config is read
+def test_bad_decoder_settings_are_named(overrides, error):
+    with pytest.raises(error, match="prior.decoder"):
         build_shape_prior(load_config(["experiment=smoke", *overrides]).prior)
 
 

@@ -11,6 +11,7 @@ from priors.grid_decoder import GridSDFDecoder
 from priors.objectness import ObjectnessJudge
 from priors.voxel_encoder import VoxelEncoder
 from src.core.config import load_config
+from src.core.errors import GrabsError
 from src.stages.prior import train_prior
 
 
@@ -21,10 +22,10 @@ def test_the_paper_keeps_pointnet2_and_f_r_always_does():
     assert isinstance(build_orientation(p).encoder, PointEncoder)
 
 
-@pytest.mark.parametrize("overrides", [["prior.encoder.shape_kind=voxels"],
-                                       ["prior.encoder.shape_kind=voxel", "prior.encoder.voxel.resolution=24"]])
-def test_bad_encoder_settings_are_named(overrides):
-    with pytest.raises(ValueError, match="prior.encoder"):
+@pytest.mark.parametrize("overrides,error", [(["prior.encoder.shape_kind=voxels"], ValueError),
+                                             (["prior.encoder.shape_kind=voxel", "prior.encoder.voxel.resolution=24"], GrabsError)])   # refused as the config is read
+def test_bad_encoder_settings_are_named(overrides, error):
+    with pytest.raises(error, match="prior.encoder"):
         build_shape_prior(load_config(["experiment=smoke", *overrides]).prior)
 
 
