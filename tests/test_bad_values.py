@@ -57,6 +57,7 @@ def test_a_config_value_out_of_range_is_one_line_before_any_work(tmp_path, capsy
     ("rl", "rl.container.structure.min_fraction=7", "rl.container.structure.min_fraction=7", "a number in [0, 1]"),
     ("rl", "policy.trunk_hidden=0", "policy.trunk_hidden=0", "an integer >= 1"),
     ("rl", "seed=-1", "seed=-1", "an integer >= 0"),
+    ("prior", "prior.objectness.input_scale=-2", "prior.objectness.input_scale=-2", 'a finite number > 0, "extent", or null'),
 ])
 def test_every_kind_of_key_out_of_range_is_one_line_before_any_work(tmp_path, capsys, stage, token, shown, words):
     err = one_line_error(train_main, [stage, "experiment=smoke", f"run.root={tmp_path / 'runs'}", token], capsys)
@@ -98,6 +99,7 @@ def test_the_ranges_cover_real_keys_once():
     assert range_of("seg.lr") is not None and range_of("seg.targets") is None
     assert load_config(["seg.inference.nms_iou=null", "rl.ppo.gamma=1"]).rl.ppo.gamma == 1
     assert load_config(["prior.lr_milestones=[]", "prior.ema_decay=0"]).prior.lr_milestones == []
+    assert load_config(["prior.objectness.input_scale=extent"]).prior.objectness.input_scale == "extent"
 
 
 @pytest.mark.parametrize("argv,words", [

@@ -77,6 +77,7 @@ AT_LEAST_ONE = Range("a finite number >= 1", lambda v: _number(v) and v >= 1)   
 GRID = Range("an integer >= 2", lambda v: _integer(v) and v >= 2, integer=True)   # marching-cubes nodes per axis
 EVEN = Range("an even integer >= 2", lambda v: _integer(v) and v >= 2 and v % 2 == 0, integer=True)
 ANGLE_OF_VIEW = Range("a number in (0, 180)", lambda v: _number(v) and 0 < v < 180)
+INPUT_SCALE = Range('a finite number > 0, "extent", or null', lambda v: v == "extent" or POSITIVE.valid(v), nullable=True)
 
 
 def power_of_two(least: int) -> Range:
@@ -175,6 +176,7 @@ RANGES: dict[Range, tuple[str, ...]] = {
     OPEN_UNIT: ("seg.inference.mask_threshold", "rl.resize_ratio", "rl.reward.side.share", "prior.diffusion.beta_*"),
     ANGLE_OF_VIEW: ("data.objects.partial.fov_deg",),
     PORT: ("rl.collector.tcp_port", "rl.collector.priors_port"),
+    INPUT_SCALE: ("prior.objectness.input_scale",),
 }
 
 
