@@ -173,22 +173,26 @@ def _params(function: str, text: str) -> set[str]:
 def _read_through(names: set[str], leaf: str, text: str) -> bool:
     """`text` reads `leaf` from one of `names`: `v.leaf`, `v["leaf"]`, `v.get("leaf")`, `_get(v, "leaf")`,
     or through an alias of `v.get`."""
+    if leaf not in text:
+        return False
     lf = re.escape(leaf)
     names = names | {g for v in names for g in re.findall(rf"^\s*(\w+)\s*=\s*{re.escape(v)}\.get\s*$", text, re.M)}
     return any(re.search(rf"\b{re.escape(v)}(?:\.{lf}\b(?!\s*\()|\[[\"']{lf}[\"']\]|\.get\([\"']{lf}[\"']|\([\"']{lf}[\"'])"
                          rf"|_get\({re.escape(v)}, [\"']{lf}[\"']", text) for v in names)
 
 
-def _readers(parent: str, texts) -> list[tuple[set[str], str]]:
+def _readers(parent: str, texts, definitions: dict[str, list[str]]) -> list[tuple[set[str], str]]:
     """Where the section `parent` goes: (names holding it, text) pairs, including the parameters of
-    the functions and classes it is passed to, and the keywords it is passed as."""
-    held = [(_holders(parent, t), t) for t in texts]
-    ref = _parent_ref(parent)
-    passed = "|".join([ref] + [rf"\b{re.escape(v)}\b" for names, _ in held for v in names])
-    callees = {f for t in texts for f in re.findall(rf"\b([A-Za-z_]\w*)\((?:[^()]|\([^()]*\))*?(?:{passed})", t)}
-    defined = [(f, t) for f in callees for t in texts if re.search(rf"\b(?:def|class) {re.escape(f)}\b", t)]
+    the functions and classes it is passed to (`definitions`: name -> the texts defining it), and
+    the keywords it is passed as."""
+    held = [(names, t) for t in texts if parent in t for names in [_holders(parent, t)] if names]
+    held_names = {v for names, _ in held for v in names}
+    refs = "|".join([_parent_ref(parent)] + [rf"\b{re.escape(v)}\b" for v in held_names])
+    passed = re.compile(rf"\b([A-Za-z_]\w*)\((?:[^()]|\([^()]*\))*?(?:{refs})")
+    callees = {f for t in texts if parent in t or any(v in t for v in held_names) for f in passed.findall(t)}
+    defined = [(f, t) for f in callees for t in definitions.get(f, ())]
     keywords = {k for names, t in held for v in names for k in re.findall(rf"\b(\w+)=[^,\n]*\b{re.escape(v)}\b", t)}
-    return held + [(_params(f, t), t) for f, t in defined] + [(keywords, t) for t in texts]
+    return held + [(_params(f, t), t) for f, t in defined] + ([(keywords, t) for t in texts] if keywords else [])
 
 
 def unread_keys(keys, texts) -> list[str]:
@@ -198,7 +202,10 @@ def unread_keys(keys, texts) -> list[str]:
     `prior_cfg.lr`; the parameter of a function or class the parent is passed to, `augment(pts, s.augment)`
     ... `def augment(points, cfg)` ... `cfg.flips`). So `rl.lr` does not pass because some `.lr` is read
     in a file that also reads `.rl`."""
-    unread, readers = [], {}
+    unread, readers, definitions = [], {}, {}
+    for t in texts:
+        for name in set(re.findall(r"\b(?:def|class) (\w+)", t)):
+            definitions.setdefault(name, []).append(t)
     for key in keys:
         *parents, leaf = key.split(".")
         if not parents:
@@ -207,7 +214,7 @@ def unread_keys(keys, texts) -> list[str]:
             parent = parents[-1]
             qualified = re.compile(rf"\b{re.escape(parent)}\.{re.escape(leaf)}\b|\.{re.escape(parent)}\[[a-z_]+\]")
             if parent not in readers:
-                readers[parent] = _readers(parent, texts)
+                readers[parent] = _readers(parent, texts, definitions)
             found = any(qualified.search(t) for t in texts) or any(_read_through(names, leaf, t) for names, t in readers[parent])
         if not found:
             unread.append(key)
