@@ -208,13 +208,18 @@ def _seg_data_not_a_mapping(payload):
     return "broken bundle: data_cfg is a str, not a mapping"
 
 
+def _seg_class_ids_out_of_range(payload):
+    payload["data_cfg"]["segmentation"] = {"eval_class_ids": [-3]}
+    return "data_cfg: data.segmentation.eval_class_ids=[-3] is out of range: expects a list of integers >= 0, or null"
+
+
 def _seg_weights_not_a_mapping(payload):
     payload["model"] = {k: "weights" for k in payload["model"]}
     return "broken bundle: its contents do not build (AttributeError"
 
 
 @pytest.mark.parametrize("breaks", [_broken_seg, _seg_head_out_of_range, _seg_head_not_a_mapping, _seg_data_not_a_mapping,
-                                    _seg_weights_not_a_mapping])
+                                    _seg_class_ids_out_of_range, _seg_weights_not_a_mapping])
 def test_a_seg_bundle_with_broken_contents_is_one_line(tmp_path, capsys, breaks):
     payload = torch.load(SEG, weights_only=True)
     words = breaks(payload)

@@ -53,7 +53,7 @@ def load_seg_bundle(path: str | Path, device=None, inference: dict | None = None
     with bundle_errors(path):
         model = to_device(build_model(seg_cfg, data_cfg), device)
         load_weights(model, payload["model"], path, "segmentation")
-    payload["path"] = path
+    payload["path"], payload["data_cfg"] = path, OmegaConf.to_container(data_cfg)   # as checked, defaults filled in
     return model.eval(), payload
 
 
