@@ -41,16 +41,65 @@ def test_a_config_value_out_of_range_is_one_line_before_any_work(tmp_path, capsy
     assert not (tmp_path / "runs").exists()                  # no run folder: nothing started
 
 
-def test_the_ranges_cover_real_keys_once_and_every_shipped_config_is_in_range():
-    keys = [k for k, _ in _flatten(load_config([]))]
+@pytest.mark.parametrize("stage,token,shown,words", [
+    ("seg", "seg.augment.xy_shift=-1", "seg.augment.xy_shift=-1", "a finite number >= 0"),
+    ("seg", "seg.augment.scale=[1.2,0.8]", "seg.augment.scale=[1.2, 0.8]", "[low, high] with low <= high, each a finite number > 0"),
+    ("seg", "seg.backbone.widths=[32,0]", "seg.backbone.widths=[32, 0]", "a list of integers >= 1"),
+    ("prior", "prior.ema_decay=2", "prior.ema_decay=2", "a number in [0, 1)"),
+    ("prior", "prior.decoder.width=0", "prior.decoder.width=0", "an integer >= 1"),
+    ("prior", "prior.diffusion.beta_end=5", "prior.diffusion.beta_end=5", "a number in (0, 1)"),
+    ("prior", "prior.lr_decay=-1", "prior.lr_decay=-1", "a finite number > 0"),
+    ("prior", "prior.mesh.grid_resolution=0", "prior.mesh.grid_resolution=0", "an integer >= 2"),
+    ("prior", "prior.diffusion.denoiser_width=0", "prior.diffusion.denoiser_width=0", "an integer >= 1"),
+    ("data", "data.objects.per_class.train=0", "data.objects.per_class.train=0", "an integer >= 1"),
+    ("data", "data.objects.n_surface=0", "data.objects.n_surface=0", "an integer >= 1"),
+    ("rl", "rl.reward.positive=.nan", "rl.reward.positive=nan", "a finite number"),
+    ("rl", "rl.container.structure.min_fraction=7", "rl.container.structure.min_fraction=7", "a number in [0, 1]"),
+    ("rl", "policy.trunk_hidden=0", "policy.trunk_hidden=0", "an integer >= 1"),
+    ("rl", "seed=-1", "seed=-1", "an integer >= 0"),
+    ("prior", "prior.objectness.input_scale=-2", "prior.objectness.input_scale=-2", 'a finite number > 0, "extent", or null'),
+])
+def test_every_kind_of_key_out_of_range_is_one_line_before_any_work(tmp_path, capsys, stage, token, shown, words):
+    err = one_line_error(train_main, [stage, "experiment=smoke", f"run.root={tmp_path / 'runs'}", token], capsys)
+    assert err == f"error: {shown} is out of range: expects {words}"
+    assert not (tmp_path / "runs").exists()
+
+
+def _every_config():
+    """The config of every group choice and every experiment."""
+    configs = [load_config([f"{group}={choice}"]) for group in ("data", "policy", "prior", "rl", "seg")
+               for choice in group_choices(group)]
+    return configs + [load_config([f"experiment={name}"]) for name in group_choices("experiment")]
+
+
+def _numeric(value) -> bool:
+    number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)   # noqa: E731
+    return number(value) or (isinstance(value, list) and len(value) > 0 and all(map(number, value)))
+
+
+# numeric keys no range rule covers, each with the reason
+UNRULED: dict[str, str] = {}
+
+
+def test_every_numeric_key_of_every_config_has_a_range():
+    """Each number (or list of numbers) of every group choice and experiment is checked by a rule,
+    and every shipped config lies in its ranges (load_config raises otherwise)."""
+    numeric = {k for cfg in _every_config() for k, v in _flatten(cfg) if _numeric(v) and not k.startswith("choices.")}
+    assert len(numeric) > 200 and {"seed", "seg.augment.scale", "prior.encoder.sa_radii"} <= numeric
+    assert sorted(k for k in numeric if range_of(k) is None and k not in UNRULED) == []
+    assert all(range_of(k) is None for k in UNRULED)                   # covered now: drop it from the list
+
+
+def test_the_ranges_cover_real_keys_once():
+    keys = {k for cfg in _every_config() for k, _ in _flatten(cfg)}
     for patterns in RANGES.values():
         assert all(any(fnmatchcase(k, p) for k in keys) for p in patterns), patterns
     for key in keys:
         assert sum(any(fnmatchcase(key, p) for p in patterns) for patterns in RANGES.values()) <= 1, key
     assert range_of("seg.lr") is not None and range_of("seg.targets") is None
-    for name in group_choices("experiment"):                  # raises on any value out of range
-        load_config([f"experiment={name}"])
     assert load_config(["seg.inference.nms_iou=null", "rl.ppo.gamma=1"]).rl.ppo.gamma == 1
+    assert load_config(["prior.lr_milestones=[]", "prior.ema_decay=0"]).prior.lr_milestones == []
+    assert load_config(["prior.objectness.input_scale=extent"]).prior.objectness.input_scale == "extent"
 
 
 @pytest.mark.parametrize("argv,words", [
@@ -72,7 +121,7 @@ def test_segment_flag_out_of_range(tmp_path, capsys):
     assert "--nms-iou=5.0 is out of range" in err and not (tmp_path / "o").exists()
 
 
-def test_outputs_that_cannot_be_written(tmp_path, capsys, monkeypatch):
+def test_outputs_that_cannot_be_written(tmp_path, capsys):
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
     err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", str(a_file)], capsys)
@@ -81,14 +130,25 @@ def test_outputs_that_cannot_be_written(tmp_path, capsys, monkeypatch):
     assert f"{a_file} is a file, not a folder" in err
     err = one_line_error(evaluate_main, ["seg", SEG, "--out", str(a_file / "stem")], capsys)
     assert f"{a_file} is a file, not a folder" in err
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o500)
-    if os.geteuid() == 0:       # root may write anywhere: deny this folder as a read-only file system would
-        real = os.access
-        monkeypatch.setattr(os, "access", lambda p, mode: False if Path(p) == locked else real(p, mode))
-    err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", str(locked / "out")], capsys)
-    assert f"--out {locked / 'out'}: {locked} is not writable" in err
+    if os.geteuid() != 0:       # root may write to a folder without write permission
+        locked = tmp_path / "locked"
+        locked.mkdir()
+        locked.chmod(0o500)
+        err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", str(locked / "out")], capsys)
+        assert f"--out {locked / 'out'}: {locked} is not writable" in err
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="no /proc")
+def test_outputs_under_proc_are_not_writable_even_for_root(tmp_path, capsys):
+    """The check writes: os.access says /proc is writable to root, a file made there fails."""
+    err = one_line_error(segment_main, [ROOM, "--ckpt", SEG, "--out", "/proc/self/grabs-out"], capsys)
+    assert err.startswith("error: --out /proc/self/grabs-out: /proc/self is not writable (")
+    gt = tmp_path / "gt"
+    gt.mkdir()
+    err = one_line_error(evaluate_main, ["seg", "--pred", "/proc/self", "--gt", str(gt)], capsys)   # default --out
+    assert err.startswith("error: --out /proc/self/seg_eval.md: /proc/self is not writable (")
+    err = one_line_error(train_main, ["seg", "experiment=smoke", "run.root=/proc/self/runs"], capsys)
+    assert err.startswith("error: run.root /proc/self/runs: /proc/self is not writable (")
 
 
 def test_a_checkpoint_of_the_right_format_with_keys_missing(tmp_path, capsys):
@@ -126,3 +186,60 @@ def test_a_labelled_scene_without_predictions_counts_as_no_detections(tmp_path):
     assert got["scenes"] == 2 and got["gt_without_predictions"] == 1 and got["AP50"] == pytest.approx(expected["AP50"])
     assert got["num_gt"] == 2 * len(ids) and got["AP50"] < 0.75        # half the objects are missed
     assert "2 scenes (1 without predictions, counted as no detections)" in stem.with_suffix(".md").read_text()
+
+
+def _broken_seg(payload):
+    payload["seg_cfg"] = {}
+    return "seg_cfg has no backbone, head, inference"
+
+
+def _seg_head_out_of_range(payload):
+    payload["seg_cfg"]["head"]["hidden_dim"] = "wide"
+    return "seg_cfg: seg.head.hidden_dim='wide' is out of range: expects an integer >= 1"
+
+
+def _seg_head_not_a_mapping(payload):
+    payload["seg_cfg"]["head"] = 5
+    return "broken bundle: its contents do not build (AttributeError: 'int' object has no attribute"
+
+
+def _seg_data_not_a_mapping(payload):
+    payload["data_cfg"] = "synthetic"
+    return "broken bundle: data_cfg is a str, not a mapping"
+
+
+def _seg_class_ids_out_of_range(payload):
+    payload["data_cfg"]["segmentation"] = {"eval_class_ids": [-3]}
+    return "data_cfg: data.segmentation.eval_class_ids=[-3] is out of range: expects a list of integers >= 0, or null"
+
+
+def _seg_weights_not_a_mapping(payload):
+    payload["model"] = {k: "weights" for k in payload["model"]}
+    return "broken bundle: its contents do not build (AttributeError"
+
+
+@pytest.mark.parametrize("breaks", [_broken_seg, _seg_head_out_of_range, _seg_head_not_a_mapping, _seg_data_not_a_mapping,
+                                    _seg_class_ids_out_of_range, _seg_weights_not_a_mapping])
+def test_a_seg_bundle_with_broken_contents_is_one_line(tmp_path, capsys, breaks):
+    payload = torch.load(SEG, weights_only=True)
+    words = breaks(payload)
+    torch.save(payload, tmp_path / "seg.pt")
+    err = one_line_error(evaluate_main, ["seg", str(tmp_path / "seg.pt"), "--no-progress"], capsys)
+    assert err.startswith(f"error: {tmp_path / 'seg.pt'}: ") and words in err
+    err = one_line_error(segment_main, [ROOM, "--ckpt", str(tmp_path / "seg.pt"), "--out", str(tmp_path / "o")], capsys)
+    assert words in err and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("key,value,words", [
+    ("prior_cfg", {}, "prior_cfg has no encoder, decoder, objectness"),
+    ("data_cfg", [], "data_cfg is a list, not a mapping"),
+    ("kind", "gan", "unknown prior kind 'gan'"),
+    ("seed", "abc", "its contents do not build (ValueError"),
+    ("orientation", 3, "its contents do not build (TypeError"),
+])
+def test_a_prior_bundle_with_broken_contents_is_one_line(tmp_path, capsys, key, value, words):
+    payload = torch.load(ROOT / "tests" / "fixtures" / "quick_prior.pt", weights_only=True)
+    payload[key] = value
+    torch.save(payload, tmp_path / "prior.pt")
+    err = one_line_error(evaluate_main, ["prior", str(tmp_path / "prior.pt"), "--no-progress"], capsys)
+    assert err.startswith(f"error: {tmp_path / 'prior.pt'}: broken bundle: ") and words in err
