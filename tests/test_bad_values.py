@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from src.core.config import _flatten, group_choices, load_config
-from src.core.config_ranges import RANGES, range_of
+from src.core.config_ranges import ORDERED, RANGES, range_of
 from src.evaluate import main as evaluate_main
 from src.evaluation.metrics import InstanceEvaluator
 from src.evaluation.scannet_export import write_scannet_predictions
@@ -79,6 +79,22 @@ def _numeric(value) -> bool:
 
 # numeric keys no range rule covers, each with the reason
 UNRULED: dict[str, str] = {}
+
+
+OUT_OF_ORDER = {   # per ORDERED pair: a value that puts it out of order while in its own range
+    "data.rooms.min_objects": "data.rooms.min_objects=9", "data.objects.partial.min_views": "data.objects.partial.min_views=13",
+    "rl.container.min_radius": "rl.container.max_radius=0.1", "rl.container.init_radius": "rl.container.init_radius=1.6",
+    "prior.diffusion.beta_start": "prior.diffusion.beta_start=0.5",
+    "data.object_size_bounds.min_spread": "data=scans data.object_size_bounds.max_spread=0.1"}
+
+
+@pytest.mark.parametrize("low,high", ORDERED)
+def test_keys_that_come_in_order_are_one_line_when_they_do_not(tmp_path, capsys, low, high):
+    token = {("rl.container.min_radius", "rl.container.init_radius"): "rl.container.init_radius=0.1"}.get(
+        (low, high), OUT_OF_ORDER[low])
+    err = one_line_error(train_main, ["seg", "experiment=smoke", f"run.root={tmp_path / 'runs'}", *token.split()], capsys)
+    assert err.startswith(f"error: {low}=") and err.endswith(f"expects {low} <= {high}")
+    assert not (tmp_path / "runs").exists()
 
 
 def test_every_numeric_key_of_every_config_has_a_range():

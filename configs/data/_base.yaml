@@ -37,7 +37,8 @@ rooms:                     # synthetic room generation (appendix "Details of Our
   n_points: 20000
   min_objects: 4
   max_objects: 8
-  object_size: 1.0          # every object's largest bbox extent in the room (authors: 0.25 x 4)
+  object_size: 1.0          # every object's largest bbox extent in the room (authors: 0.25 x 4); "metric" (our
+                            # option): each procedural object at its size as built, in metres
   ground_long_side: [4.0, 5.0]
   aspect: [0.6, 1.0]        # ground short/long side ratio
   wall_height: 1.2

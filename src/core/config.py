@@ -15,7 +15,7 @@ from typing import Any, Iterable
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from src.core.config_ranges import check_ranges
+from src.core.config_ranges import check_ranges, range_of
 from src.core.errors import GrabsError
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
@@ -79,8 +79,12 @@ def _check_key(cfg: DictConfig, dotted: str, new_value: Any, origin: str) -> Non
 
 
 def _check_kind(old: Any, new: Any, dotted: str, origin: str) -> None:
-    """Numbers stay numbers, booleans booleans, mappings mappings; `null` is always allowed."""
+    """Numbers stay numbers, booleans booleans, mappings mappings; `null` is always allowed, and so is
+    a value the key's range admits (`data.rooms.object_size=metric`)."""
     if old is None or new is None or (isinstance(old, str) and old.startswith("${")):
+        return
+    kind = range_of(dotted)
+    if kind is not None and kind.valid(new):
         return
     if isinstance(old, bool):
         ok = isinstance(new, bool)

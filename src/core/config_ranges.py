@@ -78,6 +78,7 @@ GRID = Range("an integer >= 2", lambda v: _integer(v) and v >= 2, integer=True) 
 EVEN = Range("an even integer >= 2", lambda v: _integer(v) and v >= 2 and v % 2 == 0, integer=True)
 ANGLE_OF_VIEW = Range("a number in (0, 180)", lambda v: _number(v) and 0 < v < 180)
 INPUT_SCALE = Range('a finite number > 0, "extent", or null', lambda v: v == "extent" or POSITIVE.valid(v), nullable=True)
+OBJECT_SIZE = Range('a finite number > 0, or "metric"', lambda v: v == "metric" or POSITIVE.valid(v))
 
 
 def power_of_two(least: int) -> Range:
@@ -144,7 +145,7 @@ RANGES: dict[Range, tuple[str, ...]] = {
         "rl.container.min_radius", "rl.container.max_radius", "rl.move_step", "rl.ppo.clip",
         "data.chamfer_threshold", "prior.objectness.sdf_threshold", "prior.lr_decay", "prior.decoder.latent_scale",
         "prior.*.extent", "prior.mesh.grid_extent", "prior.negatives.empty_sdf", "*.wall_height",
-        "data.objects.near_band", "data.objects.uniform_extent", "data.rooms.object_size",
+        "data.objects.near_band", "data.objects.uniform_extent",
         "data.object_size_bounds.max_*", "baselines.efem.init_radius", "baselines.efem.margin"),
     POSITIVE.or_null(): ("rl.container.max_height", "data.container_max_height", "rl.reward.side.margin"),
     pair_of(POSITIVE): (
@@ -177,7 +178,20 @@ RANGES: dict[Range, tuple[str, ...]] = {
     ANGLE_OF_VIEW: ("data.objects.partial.fov_deg",),
     PORT: ("rl.collector.tcp_port", "rl.collector.priors_port"),
     INPUT_SCALE: ("prior.objectness.input_scale",),
+    OBJECT_SIZE: ("data.rooms.object_size",),
 }
+
+
+# pairs of keys whose values must come in order (low <= high) where both are set
+ORDERED: tuple[tuple[str, str], ...] = (
+    ("data.rooms.min_objects", "data.rooms.max_objects"),
+    ("data.objects.partial.min_views", "data.objects.partial.max_views"),
+    ("rl.container.min_radius", "rl.container.max_radius"),
+    ("rl.container.min_radius", "rl.container.init_radius"),
+    ("rl.container.init_radius", "rl.container.max_radius"),
+    ("prior.diffusion.beta_start", "prior.diffusion.beta_end"),
+    ("data.object_size_bounds.min_spread", "data.object_size_bounds.max_spread"),
+)
 
 
 @lru_cache(maxsize=None)             # the same keys come back with every config read
@@ -188,7 +202,12 @@ def range_of(key: str) -> Range | None:
 
 def check_ranges(values: Iterable[tuple[str, Any]]) -> None:
     """(dotted key, value) pairs of a resolved config: a GrabsError for the first value out of its range."""
+    seen = {}
     for key, value in values:
         kind = range_of(key)
         if kind is not None:
             kind.check(key, value)
+        seen[key] = value
+    for low, high in ORDERED:
+        if seen.get(low) is not None and seen.get(high) is not None and seen[low] > seen[high]:
+            raise GrabsError(f"{low}={seen[low]} exceeds {high}={seen[high]}: expects {low} <= {high}")

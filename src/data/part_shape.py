@@ -25,7 +25,8 @@ class PartShape(Shape):
 
     def __post_init__(self) -> None:
         lo, hi = self._raw_aabb(np.eye(3))
-        scale = 1.0 / float((hi - lo).max())
+        self.extent = float((hi - lo).max())    # the largest side as built (metres), before normalising to 1
+        scale = 1.0 / self.extent
         offset = -scale * (lo + hi) / 2
         self.parts = [p.transformed(scale, offset) for p in self.parts]
         self._areas = np.array([p.area for p in self.parts])

@@ -12,9 +12,11 @@ import numpy as np
 
 from src.data.part_shape import PartShape
 from src.data.primitives import Primitive, box, capsule_between, cylinder_between
+from src.data.procedural_furniture import FURNITURE_GENERATORS
 
-CATEGORIES = ("chair", "sofa", "telephone", "airplane", "rifle", "cabinet")
-CATEGORY_IDS = {name: i + 1 for i, name in enumerate(CATEGORIES)}  # 0 is background
+CATEGORIES = ("chair", "sofa", "telephone", "airplane", "rifle", "cabinet")   # the paper's synthetic classes
+# 0 is background; the furniture classes (src/data/procedural_furniture.py) follow the six
+CATEGORY_IDS = {name: i + 1 for i, name in enumerate(CATEGORIES + tuple(FURNITURE_GENERATORS))}
 
 
 def _choice(rng: np.random.Generator, options):
@@ -274,4 +276,5 @@ GENERATORS = {
     "airplane": make_airplane,
     "rifle": make_rifle,
     "cabinet": make_cabinet,
+    **FURNITURE_GENERATORS,
 }

@@ -65,6 +65,17 @@ def _overlaps(box: np.ndarray, others: list[np.ndarray]) -> bool:
     return any((box[0] < o[1]).all() and (o[0] < box[1]).all() for o in others)
 
 
+def _object_scale(shape, object_size) -> float:
+    """The largest side an object gets in the room: `data.rooms.object_size`, or with "metric" (our
+    option) its size as built, in metres (procedural classes)."""
+    if object_size != "metric":
+        return float(object_size)
+    if getattr(shape, "extent", None) is None:
+        raise GrabsError("data.rooms.object_size=metric needs procedural objects (their size as built); "
+                         "these objects carry none")
+    return float(shape.extent)
+
+
 def _place_objects(store: ObjectStore, rng: np.random.Generator, split: str, categories, rc,
                    length: float, width: float) -> list[PlacedObject] | None:
     n_objects = int(rng.integers(rc.min_objects, rc.max_objects + 1))
@@ -74,7 +85,7 @@ def _place_objects(store: ObjectStore, rng: np.random.Generator, split: str, cat
         key = ObjectKey(str(categories[int(rng.integers(len(categories)))]), split,
                         int(rng.integers(store.per_class[split])))
         shape = store.shape(key)
-        scale, yaw = float(rc.object_size), float(rng.uniform(-math.pi, math.pi))
+        scale, yaw = _object_scale(shape, rc.object_size), float(rng.uniform(-math.pi, math.pi))
         lo, hi = scale * shape.bounds(rotation_zyx(yaw))
         half = (hi[:2] - lo[:2]) / 2
         room_half = np.array([length / 2, width / 2]) - margin

@@ -5,11 +5,11 @@ from src.data.clutter import add_clutter
 from src.data.mesh_extraction import grid_points, mesh_from_sdf
 from src.data.object_store import ObjectKey, ObjectStore, make_shape
 from src.data.partial_views import ViewRenderer, partial_point_cloud
-from src.data.procedural_classes import CATEGORIES, GENERATORS
+from src.data.procedural_classes import CATEGORY_IDS, GENERATORS
 from src.core.errors import GrabsError
 
 
-@pytest.mark.parametrize("category", CATEGORIES)
+@pytest.mark.parametrize("category", list(GENERATORS))
 def test_objects_are_canonical_and_exact(category, rng):
     shape = make_shape(0, ObjectKey(category, "train", 3))
     pts, nrm = shape.sample_surface(20000, rng)
@@ -21,7 +21,7 @@ def test_objects_are_canonical_and_exact(category, rng):
     assert shape.surface_area() > 0
 
 
-@pytest.mark.parametrize("category", CATEGORIES)
+@pytest.mark.parametrize("category", list(GENERATORS))
 def test_classes_have_structural_variants(category):
     variants = {GENERATORS[category](np.random.default_rng(s)).variant for s in range(40)}
     assert len(variants) >= 3, variants
@@ -82,8 +82,8 @@ def test_store_samples_and_cache(tmp_path, smoke_cfg):
 
 def test_store_rejects_bad_keys(smoke_cfg):
     store = ObjectStore(smoke_cfg.data, 0)
-    with pytest.raises(GrabsError, match="unknown category 'table'"):
-        store.shape(ObjectKey("table", "train", 0))
+    with pytest.raises(GrabsError, match="unknown category 'lamp'"):
+        store.shape(ObjectKey("lamp", "train", 0))
     with pytest.raises(GrabsError, match="outside the test pool"):
         store.shape(ObjectKey("chair", "test", 99))
 
@@ -139,3 +139,17 @@ def test_cut_observes_one_side_of_a_vertical_plane(smoke_cfg, rng):
         kept = np.array(sorted(rows))
         gap = [(obj[:, :2] @ d > (kept[:, :2] @ d).max() + 1e-6).mean() for d in dirs]
         assert max(gap) > 0.45
+
+
+def test_furniture_classes_follow_the_six_and_have_their_sizes():
+    from src.data.procedural_furniture import FURNITURE_GENERATORS
+
+    assert list(CATEGORY_IDS)[:6] == ["chair", "sofa", "telephone", "airplane", "rifle", "cabinet"]
+    assert [CATEGORY_IDS[c] for c in FURNITURE_GENERATORS] == list(range(7, 7 + len(FURNITURE_GENERATORS)))
+    # proportions of the normalised shapes: a bed is longest front to back and low, a bookshelf shallow,
+    # a table's top spans its footprint
+    for seed in range(8):
+        size = lambda c: np.subtract(*GENERATORS[c](np.random.default_rng(seed))._raw_aabb(np.eye(3))[::-1])
+        bed, shelf, table = size("bed"), size("bookshelf"), size("table")
+        assert bed[1] == pytest.approx(1.0, abs=0.05) and bed[2] < 0.75
+        assert shelf[1] < 0.5 and table[:2].max() == pytest.approx(table.max(), abs=0.35)

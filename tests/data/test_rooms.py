@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from src.core.config import load_config
-from src.data.object_store import ObjectStore
+from src.data.object_store import ObjectKey, ObjectStore
 from src.data.procedural_classes import CATEGORIES
 from src.data.rooms import generate_room
 
@@ -107,3 +107,21 @@ def test_a_scan_like_room_hides_the_undersides(room_cfg):
             z = room.points[room.instance == k, 2]
             return np.mean(z < z.min() + 0.1 * (z.max() - z.min()))
         assert low_share(scan) <= low_share(full) + 0.05
+
+
+def test_metric_rooms_hold_furniture_at_its_built_size(room_cfg):
+    from omegaconf import OmegaConf
+    from src.core.errors import GrabsError
+    from src.data.rooms import _object_scale
+
+    data = OmegaConf.merge(room_cfg.data, {"categories": ["bed", "table", "bookshelf"], "rooms": {
+        "object_size": "metric", "ground_long_side": [6.0, 7.0], "wall_height": 2.5, "n_points": 8000}})
+    store = ObjectStore(data, 0)
+    room = generate_room(store, data, "train", 0)
+    built = {"bed": (1.9, 2.4), "table": (0.7, 2.0), "bookshelf": (0.8, 2.1)}   # largest sides as the generators draw them
+    for o in room.meta["objects"]:
+        assert o["scale"] == store.shape(ObjectKey(o["category"], "train", o["index"])).extent
+        assert built[o["category"]][0] <= o["scale"] <= built[o["category"]][1] + 0.1
+    assert set(np.unique(room.semantic)) <= {0, 7, 9, 10}
+    with pytest.raises(GrabsError, match="object_size=metric needs procedural objects"):
+        _object_scale(object(), "metric")
