@@ -45,6 +45,8 @@ rooms:                     # synthetic room generation (appendix "Details of Our
   max_attempts: 1000        # placement attempts per object before the room is dropped
   scan_views: null          # our option (null = the paper's whole surfaces): only the points seen from this many cameras
                             # inside the room, as a real scan holds (src/data/scan_views.py); raise oversample with it
+  contact: null             # our option (null = the paper's): the chance that an object is placed touching one placed
+                            # before, facing it (a chair at a table), as real furniture stands
   oversample: 2.0           # area-sample oversample x n_points, then farthest-point sampling
   # which object pool each room split draws from; the paper builds training rooms from
   # ShapeNet's *val* objects (so the prior never saw them): object_splits.train=val follows it

@@ -173,7 +173,7 @@ RANGES: dict[Range, tuple[str, ...]] = {
     pair_of(PROBABILITY): (
         "data.objects.clutter.cut_keep", "prior.negatives.partial.keep", "prior.negatives.on_floor.keep",
         "prior.negatives.on_floor.floor_share"),
-    PROBABILITY.or_null(): ("seg.inference.nms_iou", "rl.reward.split.share"),
+    PROBABILITY.or_null(): ("seg.inference.nms_iou", "rl.reward.split.share", "data.rooms.contact"),
     OPEN_UNIT: ("seg.inference.mask_threshold", "rl.resize_ratio", "rl.reward.side.share", "prior.diffusion.beta_*"),
     ANGLE_OF_VIEW: ("data.objects.partial.fov_deg",),
     PORT: ("rl.collector.tcp_port", "rl.collector.priors_port"),

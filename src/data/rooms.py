@@ -51,8 +51,9 @@ class PlacedObject:
 def room_params(data_cfg) -> dict:
     """Everything that determines a room besides its seed (hashed into the cache check)."""
     rooms = OmegaConf.to_container(data_cfg.rooms, resolve=True)
-    if rooms.get("scan_views") is None:     # the option off: the same hash as rooms made before it existed
-        rooms.pop("scan_views", None)
+    for option in ("scan_views", "contact"):   # an option off: the same hash as rooms made before it existed
+        if rooms.get(option) is None:
+            rooms.pop(option, None)
     return {"version": GENERATOR_VERSION, "rooms": rooms,
             "categories": list(data_cfg.categories), "per_class": dict(data_cfg.objects.per_class)}
 
@@ -76,6 +77,35 @@ def _object_scale(shape, object_size) -> float:
     return float(shape.extent)
 
 
+def _free_spot(rng, half: np.ndarray, room_half: np.ndarray, placed: list[PlacedObject], attempts: int):
+    """A centre (2,) whose box (half-sides `half`) lies in the room and overlaps no placed box, or None."""
+    for _attempt in range(attempts):
+        centre = rng.uniform(-room_half + half, room_half - half)
+        if not _overlaps(np.stack([centre - half, centre + half]), [p.bbox_xy for p in placed]):
+            return centre
+    return None
+
+
+def _beside(rng, shape, scale: float, placed: list[PlacedObject], room_half: np.ndarray):
+    """`data.rooms.contact` (our option): a place touching one placed object, facing it (a chair at a
+    table, a cabinet beside a desk), as real rooms hold furniture -> (yaw, lo, hi, centre) or None when
+    that side has no room."""
+    other = placed[int(rng.integers(len(placed)))]
+    axis, side = int(rng.integers(2)), float(rng.choice([-1.0, 1.0]))
+    toward = np.zeros(2)
+    toward[axis] = -side                                   # from the new object to its neighbour
+    yaw = math.atan2(toward[0], -toward[1])                # the canonical front (-y) turned toward it
+    lo, hi = scale * shape.bounds(rotation_zyx(yaw))
+    half = (hi[:2] - lo[:2]) / 2
+    centre = np.empty(2)
+    centre[axis] = other.bbox_xy[1 if side > 0 else 0][axis] + side * half[axis]
+    centre[1 - axis] = rng.uniform(other.bbox_xy[0][1 - axis], other.bbox_xy[1][1 - axis])
+    box = np.stack([centre - half, centre + half])
+    if (np.abs(centre) + half > room_half).any() or _overlaps(box, [p.bbox_xy for p in placed]):
+        return None
+    return yaw, lo, hi, centre
+
+
 def _place_objects(store: ObjectStore, rng: np.random.Generator, split: str, categories, rc,
                    length: float, width: float) -> list[PlacedObject] | None:
     n_objects = int(rng.integers(rc.min_objects, rc.max_objects + 1))
@@ -91,13 +121,15 @@ def _place_objects(store: ObjectStore, rng: np.random.Generator, split: str, cat
         room_half = np.array([length / 2, width / 2]) - margin
         if (half > room_half).any():
             return None
-        for _attempt in range(int(rc.max_attempts)):
-            centre = rng.uniform(-room_half + half, room_half - half)
-            box = np.stack([centre - half, centre + half])
-            if not _overlaps(box, [p.bbox_xy for p in placed]):
-                break
+        beside = _beside(rng, shape, scale, placed, room_half) if rc.get("contact") and placed and rng.random() < rc.contact else None
+        if beside is not None:
+            yaw, lo, hi, centre = beside
+            half = (hi[:2] - lo[:2]) / 2
         else:
-            return None
+            centre = _free_spot(rng, half, room_half, placed, int(rc.max_attempts))
+            if centre is None:
+                return None
+        box = np.stack([centre - half, centre + half])
         translation = np.array([centre[0] - (lo[0] + hi[0]) / 2, centre[1] - (lo[1] + hi[1]) / 2, -lo[2]])
         placed.append(PlacedObject(key, shape, scale, yaw, translation, box))
     return placed

@@ -125,3 +125,20 @@ def test_metric_rooms_hold_furniture_at_its_built_size(room_cfg):
     assert set(np.unique(room.semantic)) <= {0, 7, 9, 10}
     with pytest.raises(GrabsError, match="object_size=metric needs procedural objects"):
         _object_scale(object(), "metric")
+
+
+def test_contact_places_objects_touching_and_facing_a_neighbour(room_cfg):
+    from omegaconf import OmegaConf
+
+    data = OmegaConf.merge(room_cfg.data, {"rooms": {"contact": 1.0, "ground_long_side": [6.0, 7.0], "n_points": 8000}})
+    room = generate_room(ObjectStore(data, 0), data, "train", 1)
+    boxes = [np.asarray(o["bbox_xy"]) for o in room.meta["objects"]]
+    touching = 0
+    for k, box in enumerate(boxes[1:], 1):
+        for other in boxes[:k]:
+            shared = [np.isclose(box[0][a], other[1][a]) or np.isclose(box[1][a], other[0][a]) for a in (0, 1)]
+            spans = [box[0][1 - a] <= other[1][1 - a] and other[0][1 - a] <= box[1][1 - a] for a in (0, 1)]
+            touching += any(s and t for s, t in zip(shared, spans))
+    assert touching >= (len(boxes) - 1) // 2            # most found a side free (the rest went anywhere)
+    yaws = [o["yaw"] for o in room.meta["objects"][1:]]
+    assert any(np.isclose(np.mod(y, np.pi / 2), 0, atol=1e-9) or np.isclose(np.mod(y, np.pi / 2), np.pi / 2) for y in yaws)
