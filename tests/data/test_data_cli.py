@@ -37,8 +37,8 @@ def test_objects_cli_and_bad_category(tmp_path):
                "--picture", str(tmp_path / "objects.png"), "experiment=smoke")
     assert res.returncode == 0, res.stderr
     assert len(list((tmp_path / "cache" / "objects").rglob("*.npz"))) == 2 and (tmp_path / "objects.png").exists()
-    bad = _run("src.data", "objects", "--n", "1", "--categories", "table", "experiment=smoke")
-    assert bad.returncode == 2 and "unknown category 'table'" in bad.stderr
+    bad = _run("src.data", "objects", "--n", "1", "--categories", "lamp", "experiment=smoke")
+    assert bad.returncode == 2 and "unknown category 'lamp'" in bad.stderr
 
 
 def test_train_data_stage(tmp_path):
