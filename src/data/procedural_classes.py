@@ -12,32 +12,16 @@ import numpy as np
 
 from src.data.part_shape import PartShape
 from src.data.primitives import Primitive, box, capsule_between, cylinder_between
-from src.data.procedural_furniture import FURNITURE_GENERATORS
+from src.data.procedural_furniture import FURNITURE_GENERATORS, choice, four_legs
 
 CATEGORIES = ("chair", "sofa", "telephone", "airplane", "rifle", "cabinet")   # the paper's synthetic classes
 # 0 is background; the furniture classes (src/data/procedural_furniture.py) follow the six
 CATEGORY_IDS = {name: i + 1 for i, name in enumerate(CATEGORIES + tuple(FURNITURE_GENERATORS))}
 
 
-def _choice(rng: np.random.Generator, options):
-    return options[int(rng.integers(len(options)))]
-
-
-def _four_legs(rng, w, d, h, t, inset=0.02, round_legs=False) -> list[Primitive]:
-    parts = []
-    for sx in (-1, 1):
-        for sy in (-1, 1):
-            x, y = sx * (w / 2 - inset - t / 2), sy * (d / 2 - inset - t / 2)
-            if round_legs:
-                parts.append(cylinder_between((x, y, 0.0), (x, y, h), t / 2))
-            else:
-                parts.append(box((x, y, h / 2), (t, t, h)))
-    return parts
-
-
 def make_chair(rng: np.random.Generator) -> PartShape:
-    legs = _choice(rng, ("four_legs", "swivel", "sled", "pedestal"))
-    back = _choice(rng, ("solid", "slatted", "ladder"))
+    legs = choice(rng, ("four_legs", "swivel", "sled", "pedestal"))
+    back = choice(rng, ("solid", "slatted", "ladder"))
     arms = bool(rng.random() < 0.4)
     w, d = rng.uniform(0.40, 0.60), rng.uniform(0.40, 0.58)
     seat_h, seat_t = rng.uniform(0.38, 0.50), rng.uniform(0.03, 0.08)
@@ -47,7 +31,7 @@ def make_chair(rng: np.random.Generator) -> PartShape:
     parts: list[Primitive] = [box((0, 0, seat_h - seat_t / 2), (w, d, seat_t))]
     base_h = seat_h - seat_t
     if legs == "four_legs":
-        parts += _four_legs(rng, w, d, base_h, leg_t, round_legs=bool(rng.random() < 0.5))
+        parts += four_legs(w, d, base_h, leg_t, round_legs=bool(rng.random() < 0.5))
     elif legs == "swivel":
         col_r = rng.uniform(0.025, 0.04)
         parts.append(cylinder_between((0, 0, 0.06), (0, 0, base_h), col_r))
@@ -97,8 +81,8 @@ def make_chair(rng: np.random.Generator) -> PartShape:
 
 
 def make_sofa(rng: np.random.Generator) -> PartShape:
-    layout = _choice(rng, ("straight", "straight", "l_shaped"))
-    arm_style = _choice(rng, ("box", "rounded", "none"))
+    layout = choice(rng, ("straight", "straight", "l_shaped"))
+    arm_style = choice(rng, ("box", "rounded", "none"))
     legged = bool(rng.random() < 0.5)
     w, d = rng.uniform(1.4, 2.4), rng.uniform(0.75, 1.0)
     base_h, back_h, back_t = rng.uniform(0.25, 0.42), rng.uniform(0.30, 0.50), rng.uniform(0.15, 0.25)
@@ -115,7 +99,7 @@ def make_sofa(rng: np.random.Generator) -> PartShape:
         parts.append(box((x, -back_t / 2, leg_h + base_h + cush_t / 2), (cw * 0.96, d - back_t, cush_t)))
     if layout == "l_shaped":
         ext = rng.uniform(0.5, 0.9)
-        side = _choice(rng, (-1, 1))
+        side = choice(rng, (-1, 1))
         parts.append(box((side * (w / 2 - d / 2), -d / 2 - ext / 2, leg_h + base_h / 2), (d, ext, base_h)))
     if arm_style != "none":
         arm_top = leg_h + base_h + rng.uniform(0.12, 0.25)
@@ -127,12 +111,12 @@ def make_sofa(rng: np.random.Generator) -> PartShape:
                 parts.append(box((x, 0, (leg_h + arm_top - arm_w / 2) / 2), (arm_w, d, arm_top - arm_w / 2 - leg_h)))
                 parts.append(cylinder_between((x, -d / 2, arm_top - arm_w / 2), (x, d / 2, arm_top - arm_w / 2), arm_w / 2))
     if legged:
-        parts += _four_legs(rng, w, d, leg_h, 0.05, inset=0.04, round_legs=True)
+        parts += four_legs(w, d, leg_h, 0.05, inset=0.04, round_legs=True)
     return PartShape("sofa", parts, variant=f"{layout}/{arm_style}_arms/{'legs' if legged else 'plinth'}")
 
 
 def make_telephone(rng: np.random.Generator) -> PartShape:
-    kind = _choice(rng, ("desk", "mobile", "cordless"))
+    kind = choice(rng, ("desk", "mobile", "cordless"))
     parts: list[Primitive] = []
     if kind == "mobile":
         w, h, t = rng.uniform(0.065, 0.08), rng.uniform(0.13, 0.17), rng.uniform(0.007, 0.011)
@@ -166,7 +150,7 @@ def make_telephone(rng: np.random.Generator) -> PartShape:
 
 
 def make_airplane(rng: np.random.Generator) -> PartShape:
-    kind = _choice(rng, ("jet", "propeller", "fighter"))
+    kind = choice(rng, ("jet", "propeller", "fighter"))
     length = rng.uniform(1.0, 1.4)
     radius = length * rng.uniform(0.04, 0.07)
     parts: list[Primitive] = [capsule_between((0, -length / 2, 0), (0, length / 2, 0), radius)]
@@ -175,7 +159,7 @@ def make_airplane(rng: np.random.Generator) -> PartShape:
     chord = length * ({"jet": rng.uniform(0.12, 0.18), "propeller": rng.uniform(0.10, 0.14), "fighter": rng.uniform(0.3, 0.4)}[kind])
     dihedral = math.radians(rng.uniform(0, 7))
     wing_y = rng.uniform(-0.05, 0.1) * length
-    wing_z = _choice(rng, (-0.6, 0.0, 0.6)) * radius
+    wing_z = choice(rng, (-0.6, 0.0, 0.6)) * radius
     wing_t = radius * 0.25
     for sx in (-1, 1):
         yaw = sx * math.radians(sweep)
@@ -187,7 +171,7 @@ def make_airplane(rng: np.random.Generator) -> PartShape:
     fin_h = length * rng.uniform(0.12, 0.2)
     parts.append(box((0, length * 0.42, radius + fin_h / 2 - 0.01), (wing_t, chord * 0.8, fin_h), roll=math.radians(-20)))
     if kind == "jet":
-        n_eng = _choice(rng, (2, 4))
+        n_eng = choice(rng, (2, 4))
         for k in range(n_eng // 2):
             off = span * (0.18 + 0.14 * k)
             for sx in (-1, 1):
@@ -200,7 +184,7 @@ def make_airplane(rng: np.random.Generator) -> PartShape:
 
 
 def make_rifle(rng: np.random.Generator) -> PartShape:
-    kind = _choice(rng, ("sniper", "assault", "shotgun"))
+    kind = choice(rng, ("sniper", "assault", "shotgun"))
     # the muzzle points to -y; dimensions relative to a 1 m gun
     barrel = rng.uniform(0.35, 0.55) if kind != "assault" else rng.uniform(0.25, 0.35)
     br = rng.uniform(0.01, 0.018)
@@ -232,7 +216,7 @@ def make_rifle(rng: np.random.Generator) -> PartShape:
 
 
 def make_cabinet(rng: np.random.Generator) -> PartShape:
-    front = _choice(rng, ("doors", "drawers", "open_shelves", "mixed"))
+    front = choice(rng, ("doors", "drawers", "open_shelves", "mixed"))
     legged = bool(rng.random() < 0.35)
     w, d, h = rng.uniform(0.4, 1.2), rng.uniform(0.3, 0.6), rng.uniform(0.5, 1.8)
     leg_h = rng.uniform(0.05, 0.15) if legged else 0.0
@@ -265,7 +249,7 @@ def make_cabinet(rng: np.random.Generator) -> PartShape:
                 parts.append(box((0, -d / 2 - 0.006, zc), (w * 0.95, 0.012, rh * 0.92)))
                 parts.append(box((0, -d / 2 - 0.02, zc), (min(0.15, w * 0.3), 0.02, 0.015)))
     if legged:
-        parts += _four_legs(rng, w, d, leg_h, 0.04, inset=0.02)
+        parts += four_legs(w, d, leg_h, 0.04, inset=0.02)
     return PartShape("cabinet", parts, variant=f"{front}/{'legs' if legged else 'plinth'}")
 
 

@@ -13,11 +13,12 @@ from src.data.part_shape import PartShape
 from src.data.primitives import Primitive, box, cylinder_between
 
 
-def _choice(rng: np.random.Generator, options):
+def choice(rng: np.random.Generator, options):
+    """One of `options`, drawn from `rng` (every class generator draws its variants so)."""
     return options[int(rng.integers(len(options)))]
 
 
-def _legs(w: float, d: float, h: float, t: float, inset: float, round_legs: bool) -> list[Primitive]:
+def four_legs(w: float, d: float, h: float, t: float, inset: float = 0.02, round_legs: bool = False) -> list[Primitive]:
     """Four legs (h tall, t thick) under a w x d top, `inset` from its edges."""
     parts = []
     for sx in (-1, 1):
@@ -28,7 +29,7 @@ def _legs(w: float, d: float, h: float, t: float, inset: float, round_legs: bool
 
 
 def make_table(rng: np.random.Generator) -> PartShape:
-    base = _choice(rng, ("four_legs", "pedestal", "trestle"))
+    base = choice(rng, ("four_legs", "pedestal", "trestle"))
     top = "round" if base == "pedestal" and rng.random() < 0.6 else "rectangular"
     w = rng.uniform(0.7, 2.0)
     d = w if top == "round" else rng.uniform(0.6, min(1.1, w))
@@ -38,7 +39,7 @@ def make_table(rng: np.random.Generator) -> PartShape:
     else:
         parts = [box((0, 0, h - t / 2), (w, d, t))]
     if base == "four_legs":
-        parts += _legs(w, d, h - t, rng.uniform(0.04, 0.07), rng.uniform(0.03, 0.1), bool(rng.random() < 0.4))
+        parts += four_legs(w, d, h - t, rng.uniform(0.04, 0.07), rng.uniform(0.03, 0.1), bool(rng.random() < 0.4))
         if rng.random() < 0.5:    # an apron under the top
             parts.append(box((0, 0, h - t - 0.05), (w * 0.9, d * 0.9, 0.1)))
     elif base == "pedestal":
@@ -54,7 +55,7 @@ def make_table(rng: np.random.Generator) -> PartShape:
 
 
 def make_desk(rng: np.random.Generator) -> PartShape:
-    drawers = _choice(rng, ("left", "right", "both", "none"))
+    drawers = choice(rng, ("left", "right", "both", "none"))
     panel = bool(rng.random() < 0.5)   # a modesty panel at the back
     w, d = rng.uniform(1.0, 1.8), rng.uniform(0.55, 0.8)
     h, t = rng.uniform(0.72, 0.78), rng.uniform(0.025, 0.04)
@@ -77,8 +78,8 @@ def make_desk(rng: np.random.Generator) -> PartShape:
 
 
 def make_bed(rng: np.random.Generator) -> PartShape:
-    frame = _choice(rng, ("platform", "legs"))
-    head = _choice(rng, ("headboard", "headboard_footboard", "none"))
+    frame = choice(rng, ("platform", "legs"))
+    head = choice(rng, ("headboard", "headboard_footboard", "none"))
     w, length = rng.uniform(0.9, 1.9), rng.uniform(1.9, 2.2)
     leg_h = rng.uniform(0.1, 0.25) if frame == "legs" else 0.0
     base_h, mattress = rng.uniform(0.15, 0.3), rng.uniform(0.15, 0.3)
@@ -86,7 +87,7 @@ def make_bed(rng: np.random.Generator) -> PartShape:
     top = leg_h + base_h + mattress
     parts.append(box((0, 0, leg_h + base_h + mattress / 2), (w * 0.97, length * 0.97, mattress)))
     if frame == "legs":
-        parts += _legs(w, length, leg_h, 0.06, 0.02, False)
+        parts += four_legs(w, length, leg_h, 0.06, 0.02)
     if head != "none":
         parts.append(box((0, length / 2 + 0.03, (top + rng.uniform(0.3, 0.6)) / 2), (w, 0.06, top + rng.uniform(0.3, 0.6))))
     if head == "headboard_footboard":
@@ -101,7 +102,7 @@ def make_bed(rng: np.random.Generator) -> PartShape:
 
 def make_bookshelf(rng: np.random.Generator) -> PartShape:
     back = bool(rng.random() < 0.7)
-    filled = _choice(rng, ("empty", "books", "books"))
+    filled = choice(rng, ("empty", "books", "books"))
     w, d, h = rng.uniform(0.5, 1.4), rng.uniform(0.25, 0.4), rng.uniform(0.8, 2.1)
     t = rng.uniform(0.015, 0.03)
     parts: list[Primitive] = [box((sx * (w / 2 - t / 2), 0, h / 2), (t, d, h)) for sx in (-1, 1)]
