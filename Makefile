@@ -18,7 +18,7 @@ demo: $(STAMP)
 	$(PY) -m src.train pipeline experiment=demo run.name=demo
 
 test: $(STAMP)
-	$(PY) -m pytest tests --durations=15
+	$(PY) -m pytest tests -n auto --dist loadfile --durations=15
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_data.py
