@@ -18,7 +18,8 @@ from benchmarks.common import machine, write_results  # noqa: E402
 from src.core.config import load_config  # noqa: E402
 from src.data.object_store import ObjectKey, ObjectStore, compute_samples, object_seed  # noqa: E402
 from src.data.procedural_classes import CATEGORIES  # noqa: E402
-from src.data.rooms import farthest_point_indices, generate_room  # noqa: E402
+from src.data.rooms import generate_room  # noqa: E402
+from src.geometry.point_ops import farthest_point_indices  # noqa: E402
 from src.core.seeding import make_rng  # noqa: E402
 
 

@@ -24,7 +24,7 @@ import torch  # noqa: E402
 from benchmarks.common import machine, write_results  # noqa: E402
 from priors.coarse_to_fine import sdf_volume_coarse_to_fine, sdf_volume_dense  # noqa: E402
 from priors.sdf_decoder import SDFDecoder  # noqa: E402
-from src.data.mesh_extraction import mesh_from_volume  # noqa: E402
+from src.geometry.mesh_extraction import mesh_from_volume  # noqa: E402
 
 EXTENT = 0.55
 

@@ -34,7 +34,7 @@ from priors.service import STAGES, PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
 from src.core.config import load_config  # noqa: E402
 from src.core.device import CPU, resolve_device  # noqa: E402
-from src.data.mesh_extraction import grid_points  # noqa: E402
+from src.geometry.mesh_extraction import grid_points  # noqa: E402
 from src.data.object_store import ObjectStore  # noqa: E402
 from src.data.rooms import generate_room  # noqa: E402
 

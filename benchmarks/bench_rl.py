@@ -33,7 +33,8 @@ from benchmarks.common import machine, write_results  # noqa: E402
 from src.core.config import load_config  # noqa: E402
 from src.data.datasets import iter_scenes  # noqa: E402
 from src.evaluation.rl import evaluate_policy, store_precision  # noqa: E402
-from src.stages.rl import RLTrainer, training_scenes  # noqa: E402
+from src.data.datasets import training_scenes  # noqa: E402
+from src.rl.trainer import RLTrainer  # noqa: E402
 from src.core.seeding import seed_everything  # noqa: E402
 
 

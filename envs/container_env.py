@@ -24,7 +24,7 @@ The env and its scene data live on the CPU whatever `device` the networks use: t
 its observations to its own device and hands its actions back here on the CPU.
 
 Visits: by default the full resets show visits 0, 1, 2, ... and the container slots are drawn from
-one stream over the run. With a `VisitPlan` (the collector workers of `src/stages/rl_collection.py`)
+one stream over the run. With a `VisitPlan` (the collector workers of `src/rl/collection.py`)
 an env shows every `stride`-th visit from `first`, and each visit's draws are seeded by the visit,
 so a visit's rollout does not depend on which process ran it or where a run was resumed.
 """

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from priors.point_ops import farthest_point_sample
+from src.geometry.point_ops import farthest_point_sample
 
 
 def block_anchors(xy: torch.Tensor, n_agents: int) -> torch.Tensor:

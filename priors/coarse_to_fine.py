@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from src.core.device import to_numpy
-from src.data.mesh_extraction import grid_points
+from src.geometry.mesh_extraction import grid_points
 
 # decoder rows per network call. Measured on the quick decoder (3 x 128), 2 threads: 1.15 us per
 # query for calls of 2048-16384 rows, 1.6 at 32768, 2.0 at 65536, 2.5 at 131072 (activations

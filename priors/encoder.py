@@ -7,7 +7,7 @@ import torch
 from torch import nn
 
 from priors.per_shape_linear import PerShapeLinear
-from priors.point_ops import ball_query, farthest_point_sample, gather
+from src.geometry.point_ops import ball_query, farthest_point_sample, gather
 
 
 def mlp(dims: Sequence[int], last_act: bool = True, norm: bool = False, per_shape: bool = False) -> nn.Sequential:

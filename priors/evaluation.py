@@ -19,7 +19,8 @@ from priors.build import build_diffusion, build_orientation, build_shape_prior, 
 from priors.latent_reference import LatentReference
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
-from priors.reconstruction import chamfer_distance, surface_of_volume
+from src.geometry.chamfer import chamfer_distance
+from src.geometry.mesh_extraction import surface_of_volume
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.symmetry import symmetric_yaw_error, yaw_matrix, yaw_symmetries
 from priors.training_data import PriorBatchSampler

@@ -35,15 +35,15 @@ import trimesh
 from priors.build import bundle_verdict_settings
 from priors.coarse_to_fine import ROWS_PER_CALL, sdf_volume_coarse_to_fine, sdf_volume_dense
 from priors.latent_reference import LatentReference
-from src.core.pieces import second_piece_share
-from priors.reconstruction import chamfer_distance
+from src.geometry.pieces import second_piece_share
+from src.geometry.chamfer import chamfer_distance
 from priors.rotation import canonicalise
 from priors.side_cut import side_share
 from priors.verdict_cache import VerdictCache
 from priors.verdict_settings import VerdictSettings
 from src.core.device import module_device, to_numpy
 from src.core.errors import GrabsError
-from src.data.mesh_extraction import mesh_from_volume
+from src.geometry.mesh_extraction import mesh_from_volume
 
 MASK_SCORE_OFFSET = 10.0  # a positive's mask score is 10 - Chamfer (the paper's)
 REWEIGHT_ROUNDS = ((5.0, 0.2), (20.0, 0.15))  # (sharpness, weight cut) of the authors' two rounds
@@ -113,7 +113,7 @@ class PriorService:
         self.cut_height = None if cut_height is None else float(cut_height)
         # our option: a candidate whose vertical extent is below `min_height` is flat (a floor patch)
         self.min_height = None if min_height is None else float(min_height)
-        # our option: a candidate whose second-largest connected piece (`src/core/pieces.py`, gaps of
+        # our option: a candidate whose second-largest connected piece (`src/geometry/pieces.py`, gaps of
         # `split_gap` median spacings) holds at least `split_share` of its points is several objects
         self.split_share = None if split_share is None else float(split_share)
         self.split_gap = float(split_gap)

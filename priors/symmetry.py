@@ -11,7 +11,7 @@ import math
 import numpy as np
 import torch
 
-from priors.reconstruction import chamfer_distance
+from src.geometry.chamfer import chamfer_distance
 from priors.rotation import euler_to_matrix, matrix_to_euler
 
 QUARTER_TURNS = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)

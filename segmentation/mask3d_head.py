@@ -12,7 +12,7 @@ from typing import Sequence
 import torch
 from torch import nn
 
-from priors.point_ops import farthest_point_sample
+from src.geometry.point_ops import farthest_point_sample
 from segmentation.scene_frame import robust_box
 from src.core.device import CPU
 from src.core.errors import GrabsError

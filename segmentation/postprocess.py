@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from src.core.errors import GrabsError
-from src.core.pieces import mask_pieces
+from src.geometry.pieces import mask_pieces
 
 OBJECT = 0  # class index of "object"; index 1 is "no-object"
 # a piece under this share of its mask is stray points at the mask's edge, not an object: dropped.
@@ -26,7 +26,7 @@ def postprocess(class_logits: torch.Tensor, mask_logits: torch.Tensor, mask_thre
     points and at least one. ">=" (not "> 100") so that exactly the masks the evaluator
     keeps (it drops masks with < 100 points) survive. score = mean sigmoid inside the mask x
     object probability (Mask3D's score). With `piece_gap` (our option; None = the paper) and the
-    scene's `points` (N, 3), each kept mask splits into its connected pieces (`src/core/pieces.py`,
+    scene's `points` (N, 3), each kept mask splits into its connected pieces (`src/geometry/pieces.py`,
     gaps of `piece_gap` median spacings), and every piece of at least `min_points` points (and one)
     and `MIN_PIECE_SHARE` of its mask is a mask of its own, scored on its own points: a query that covers two objects standing apart
     gives one mask per object. With `nms_iou` (our option; None = the paper), a mask whose IoU with

@@ -35,8 +35,8 @@ STAGES = {
     "data": ("src.stages.data", "run_data_stage"),
     "prior": ("src.stages.prior", "train_prior"),
     "seg": ("src.stages.seg", "train_seg"),
-    "rl": ("src.stages.rl", "train_rl"),
-    "joint": ("src.stages.rl", "train_rl"),                  # with rl.joint=true
+    "rl": ("src.rl.trainer", "train_rl"),
+    "joint": ("src.rl.trainer", "train_rl"),                  # with rl.joint=true
     "pipeline": ("src.stages.pipeline", "run_pipeline"),
     "random_masks": ("src.baselines.random_containers", "run_random_containers"),
 }

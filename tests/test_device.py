@@ -123,7 +123,7 @@ def test_prior_training_and_its_verdicts_run_on_the_configured_device(name, tmp_
 @pytest.mark.parametrize("name", DEVICES)
 def test_stage2_and_segmentation_run_on_the_configured_device(name, tmp_path, smoke_rooms_cache):
     from src.evaluation.seg import load_seg_bundle
-    from src.stages.rl import RLTrainer
+    from src.rl.trainer import RLTrainer
     from src.stages.seg import train_seg
 
     device = resolve_device(name)

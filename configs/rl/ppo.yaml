@@ -26,7 +26,7 @@ reward:                    # the verdict itself: prior.objectness and data.chamf
   min_height: null         # our option (null = off, paper): a candidate less tall than this is flat (a floor patch): negative
   split:                   # our option (share null = off, paper): a candidate whose points fall into pieces more than
     share: null            # `gap` median point spacings apart, the second largest holding >= `share` of them, is
-    gap: 3.0               # several objects: negative (src/core/pieces.py)
+    gap: 3.0               # several objects: negative (src/geometry/pieces.py)
   side:                    # our option (margin null = off, paper): a candidate with >= `share` of its points within
     margin: null           # `margin` (m) of the container's side is cut by the side: negative (priors/side_cut.py)
     share: 0.05
@@ -49,7 +49,7 @@ masks:
   min_hits: 1              # our option: train on merged masks found by at least this many positives (1: all, the paper)
 prior_checkpoint: null     # the frozen prior: runs/<prior run>/checkpoints/prior.pt (not needed for prior=oracle)
 checkpoint_every: 1        # iterations between (buffer flush + atomic checkpoint); joint training reads flushed masks
-collector:                 # our option: collection across processes (src/stages/rl_collection.py, torchrl's collectors)
+collector:                 # our option: collection across processes (src/rl/collection.py, torchrl's collectors)
   workers: 1               # envs in as many worker processes, each with its own priors service; 1 = one process
   backend: process         # workers > 1: process (MultiSyncCollector, this host) | distributed (DistributedCollector, gloo)
   launcher: mp             # backend=distributed: mp (nodes on this host) | submitit (SLURM jobs, other hosts)
@@ -64,6 +64,6 @@ collector:                 # our option: collection across processes (src/stages
   priors_port: 10013       # priors=shared: the trainer's RPC port
                            # (unauthenticated pickle over torch RPC: keep it on a trusted network; docs/safety.md)
 joint: false               # true: a segmentation step on the buffer's masks after every PPO update (shared backbone)
-buffer:                    # the pseudo-mask replay buffer (src/core/mask_buffer.py)
+buffer:                    # the pseudo-mask replay buffer (src/masks/buffer.py)
   capacity: 100000         # stream entries (then the oldest are overwritten; the merged store keeps all)
   max_scene_points: 262144 # masks are packed bits over at most this many scene points

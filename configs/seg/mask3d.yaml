@@ -38,7 +38,7 @@ inference:
   min_points: null         # null = the dataset's data.segmentation.min_points (100 real, 0 synthetic)
   nms_iou: null            # our option (null = paper, no NMS): drop a mask whose IoU with a better-scoring one exceeds this
   piece_gap: null          # our option (null = paper): each mask splits into its connected pieces, each its own mask; pieces more than
-                           # this many median point spacings apart (src/core/pieces.py)
+                           # this many median point spacings apart (src/geometry/pieces.py)
 augment:
   z_rotation: true
   flips: true

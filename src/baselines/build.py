@@ -24,7 +24,7 @@ def build_baseline(name: str, cfg, service=None, rl_run: str | Path | None = Non
     if name not in BASELINES:
         raise GrabsError(f"unknown baseline '{name}'; available: {', '.join(BASELINES)}")
     if service is None:
-        from envs.build import build_reward_service
+        from src.rl.reward import build_reward_service
 
         service = build_reward_service(cfg, cfg.rl.prior_checkpoint)
     if name == "efem":
@@ -36,7 +36,7 @@ def build_baseline(name: str, cfg, service=None, rl_run: str | Path | None = Non
                           float(c.min_radius), float(c.max_radius), float(cfg.rl.masks.merge_iou),
                           float(cfg.rl.masks.containment), int(cfg.seed))
     from src.evaluation.rl import DiscoveryOnly
-    from src.stages.rl import RLTrainer
+    from src.rl.trainer import RLTrainer
 
     if rl_run is None or not (Path(rl_run) / "checkpoints" / "rl_last.pt").is_file():
         raise GrabsError(f"the discovery baseline needs a `train rl` run directory with checkpoints/rl_last.pt, got {rl_run}")

@@ -41,7 +41,7 @@ def merged_masks(found: list[tuple[np.ndarray, float]], n_points: int, merge_iou
                  containment: float = 0.8, min_hits: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Positive (indices, score) pairs of one scene merged as the pseudo-mask store does -> (masks (K, N), scores (K,)),
     keeping the masks found at least `min_hits` times."""
-    from src.core.pseudo_masks import merge_mask
+    from src.masks.store import merge_mask
 
     masks, scores, hits = np.zeros((0, n_points), bool), np.zeros(0, np.float32), np.zeros(0, np.int32)
     for indices, score in found:

@@ -18,7 +18,7 @@ import torch
 
 from src.baselines.containers import score_cylinders
 from src.data.scene import Scene
-from src.core.mask_buffer import PseudoMaskBuffer
+from src.masks.buffer import PseudoMaskBuffer
 from src.core.run_dir import check_config, record_config
 from src.core.seeding import derive_seed, make_rng
 
@@ -76,13 +76,13 @@ def run_random_containers(cfg, run_dir, service=None) -> dict:
     if mode == "random_policy":
         from omegaconf import OmegaConf
 
-        from src.stages.rl import RLTrainer
+        from src.rl.trainer import RLTrainer
 
         random_cfg = OmegaConf.merge(cfg, {"policy": {"kind": "random"}})
         return RLTrainer(random_cfg, run_dir, service=service).train() | {"mode": mode}
     check_config(run_dir, cfg)
     if service is None:
-        from envs.build import build_reward_service
+        from src.rl.reward import build_reward_service
 
         service = build_reward_service(cfg, cfg.rl.prior_checkpoint)
     record_config(run_dir, cfg)                           # the baseline has started

@@ -1,1 +1,2 @@
-"""Shared infrastructure: config, errors, atomic writes, checkpoints, seeding, run directories, logging, the pseudo-mask store."""
+"""The ground floor's base: config and its ranges, errors, atomic writes, checkpoints, seeding, devices,
+distributed set-up, run folders and their locks, logging."""

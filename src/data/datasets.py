@@ -11,6 +11,7 @@
 """
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 from typing import Iterator
 
@@ -72,3 +73,11 @@ def iter_scenes(data_cfg, split: str, seed: int = 0, limit: int | None = None) -
     limit = int(data_cfg.scenes[split]) if limit is None else limit
     for source in scene_sources(data_cfg, split, seed)[:limit]:
         yield load_source(data_cfg, source, split)
+
+
+def training_scenes(cfg, split: str = "train") -> list:
+    """Lazy loaders (zero-argument callables) of the split's scenes, at most data.scenes[split]."""
+    sources = scene_sources(cfg.data, split, int(cfg.seed))[: int(cfg.data.scenes[split])]
+    if not sources:
+        raise GrabsError(f"no {split} scenes for data={cfg.data.name}")
+    return [partial(load_source, cfg.data, s, split) for s in sources]

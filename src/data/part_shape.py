@@ -89,6 +89,6 @@ class PartShape(Shape):
         return self._raw_aabb(np.eye(3) if rotation is None else rotation)
 
     def mesh(self, resolution: int = 96) -> trimesh.Trimesh:
-        from src.data.mesh_extraction import mesh_from_sdf
+        from src.geometry.mesh_extraction import mesh_from_sdf
 
         return mesh_from_sdf(self.sdf, resolution=resolution, extent=0.55)

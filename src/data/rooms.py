@@ -16,9 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import open3d as o3d
 from omegaconf import OmegaConf
-from scipy.spatial import cKDTree
 
 from src.data.object_store import GENERATOR_VERSION, ObjectKey, ObjectStore, object_seed
 from src.data.primitives import rotation_zyx
@@ -27,6 +25,7 @@ from src.data.scan_views import room_cameras, visible_points
 from src.data.scene import Scene
 from src.core.errors import GrabsError
 from src.core.seeding import make_rng
+from src.geometry.point_ops import farthest_point_indices
 
 MAX_ROOM_RETRIES = 100
 
@@ -148,14 +147,6 @@ def _background(rng, counts, length, width, height) -> list[np.ndarray]:
         pts[:, 2] = rng.uniform(0, height, m)
         walls.append(pts)
     return walls
-
-
-def farthest_point_indices(points: np.ndarray, n: int) -> np.ndarray:
-    """Indices (n,) of a farthest-point subset (open3d's sampler, mapped back by exact lookup)."""
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
-    picked = np.asarray(cloud.farthest_point_down_sample(int(n)).points)
-    _, idx = cKDTree(points).query(picked)
-    return np.asarray(idx, dtype=np.int64)
 
 
 def generate_room(store: ObjectStore, data_cfg, split: str, index: int) -> Scene:

@@ -1,6 +1,6 @@
 """What a pseudo-mask buffer holds, measured against ground truth (a diagnostic, never used to train).
 
-Every positive verdict of a run is one entry of the buffer's stream (`src/core/mask_buffer.py`,
+Every positive verdict of a run is one entry of the buffer's stream (`src/masks/buffer.py`,
 with the iteration that wrote it). Each entry's mask is compared with the room's instances:
 
     iou               best IoU with one ground-truth instance
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from src.core.atomic import write_json, write_text
-from src.core.pseudo_masks import PseudoMaskStore, unpack
+from src.masks.store import PseudoMaskStore, unpack
 
 KINDS = ("object", "part of an object", "object + background", "several objects", "background")
 IOU_EDGES = np.linspace(0.0, 1.0, 11)
@@ -63,7 +63,7 @@ def analyse_buffer(root: str | Path, instances: dict[str, np.ndarray], bins: int
     """The buffer folder `root` (its stream and merged store) against `instances` (scene id -> (N,))
     -> {"stream": summary of all positives, "by_iteration": [summary + "iterations": [lo, hi]], "merged": summary
     of the merged masks found at least `min_hits` times, what training reads}."""
-    from src.core.mask_buffer import PseudoMaskBuffer
+    from src.masks.buffer import PseudoMaskBuffer
 
     buffer = PseudoMaskBuffer.open(root)
     try:

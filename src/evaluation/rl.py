@@ -12,8 +12,8 @@ import torch
 from envs.build import make_env
 from src.baselines.containers import merged_masks
 from src.core.device import precision
-from src.core.pseudo_masks import PseudoMaskStore
-from src.stages.rl_rollout import RolloutStats, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
+from src.masks.store import PseudoMaskStore
+from src.rl.rollout import RolloutStats, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
 
 
 def store_precision(store: PseudoMaskStore, instances: dict[str, np.ndarray],

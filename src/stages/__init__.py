@@ -1,1 +1,1 @@
-"""One module per stage loop: data, prior, rl (with its rollout helpers), seg, joint, and the pipeline over them."""
+"""Orchestration only: the data, prior and seg stage loops and the pipelines over every stage."""

@@ -217,7 +217,7 @@ class Pipeline:
                                                                "median_of_class_median_yaw_symmetric_deg")}}
 
     def _rl(self, run_dir: Path, cfg: DictConfig | None = None) -> dict:
-        from src.stages.rl import RLTrainer
+        from src.rl.trainer import RLTrainer
 
         return RLTrainer(self.rl_cfg if cfg is None else cfg, run_dir).train()
 
@@ -231,7 +231,7 @@ class Pipeline:
 
     def _seg(self, run_dir: Path, targets: str, store: Path | None, cfg: DictConfig | None = None) -> dict:
         """The segmentation branch on `store`'s masks (read as `cfg`, default the run's, says) or on GT."""
-        from src.core.pseudo_masks import PseudoMaskStore
+        from src.masks.store import PseudoMaskStore
         from src.stages.seg import train_seg
 
         cfg = self.cfg if cfg is None else cfg
@@ -244,7 +244,7 @@ class Pipeline:
         return train_seg(_with(cfg, **over), run_dir)
 
     def _service(self):
-        from envs.build import build_reward_service
+        from src.rl.reward import build_reward_service
 
         return build_reward_service(self.rl_cfg, self.rl_cfg.rl.prior_checkpoint)
 

@@ -1,7 +1,7 @@
 """`python -m src.train seg`: the segmentation branch trained on pseudo masks (or, labelled as the
 supervised upper bound, on ground-truth instances with `seg.targets=gt`).
 
-Pseudo masks come from the store `train rl` writes (src/core/pseudo_masks.py); the store is re-read
+Pseudo masks come from the store `train rl` writes (src/masks/store.py); the store is re-read
 before every epoch, so training picks up masks added while RL is still running. Scenes without
 any mask are skipped. Checkpoints are written atomically every `seg.checkpoint_every` epochs
 and a run started again with the same `run.name` resumes from the last one. The final bundle
@@ -36,7 +36,7 @@ from src.core.device import autocast, grad_scaler, precision, resolve_device, sc
 from src.data.datasets import iter_scenes
 from src.data.scene import Scene
 from src.core.errors import GrabsError
-from src.core.pseudo_masks import PseudoMaskStore
+from src.masks.store import PseudoMaskStore
 from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed

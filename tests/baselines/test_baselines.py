@@ -7,8 +7,8 @@ from src.baselines.efem_search import EFEMSearch
 from src.baselines.hdbscan_baseline import hdbscan_masks
 from src.baselines.random_containers import random_cylinders, write_random_container_masks
 from src.data.scene import Scene
-from src.core.mask_buffer import PseudoMaskBuffer
-from src.core.pseudo_masks import PseudoMaskStore
+from src.masks.buffer import PseudoMaskBuffer
+from src.masks.store import PseudoMaskStore
 from omegaconf import OmegaConf
 
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from src.data.clutter import add_clutter
-from src.data.mesh_extraction import grid_points, mesh_from_sdf
+from src.geometry.mesh_extraction import grid_points, mesh_from_sdf
 from src.data.object_store import ObjectKey, ObjectStore, make_shape
 from src.data.partial_views import ViewRenderer, partial_point_cloud
 from src.data.procedural_classes import CATEGORY_IDS, GENERATORS

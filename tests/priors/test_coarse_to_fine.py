@@ -5,7 +5,7 @@ import torch
 from priors.coarse_to_fine import _lattice, sdf_volume_coarse_to_fine, sdf_volume_dense
 from priors.encoder import PointEncoder
 from priors.shape_prior import ShapePrior
-from src.data.mesh_extraction import mesh_from_volume
+from src.geometry.mesh_extraction import mesh_from_volume
 
 EXTENT = 0.55
 

@@ -65,7 +65,7 @@ def test_bundle_carries_the_reference_to_evaluation_and_reward(tmp_path):
     for entry in [*summary["per_class"].values(), *summary["non_objects"].values()]:
         assert len(entry["typicalities"]) == 2 and entry["accept_rate"] <= entry["accept_rate_chamfer_only"]
     assert "typical latent" in (tmp_path / "eval" / "prior_eval.md").read_text()
-    from envs.build import build_reward_service
+    from src.rl.reward import build_reward_service
     reward = build_reward_service(load_config(["experiment=smoke", "rl.reward.cap_margin=0.03", "rl.reward.min_height=0.05",
                                               "rl.reward.split.share=0.2", "rl.reward.split.gap=4",
                                               "rl.reward.side.margin=0.04"]), tmp_path / "r")

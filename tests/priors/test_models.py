@@ -9,7 +9,8 @@ from priors.diffusion import time_embedding
 from priors.objectness import ObjectnessJudge
 from priors.verdict_settings import VerdictSettings
 from priors.orientation import orientation_loss
-from priors.reconstruction import chamfer_distance, reconstruct_surface, sdf_volume
+from priors.reconstruction import reconstruct_surface, sdf_volume
+from src.geometry.chamfer import chamfer_distance
 from priors.shape_prior import kl_divergence, sdf_loss
 
 

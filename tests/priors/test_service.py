@@ -142,7 +142,7 @@ def test_oracle_measures_coverage_on_the_scene_for_sampled_containers():
 
 
 def test_reward_service_from_config(tmp_path):
-    from envs.build import build_reward_service
+    from src.rl.reward import build_reward_service
     from src.core.config import load_config
     from src.core.errors import GrabsError
 
@@ -156,7 +156,7 @@ def test_reward_service_from_config(tmp_path):
 def test_reward_verdict_follows_the_config_and_says_where_it_differs_from_the_bundle():
     from pathlib import Path
 
-    from envs.build import build_reward_service
+    from src.rl.reward import build_reward_service
     from src.core.config import load_config
 
     fixture = Path(__file__).resolve().parents[1] / "fixtures" / "quick_prior.pt"
@@ -214,7 +214,7 @@ def test_side_check_rejects_candidates_cut_by_the_container_side():
 def test_split_check_rejects_two_objects_apart_and_keeps_one():
     """`rl.reward.split`: points in two pieces (the second >= share) are negative before marching
     cubes; one object passes; the pieces are measured in the candidate's own point spacings."""
-    from src.core.pieces import second_piece_share
+    from src.geometry.pieces import second_piece_share
 
     rng = np.random.default_rng(5)
     one = _sphere(rng, 400, centre=(0.0, 0.0, 0.5))

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from src.core.mask_buffer import PseudoMaskBuffer
+from src.masks.buffer import PseudoMaskBuffer
 from src.evaluation.buffer_analysis import KINDS, analyse_buffer, classify_mask, write_buffer_analysis
 
 # 100 background points (0-99), object 1 (100-199), object 2 (200-299)

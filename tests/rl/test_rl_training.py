@@ -8,9 +8,9 @@ from src.core.device import CPU
 from src.data.generate import generate_rooms
 from src.data.rooms import synthetic_rooms_dir
 from src.core.errors import GrabsError
-from src.core.mask_buffer import FIELDS, PseudoMaskBuffer
-from src.core.pseudo_masks import PseudoMaskStore
-from src.stages.rl import RLTrainer
+from src.masks.buffer import FIELDS, PseudoMaskBuffer
+from src.masks.store import PseudoMaskStore
+from src.rl.trainer import RLTrainer
 from tests.conftest import csv_rows, temporaries
 
 # a lenient oracle, so that smoke-size rollouts find objects

@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from src.core.config import load_config
-from src.core.pseudo_masks import PseudoMaskStore
+from src.masks.store import PseudoMaskStore
 from policies.build import OBS_KEYS
-from src.stages.rl import RLTrainer
+from src.rl.trainer import RLTrainer
 
 ORACLE = ["prior=oracle", "prior.oracle.coverage=0.5", "prior.oracle.purity=0.0"]
 
@@ -159,7 +159,7 @@ def test_the_shared_priors_service_stays_on_localhost_unless_the_workers_are_clu
     make the trainer reachable beyond this machine."""
     import socket
 
-    from src.stages.rl_collection import priors_host
+    from src.rl.collection import priors_host
 
     assert priors_host(load_config([])) == "localhost"
     assert priors_host(load_config(["rl.collector.backend=distributed", "rl.collector.launcher=mp"])) == "localhost"

@@ -2,7 +2,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from src.stages.rl_rollout import episode_ids, keep_transitions, mask_matches_gt, rollout_stats
+from src.rl.rollout import episode_ids, keep_transitions, mask_matches_gt, rollout_stats
 
 
 def _rollout(done, positive, steps):
@@ -47,7 +47,7 @@ def test_mask_matches_gt():
 
 
 def test_store_precision_counts_matches_and_background_masks(tmp_path):
-    from src.core.mask_buffer import PseudoMaskBuffer
+    from src.masks.buffer import PseudoMaskBuffer
     from src.evaluation.rl import store_precision
 
     inst = np.r_[np.ones(100, int), np.full(100, 2), np.zeros(200, int)]

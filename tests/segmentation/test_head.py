@@ -306,7 +306,7 @@ def test_postprocess_piece_filter_splits_each_mask_into_its_pieces():
     assert len(postprocess(cls, logits, min_points=0, points=points, piece_gap=3.0, nms_iou=0.5)[0]) == 2
     with pytest.raises(GrabsError, match="piece filter needs the scene's points"):
         postprocess(cls, logits, piece_gap=3.0)
-    from src.core.pieces import mask_pieces
+    from src.geometry.pieces import mask_pieces
     assert mask_pieces(points.numpy(), np.zeros(260, bool), 3.0).shape == (0, 260)
     assert len(mask_pieces(points.numpy(), np.ones(260, bool), 3.0)) == 2
     assert len(mask_pieces(points.numpy(), np.ones(260, bool), 3.0, min_share=0.3)) == 1   # 60 of 260 < 30%

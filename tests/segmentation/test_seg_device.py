@@ -68,10 +68,10 @@ def test_bundle_loads_on_the_cpu_by_default(cache, tmp_path):
 @needs_cuda
 @pytest.mark.parametrize("amp", ["off", "bf16", "fp16"])
 def test_train_step_and_inference_on_cuda(cache, tmp_path, amp):
-    from src.core.mask_buffer import PseudoMaskBuffer
+    from src.masks.buffer import PseudoMaskBuffer
     from segmentation.build import build_backbone
     from src.data.datasets import iter_scenes
-    from src.stages.joint import JointSegmentation
+    from src.rl.joint import JointSegmentation
     from src.stages.seg import SegTrainer, gt_instance_masks
 
     cfg = _cfg(tmp_path, cache, "device=cuda")

@@ -9,7 +9,7 @@ from segmentation.augment import augment_points
 from src.core.config import load_config
 from src.data.datasets import iter_scenes
 from src.core.errors import GrabsError
-from src.core.mask_buffer import PseudoMaskBuffer
+from src.masks.buffer import PseudoMaskBuffer
 from src.evaluation.seg import load_seg_bundle
 from src.stages.seg import SegTrainer, gt_instance_masks, lr_factor, train_seg
 

@@ -28,12 +28,14 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
-from envs.build import build_reward_service, make_env
+from envs.build import make_env
+from src.rl.reward import build_reward_service
 from envs.container_env import VisitPlan
 from policies.build import DevicePolicy
 from policies.scene_policy import ScenePolicy
 from src.core.device import CPU, precision, resolve_device
 from src.core.errors import GrabsError
+from src.data.datasets import training_scenes
 
 
 def priors_host(cfg) -> str:
@@ -51,8 +53,6 @@ def worker_env(cfg: dict, worker: int, workers: int, first_visit: int):
     """Worker `worker` of `workers`: the training env over all training scenes, showing the visits
     first_visit + worker + k * workers, with its own priors service (built in the worker process),
     or with `rl.collector.priors=shared` a client of the trainer's."""
-    from src.stages.rl import training_scenes          # the stage module imports this one
-
     cfg = OmegaConf.create(cfg)
     torch.set_num_threads(1)
     plan = VisitPlan(first=first_visit + worker, stride=workers, lead_in=1)

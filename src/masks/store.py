@@ -1,6 +1,6 @@
 """Pseudo masks merged per scene: the on-disk format, the merge rule, and the read side.
 
-One folder holds the pseudo-mask replay buffer of a run (`src/core/mask_buffer.py`, the only
+One folder holds the pseudo-mask replay buffer of a run (`src/masks/buffer.py`, the only
 writer: `train rl`, and the random-containers baseline). Training reads its merged masks through
 `PseudoMaskStore`, a torchrl `ReplayBuffer` with one item per scene (`train seg`, the joint mode;
 also while RL runs).

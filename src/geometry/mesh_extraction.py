@@ -1,4 +1,4 @@
-"""Marching cubes on an exact grid.
+"""Marching cubes on an exact grid, and dense surface samples of the mesh it gives.
 
 The authors' code built grid coordinates with a true division of integer indices, which shears
 the sample points; here every grid coordinate is `lo + index * spacing` exactly and the same
@@ -42,3 +42,16 @@ def mesh_from_volume(volume: np.ndarray, extent: float, level: float = 0.0) -> t
     verts = verts - extent
     # skimage's normals follow the descending gradient; an SDF grows outwards, so negate them
     return trimesh.Trimesh(vertices=verts, faces=faces, vertex_normals=-normals, process=False)
+
+
+def surface_of_volume(volume: np.ndarray, extent: float, n_samples: int, seed: int = 0) -> np.ndarray | None:
+    """Dense surface samples (n_samples, 3) of an SDF volume (R, R, R) on `grid_points(R, extent)`,
+    or None when it has no zero crossing."""
+    try:
+        mesh = mesh_from_volume(volume, extent)
+    except ValueError:
+        return None
+    if len(mesh.faces) == 0:
+        return None
+    points, _ = trimesh.sample.sample_surface(mesh, n_samples, seed=seed)
+    return np.asarray(points, dtype=np.float32)

@@ -1,11 +1,16 @@
-"""Farthest point sampling and ball query in plain, batched torch (no CUDA-only kernels).
+"""Farthest point sampling and ball query.
 
-Written by hand because the installable implementations here (pytorch3d, pointnet2 ops) need
-compiled CUDA extensions; these run anywhere torch does and match a brute-force loop exactly.
+`farthest_point_sample`, `ball_query` and `gather` are plain, batched torch (no CUDA-only kernels),
+written by hand because the installable implementations here (pytorch3d, pointnet2 ops) need compiled
+CUDA extensions; these run anywhere torch does and match a brute-force loop exactly. They serve the
+networks. `farthest_point_indices` is open3d's sampler on one numpy cloud, for data generation.
 """
 from __future__ import annotations
 
+import numpy as np
+import open3d as o3d
 import torch
+from scipy.spatial import cKDTree
 
 
 def farthest_point_sample(xyz: torch.Tensor, m: int, valid: torch.Tensor | None = None) -> torch.Tensor:
@@ -91,3 +96,11 @@ def gather(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     flat = idx.reshape(b, -1)
     out = torch.gather(x, 1, flat.unsqueeze(-1).expand(-1, -1, x.shape[-1]))
     return out.reshape(*idx.shape, x.shape[-1])
+
+
+def farthest_point_indices(points: np.ndarray, n: int) -> np.ndarray:
+    """Indices (n,) of a farthest-point subset (open3d's sampler, mapped back by exact lookup)."""
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+    picked = np.asarray(cloud.farthest_point_down_sample(int(n)).points)
+    _, idx = cKDTree(points).query(picked)
+    return np.asarray(idx, dtype=np.int64)

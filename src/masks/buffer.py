@@ -2,7 +2,7 @@
 
 `PseudoMaskBuffer(root)` owns one folder (the RL run's `pseudo_masks/`), format version 1:
 
-    format.json, scenes/<id>.npz   the merged masks (format: `src/core/pseudo_masks.py`), what training
+    format.json, scenes/<id>.npz   the merged masks (format: `src/masks/store.py`), what training
                                    reads through `PseudoMaskStore` (`seg.pseudo_masks=<root>`, also while RL runs)
     buffer.json                    the commit record, replaced atomically: format, version, capacity,
                                    max_scene_points, seq (flushes), len, cursor, total (entries ever flushed),
@@ -44,7 +44,7 @@ from torchrl.data import LazyMemmapStorage, ReplayBuffer
 from src.core.atomic import atomic_path, remove_temporaries, save_npz, write_json
 from src.core.errors import GrabsError
 from src.core.folder_lock import FolderLock
-from src.core.pseudo_masks import (PseudoMaskStore, check_thresholds, merge_mask, open_folder, read_scene, scene_path,
+from src.masks.store import (PseudoMaskStore, check_thresholds, merge_mask, open_folder, read_scene, scene_path,
                                    stored_scene_ids, unpack)
 
 BUFFER_FORMAT, BUFFER_VERSION = "grabs-mask-buffer", 1

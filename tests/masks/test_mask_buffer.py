@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from src.core.errors import GrabsError
-from src.core.mask_buffer import PseudoMaskBuffer
+from src.masks.buffer import PseudoMaskBuffer
 from src.core.atomic import save_npz
-from src.core.pseudo_masks import PseudoMaskStore, merge_mask, open_folder
+from src.masks.store import PseudoMaskStore, merge_mask, open_folder
 
 SIZES = {"room_a": 300, "room_b": 420, "room_c": 257}
 
@@ -109,7 +109,7 @@ def test_flush_reopen_and_crash_before_flush(tmp_path, rng):
 
 @pytest.mark.parametrize("where", ["before_commit", "after_commit"])
 def test_kill_inside_flush(tmp_path, rng, monkeypatch, where):
-    import src.core.mask_buffer as mb
+    import src.masks.buffer as mb
 
     ref = PseudoMaskBuffer(tmp_path / "ref", capacity=30, max_scene_points=512)
     buf = PseudoMaskBuffer(tmp_path / "pm", capacity=30, max_scene_points=512)
@@ -196,7 +196,7 @@ def test_more_adds_than_capacity_in_one_flush(tmp_path):
 # test process could inherit a lock held by one of its threads and hang); it appends the entry
 # count of every flush that returned to `log`.
 def _writer_that_kills_itself(root, kill_before, log):
-    import src.core.mask_buffer as mb
+    import src.masks.buffer as mb
 
     writes = [0]
 
@@ -228,7 +228,7 @@ def test_killed_process_reopens_consistent(tmp_path):
 
     root, log = tmp_path / "pm", tmp_path / "flushed.txt"
     fork = multiprocessing.get_context("forkserver")
-    fork.set_forkserver_preload(["src.core.mask_buffer", __name__])
+    fork.set_forkserver_preload(["src.masks.buffer", __name__])
     flushed = 0
     for kill_before in range(12, 20):      # one run per point: each write of a flush (and of a recovery)
         log.write_text("")

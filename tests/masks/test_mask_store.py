@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from src.core.errors import GrabsError
-from src.core.mask_buffer import PseudoMaskBuffer
-from src.core.pseudo_masks import PseudoMaskStore, merge_mask
+from src.masks.buffer import PseudoMaskBuffer
+from src.masks.store import PseudoMaskStore, merge_mask
 
 
 def _mask(n, idx):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from priors.point_ops import ball_query, farthest_point_sample, gather
+from src.geometry.point_ops import ball_query, farthest_point_sample, gather
 from priors.rotation import canonicalise, euler_to_matrix, random_angles, rotate, wrap_angle
 
 

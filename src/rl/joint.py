@@ -22,7 +22,7 @@ from segmentation.backbone import SparseUNet
 from segmentation.build import build_criterion, build_model
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.data.scene import Scene
-from src.core.pseudo_masks import PseudoMaskStore
+from src.masks.store import PseudoMaskStore
 
 
 class JointSegmentation:

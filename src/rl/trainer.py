@@ -22,7 +22,6 @@ are drawn (`rollout_scene`); every random draw stays on the CPU RNGs, checkpoint
 from __future__ import annotations
 
 import time
-from functools import partial
 from pathlib import Path
 
 import torch
@@ -30,28 +29,22 @@ from omegaconf import DictConfig, OmegaConf
 from segmentation.build import build_backbone
 from tqdm import tqdm
 
-from envs.build import build_reward_service, make_container_env, make_env
+from envs.build import make_container_env, make_env
+from src.rl.reward import build_reward_service
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
-from src.data.datasets import load_source, scene_sources
+from src.data.datasets import training_scenes
 from src.core.errors import GrabsError
-from src.core.mask_buffer import PseudoMaskBuffer
-from src.stages.rl_rollout import keep_transitions, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
+from src.masks.buffer import PseudoMaskBuffer
+from src.rl.rollout import keep_transitions, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
 from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed, make_rng
 
 RL_FORMAT = "grabs-rl-checkpoint-v1"
 
-
-def training_scenes(cfg: DictConfig, split: str = "train") -> list:
-    """Lazy loaders (zero-argument callables) of the split's scenes, at most data.scenes[split]."""
-    sources = scene_sources(cfg.data, split, int(cfg.seed))[: int(cfg.data.scenes[split])]
-    if not sources:
-        raise GrabsError(f"no {split} scenes for data={cfg.data.name}")
-    return [partial(load_source, cfg.data, s, split) for s in sources]
 
 
 class RLTrainer:
@@ -97,7 +90,7 @@ class RLTrainer:
         if bool(rl.joint):
             if not self.trainable:
                 raise GrabsError("joint training needs a trained policy (policy=transformer or pointnet), not policy=random")
-            from src.stages.joint import JointSegmentation
+            from src.rl.joint import JointSegmentation
 
             self.joint = JointSegmentation(cfg, self.backbone, self.buffer.reader(int(cfg.rl.masks.min_hits)), make_rng(int(cfg.seed), "rl-joint"))
             self.base.add_scene_listener(self.joint.remember)
@@ -154,8 +147,8 @@ class RLTrainer:
         return rollout_scene(self.env, self.actor, int(self.cfg.rl.max_steps), self.device, self.amp)
 
     def make_collection(self, first_visit: int, workers: int):
-        """The collector workers (`src/stages/rl_collection.py`) from global visit `first_visit`."""
-        from src.stages.rl_collection import SceneCollection
+        """The collector workers (`src/rl/collection.py`) from global visit `first_visit`."""
+        from src.rl.collection import SceneCollection
 
         return SceneCollection(self.cfg, self.actor, self.encoder if self.trainable else None, self.scenes,
                                workers, first_visit, int(self.cfg.rl.iterations))
