@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks.common import machine, write_results  # noqa: E402
 from priors.build import bundle_verdict_settings  # noqa: E402
 from priors.coarse_to_fine import sdf_volume_coarse_to_fine  # noqa: E402
-from priors.evaluation import load_prior_bundle  # noqa: E402
+from priors.bundle import load_prior_bundle  # noqa: E402
 from priors.service import STAGES, PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
 from src.core.config import load_config  # noqa: E402

@@ -32,7 +32,7 @@ from src.core.device import (CPU, autocast, grad_scaler, module_device, resolve_
                              to_numpy)
 from src.data.object_store import ObjectStore  # noqa: E402
 from src.data.rooms import generate_room  # noqa: E402
-from src.evaluation.seg import load_seg_bundle  # noqa: E402
+from segmentation.bundle import load_seg_bundle  # noqa: E402
 from src.stages.seg import gt_instance_masks  # noqa: E402
 
 

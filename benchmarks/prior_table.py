@@ -22,7 +22,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import machine  # noqa: E402
-from priors.evaluation import evaluate_prior, load_prior_bundle  # noqa: E402
+from priors.bundle import load_prior_bundle  # noqa: E402
+from priors.evaluation import evaluate_prior  # noqa: E402
 from src.core.atomic import write_json, write_text  # noqa: E402
 from src.core.config import load_config  # noqa: E402
 from src.stages.pipeline import StageClock  # noqa: E402

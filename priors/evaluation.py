@@ -15,8 +15,7 @@ import torch
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from priors.build import build_diffusion, build_orientation, build_shape_prior, build_verdict_settings
-from priors.latent_reference import LatentReference
+from priors.build import build_verdict_settings
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
 from src.geometry.chamfer import chamfer_distance
@@ -25,47 +24,10 @@ from priors.rotation import random_angles, rotate, wrap_angle
 from priors.symmetry import symmetric_yaw_error, yaw_matrix, yaw_symmetries
 from priors.training_data import PriorBatchSampler
 from src.core.atomic import write_json, write_text
-from src.core.checkpoint import load_checkpoint, load_weights
-from src.core.bundle_config import bundle_errors, stored_section
-from src.core.config import group_choices
 from src.data.object_store import ObjectKey
 from src.data.render import render_gallery
-from src.core.device import CPU, module_device, resolve_device
-from src.core.errors import GrabsError
+from src.core.device import CPU, module_device
 from src.core.seeding import derive_seed
-
-
-def load_prior_bundle(path: str | Path, device=None) -> dict:
-    """Networks (on `device`, default CPU) and configs of a `checkpoints/prior.pt` bundle (or of a
-    run directory holding one)."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / "checkpoints" / "prior.pt"
-    payload = load_checkpoint(path, "grabs-prior", ("kind", "prior_cfg", "data_cfg", "seed", "orientation", "shape_prior"))
-    if payload["kind"] not in group_choices("prior"):
-        raise GrabsError(f"{path}: broken bundle: unknown prior kind {payload['kind']!r}; valid: {', '.join(group_choices('prior'))}")
-    prior_cfg = stored_section(path, payload, "prior_cfg", "prior", ("encoder", "decoder", "objectness"), payload["kind"])
-    data_cfg = stored_section(path, payload, "data_cfg", "data", ("kind",), choice_key="name")
-    with bundle_errors(path):
-        seed = int(payload["seed"])
-        orientation, shape_prior = build_orientation(prior_cfg), build_shape_prior(prior_cfg)
-        load_weights(orientation, payload["orientation"], path, "orientation")
-        load_weights(shape_prior, payload["shape_prior"], path, "shape prior")
-        diffusion = None
-        if payload.get("diffusion") is not None:
-            diffusion = build_diffusion(prior_cfg)
-            load_weights(diffusion, payload["diffusion"], path, "diffusion")
-            diffusion.eval()
-        reference = None
-        if payload.get("latent_reference") is not None:
-            reference = LatentReference.from_state_dict(payload["latent_reference"])
-    if reference is None and bool(prior_cfg.objectness.latent_check.enabled):
-        raise GrabsError(f"{path}: prior.objectness.latent_check is on but the bundle has no latent reference; "
-                         "start its training command again (finished stages are skipped) to write one")
-    device = resolve_device(device or CPU)
-    return {"path": path, "latent_reference": reference, "prior_cfg": prior_cfg, "data_cfg": data_cfg, "seed": seed,
-            "kind": payload["kind"], "orientation": orientation.to(device).eval(), "shape_prior": shape_prior.to(device).eval(),
-            "diffusion": None if diffusion is None else diffusion.to(device)}
 
 
 def without_cut(data_cfg):

@@ -109,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
         return _evaluate_buffers(args)
     if args.what == "seg":
         return _evaluate_seg(args)
-    from priors.evaluation import evaluate_prior, format_prior_table, load_prior_bundle
+    from priors.bundle import load_prior_bundle
+    from priors.evaluation import evaluate_prior, format_prior_table
 
     bundle = load_prior_bundle(args.checkpoint, args.device)
     path = bundle["path"]
@@ -194,7 +195,8 @@ def _evaluate_seg(args) -> int:
                          "not a checkpoint")
     from omegaconf import OmegaConf
 
-    from src.evaluation.seg import evaluate_model, load_seg_bundle, method_label, write_seg_eval
+    from segmentation.bundle import load_seg_bundle
+    from src.evaluation.seg import evaluate_model, method_label, write_seg_eval
 
     model, payload = load_seg_bundle(args.checkpoint, args.device, inference_overrides(args))
     data_cfg = OmegaConf.create(payload["data_cfg"])

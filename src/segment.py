@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     add_inference_arguments(p)
     args = p.parse_args(argv)
 
-    from src.evaluation.seg import load_seg_bundle
+    from segmentation.bundle import load_seg_bundle
 
     out = output_folder(args.out)
     device = resolve_device(args.device)  # a missing GPU: one line, exit 2, before the bundle is read

@@ -99,7 +99,7 @@ def cache(tmp_path_factory):
 
 @pytest.mark.parametrize("name", DEVICES)
 def test_prior_training_and_its_verdicts_run_on_the_configured_device(name, tmp_path, cache):
-    from priors.evaluation import load_prior_bundle
+    from priors.bundle import load_prior_bundle
     from priors.objectness import ObjectnessJudge
     from priors.build import bundle_verdict_settings
     from src.stages.prior import train_prior
@@ -122,7 +122,7 @@ def test_prior_training_and_its_verdicts_run_on_the_configured_device(name, tmp_
 
 @pytest.mark.parametrize("name", DEVICES)
 def test_stage2_and_segmentation_run_on_the_configured_device(name, tmp_path, smoke_rooms_cache):
-    from src.evaluation.seg import load_seg_bundle
+    from segmentation.bundle import load_seg_bundle
     from src.rl.trainer import RLTrainer
     from src.stages.seg import train_seg
 

@@ -19,7 +19,7 @@ from src.evaluate import main as evaluate_main
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator
 from src.evaluation.scannet_export import evaluate_prediction_folder, read_scannet_predictions, write_scannet_predictions
 from src.segment import main as segment_main
-from src.stages.seg import write_seg_bundle
+from segmentation.bundle import write_seg_bundle
 
 
 def write_ply(path, xyz, rgb=None):

@@ -3,7 +3,7 @@ which a split run resumes exactly; the helper restores a network's own weights."
 import pytest
 import torch
 
-from priors.evaluation import load_prior_bundle
+from priors.bundle import load_prior_bundle
 from src.core.config import load_config
 from src.core.weight_average import make_average, weights_of
 from src.stages.prior import train_prior

@@ -36,11 +36,7 @@ def build_baseline(name: str, cfg, service=None, rl_run: str | Path | None = Non
                           float(c.min_radius), float(c.max_radius), float(cfg.rl.masks.merge_iou),
                           float(cfg.rl.masks.containment), int(cfg.seed))
     from src.evaluation.rl import DiscoveryOnly
-    from src.rl.trainer import RLTrainer
+    from src.rl.checkpoint import load_actor
 
-    if rl_run is None or not (Path(rl_run) / "checkpoints" / "rl_last.pt").is_file():
-        raise GrabsError(f"the discovery baseline needs a `train rl` run directory with checkpoints/rl_last.pt, got {rl_run}")
-    trainer = RLTrainer(cfg, Path(rl_run), service=service)
-    trainer.resume()
-    trainer.buffer.close()            # read only: the agent's weights are all it needs
-    return DiscoveryOnly(cfg, trainer.actor, trainer.encoder, service, int(cfg.seed))
+    actor, encoder = load_actor(cfg, rl_run)        # the agent's weights only: the run's buffer stays closed
+    return DiscoveryOnly(cfg, actor, encoder, service, int(cfg.seed))

@@ -12,50 +12,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
-from segmentation.build import build_model
 from tqdm import tqdm
 
 from segmentation.model import SegmentationModel
 from src.core.atomic import write_json, write_text
-from src.core.bundle_config import bundle_errors, stored_section
-from src.core.checkpoint import load_checkpoint, load_weights
-from src.core.device import CPU, module_device, resolve_device, to_device, to_numpy
-from src.core.errors import GrabsError
+from src.core.device import module_device, to_device, to_numpy
 from src.core.paths import scene_file
 from src.data.datasets import iter_scenes
 from src.data.render import render_comparison
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
-
-SEG_FORMAT = "grabs-seg"
-SEG_KEYS = ("targets", "seg_cfg", "data_cfg", "seed", "model")   # what `write_seg_bundle` stores
-
-
-def load_seg_bundle(path: str | Path, device=None, inference: dict | None = None) -> tuple[SegmentationModel, dict]:
-    """A `checkpoints/seg.pt` (or its run directory) -> (model in eval mode on `device`, payload).
-
-    device: cpu | cuda | cuda:N or a torch.device (default CPU); checked before the file is read,
-    so an absent GPU is the one-line GrabsError of `resolve_device`. The weights load onto the CPU
-    and are copied to the model's device, so a bundle trained anywhere runs anywhere. `inference`:
-    `seg.inference` keys (e.g. nms_iou, piece_gap) that replace the bundle's post-processing."""
-    device = resolve_device(CPU if device is None else device)
-    path = Path(path)
-    if path.is_dir():
-        path = path / "checkpoints" / "seg.pt"
-    payload = load_checkpoint(path, SEG_FORMAT, SEG_KEYS)
-    seg_cfg = stored_section(path, payload, "seg_cfg", "seg", ("backbone", "head", "inference"))
-    data_cfg = stored_section(path, payload, "data_cfg", "data", ("kind", "segmentation"), choice_key="name")
-    if inference:
-        unknown = sorted(set(inference) - {"mask_threshold", "min_points", "nms_iou", "piece_gap"})
-        if unknown:
-            raise GrabsError(f"unknown seg.inference key(s): {', '.join(unknown)}")
-        seg_cfg.inference = OmegaConf.merge(seg_cfg.inference, dict(inference))
-    with bundle_errors(path):
-        model = to_device(build_model(seg_cfg, data_cfg), device)
-        load_weights(model, payload["model"], path, "segmentation")
-    payload["path"], payload["data_cfg"] = path, OmegaConf.to_container(data_cfg)   # as checked, defaults filled in
-    return model.eval(), payload
-
 
 def masks_to_instance(masks: np.ndarray, scores: np.ndarray) -> np.ndarray:
     """masks (K, N) bool, scores (K,) -> instance ids (N,) (0 = none): each point takes the

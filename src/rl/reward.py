@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from envs.build import container_max_height
 from priors.build import build_verdict_settings, bundle_verdict_settings
-from priors.evaluation import load_prior_bundle
+from priors.bundle import load_prior_bundle
 from priors.oracle import OraclePrior
 from priors.service import PriorService
 from priors.verdict_cache import VerdictCache

@@ -33,9 +33,10 @@ from envs.build import make_container_env, make_env
 from src.rl.reward import build_reward_service
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
-from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core.checkpoint import load_weights
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.data.datasets import training_scenes
+from src.rl.checkpoint import read_rl_state, rl_checkpoint_path, save_rl_state
 from src.core.errors import GrabsError
 from src.masks.buffer import PseudoMaskBuffer
 from src.rl.rollout import keep_transitions, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
@@ -43,7 +44,6 @@ from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed, make_rng
 
-RL_FORMAT = "grabs-rl-checkpoint-v1"
 
 
 
@@ -52,7 +52,7 @@ class RLTrainer:
 
     def __init__(self, cfg: DictConfig, run_dir: Path, scenes: list | None = None, service=None):
         self.cfg, self.run_dir, rl = cfg, Path(run_dir), cfg.rl
-        self.ckpt = self.run_dir / "checkpoints" / "rl_last.pt"
+        self.ckpt = rl_checkpoint_path(self.run_dir)
         check_config(self.run_dir, cfg)                  # a resumed run keeps its config
         self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
         torch.manual_seed(derive_seed(int(cfg.seed), "rl-init"))
@@ -108,7 +108,7 @@ class RLTrainer:
 
     def save(self) -> None:
         self.buffer.flush()
-        payload = {"format": RL_FORMAT, "iteration": self.iteration, "env": self.base.checkpoint_state(),
+        payload = {"iteration": self.iteration, "env": self.base.checkpoint_state(),
                    "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
                    "config": OmegaConf.to_container(self.cfg, resolve=True), "buffer_total": self.buffer.total}
         payload.update({k: m.state_dict() for k, m in self._modules().items()})
@@ -116,12 +116,12 @@ class RLTrainer:
             payload["optimiser"], payload["scaler"] = self.optimiser.state_dict(), self.scaler.state_dict()
         if self.joint is not None:
             payload["seg_optimiser"], payload["seg_scaler"] = self.joint.optimiser.state_dict(), self.joint.scaler.state_dict()
-        save_checkpoint(self.ckpt, payload)
+        save_rl_state(self.ckpt, payload)
 
     def resume(self) -> bool:
         if not self.ckpt.exists():
             return False
-        state = load_checkpoint(self.ckpt, RL_FORMAT, ("iteration", "env", "rng", "torch_rng", "buffer_total"))
+        state = read_rl_state(self.ckpt)
         for k, m in self._modules().items():
             if k not in state:
                 raise GrabsError(f"{self.ckpt}: no {k} weights (was it written with another policy kind?)")
@@ -248,7 +248,7 @@ class RLTrainer:
         self.logger.close()
         extra = {}
         if self.joint is not None:
-            from src.stages.seg import write_seg_bundle
+            from segmentation.bundle import write_seg_bundle
 
             extra["seg_checkpoint"] = str(write_seg_bundle(self.run_dir / "checkpoints" / "seg.pt", self.cfg,
                                                            self.joint.model, "pseudo"))

@@ -198,7 +198,8 @@ class Pipeline:
     def _evaluate_pretrained(self, path: Path, run_dir: Path) -> dict:
         """`prior.pretrained`: the prior stage only evaluates that bundle (`src.evaluate prior`'s table
         in `<run>/prior/eval/`); stage 2 then uses it."""
-        from priors.evaluation import evaluate_prior, load_prior_bundle
+        from priors.bundle import load_prior_bundle
+        from priors.evaluation import evaluate_prior
 
         if not path.exists():
             raise GrabsError(f"prior.pretrained: {path} does not exist (set prior.pretrained=null to train a prior)")
@@ -256,7 +257,8 @@ class Pipeline:
     def _evaluate_rows(self, run_dir: Path) -> dict:
         """Every row on the test split, by the same evaluator; returns {row: metrics}."""
         from src.baselines.build import build_baseline
-        from src.evaluation.seg import evaluate_model, evaluate_predictor, load_seg_bundle
+        from segmentation.bundle import load_seg_bundle
+        from src.evaluation.seg import evaluate_model, evaluate_predictor
 
         cfg, seed = self.rl_cfg, int(self.cfg.seed)
         min_points, progress = int(cfg.seg.evaluation.min_points), bool(cfg.run.progress)

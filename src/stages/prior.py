@@ -21,6 +21,7 @@ from torch import nn
 from tqdm import tqdm
 
 from priors.build import build_diffusion, build_orientation, build_shape_prior, build_verdict_settings
+from priors.bundle import PRIOR_FORMAT, bundle_path, read_prior_payload, save_prior_bundle
 from priors.orientation import angles_from_sin_cos, orientation_loss
 from priors.symmetry import symmetric_targets
 from priors.rotation import canonicalise, euler_to_matrix, wrap_angle
@@ -37,7 +38,7 @@ from src.core.seeding import derive_seed
 from src.core.weight_average import copy_average_into, make_average, weights_of
 from src.stages.prior_selection import BestValidated
 
-PRIOR_FORMAT = "grabs-prior"
+STAGE_FORMAT = f"{PRIOR_FORMAT}-stage"   # a stage checkpoint of a run (the trainer's; the bundle is priors/bundle.py)
 STAGE_KEYS = ("stage", "iteration", "model", "optimiser", "numpy_rng", "torch_rng")   # a stage checkpoint
 STAGES = ("orientation", "generative", "diffusion")
 
@@ -109,14 +110,12 @@ class PriorTrainer:
     def _init_from(self, path: Path) -> None:
         """`prior.init_from`: the weights of `prior.init_networks` (orientation: f_R, generative:
         f_G) from an existing bundle with the same networks start this run."""
-        if path.is_dir():
-            path = path / "checkpoints" / "prior.pt"
+        path = bundle_path(path)
         networks = [str(n) for n in self.cfg.prior.init_networks]
         unknown = sorted(set(networks) - {"orientation", "generative"})
         if unknown or not networks:
             raise GrabsError(f"prior.init_networks must list orientation and/or generative, got {networks}")
-        payload = load_checkpoint(path, PRIOR_FORMAT, [{"orientation": "orientation", "generative": "shape_prior"}[n]
-                                                      for n in networks])
+        payload = read_prior_payload(path, [{"orientation": "orientation", "generative": "shape_prior"}[n] for n in networks])
         if "orientation" in networks:
             load_weights(self.orientation, payload["orientation"], path, "orientation")
         if "generative" in networks:
@@ -206,7 +205,7 @@ class PriorTrainer:
         path = self.ckpt_dir / f"{stage}.pt"
         start, clock, state = 0, 0.0, {}  # clock: training wall seconds of this stage over every start
         if path.exists():  # resume
-            state = load_checkpoint(path, f"{PRIOR_FORMAT}-stage", STAGE_KEYS)
+            state = load_checkpoint(path, STAGE_FORMAT, STAGE_KEYS)
             load_weights(model, state["model"], path, stage)
             optimiser.load_state_dict(state["optimiser"])
             rng.bit_generator.state = state["numpy_rng"]
@@ -282,14 +281,14 @@ class PriorTrainer:
             if self.ranks.is_main and ((it + 1) % every == 0 or it + 1 == iterations):
                 now = time.perf_counter()
                 clock, tick = clock + now - tick, now
-                save_checkpoint(path, {"format": f"{PRIOR_FORMAT}-stage", "stage": stage, "iteration": it + 1,
+                save_checkpoint(path, {"format": STAGE_FORMAT, "stage": stage, "iteration": it + 1,
                                        "model": model.state_dict(), "optimiser": optimiser.state_dict(),
                                        "numpy_rng": rng.bit_generator.state, "torch_rng": generator.get_state(),
                                        "train_seconds": clock,
                                        **({} if average is None else {"ema": average.state_dict()})})
         self.sampler.clutter_strength = 1.0
         if start >= iterations and path.exists():
-            load_weights(model, load_checkpoint(path, f"{PRIOR_FORMAT}-stage", STAGE_KEYS)["model"], path, stage)
+            load_weights(model, load_checkpoint(path, STAGE_FORMAT, STAGE_KEYS)["model"], path, stage)
         if average is not None:  # the stage's result (and the bundle's weights) is the average
             copy_average_into(model, average)
         selected = None if best is None else best.load_into(model)   # our option: the best validated weights
@@ -344,7 +343,7 @@ class PriorTrainer:
         stages = [self.ckpt_dir / f"{s}.pt" for s in self.cfg.prior.stages]
         if path.exists() and all(p.exists() and p.stat().st_mtime <= path.stat().st_mtime for p in stages):
             try:
-                old = load_checkpoint(path, PRIOR_FORMAT)
+                old = read_prior_payload(path)
             except GrabsError:
                 old = None
             if old is not None and old.get("seed") == int(self.cfg.seed) and \
@@ -356,14 +355,8 @@ class PriorTrainer:
     def bundle(self) -> Path:
         """Write `checkpoints/prior.pt`: every network, the latent reference (if configured) and
         the config sections that built them."""
-        reference = self.latent_reference()
-        payload = {"format": PRIOR_FORMAT, "version": 1, "kind": str(self.cfg.prior.kind),
-                   "prior_cfg": OmegaConf.to_container(self.cfg.prior, resolve=True),
-                   "data_cfg": OmegaConf.to_container(self.cfg.data, resolve=True), "seed": int(self.cfg.seed),
-                   "orientation": self.orientation.state_dict(), "shape_prior": self.shape_prior.state_dict(),
-                   "diffusion": None if self.diffusion is None else self.diffusion.state_dict(),
-                   "latent_reference": None if reference is None else reference.state_dict()}
-        return save_checkpoint(self.ckpt_dir / "prior.pt", payload)
+        return save_prior_bundle(self.ckpt_dir / "prior.pt", self.cfg.prior.kind, self.cfg.prior, self.cfg.data, self.cfg.seed,
+                                 self.orientation, self.shape_prior, self.diffusion, self.latent_reference())
 
 
 def train_prior(cfg: DictConfig, run_dir: Path) -> dict:

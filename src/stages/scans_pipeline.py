@@ -86,7 +86,7 @@ class ScansPipeline(Pipeline):
         return self.write_table(rows)
 
     def _prior_on_crops(self, prior: Path, run_dir: Path) -> dict:
-        from priors.evaluation import load_prior_bundle
+        from priors.bundle import load_prior_bundle
         from src.evaluation.prior_crops import evaluate_prior_on_scans
 
         e, obj = self.cfg.prior.evaluation, self.cfg.prior.objectness
@@ -103,7 +103,7 @@ class ScansPipeline(Pipeline):
     def _evaluate_rows(self, run_dir: Path) -> dict:
         """Every scan through each row's model; the GrabS model's outputs written per scan."""
         from src.data.datasets import iter_scenes
-        from src.evaluation.seg import load_seg_bundle
+        from segmentation.bundle import load_seg_bundle
         from src.segment import write_outputs
 
         cfg, seed = self.cfg, int(self.cfg.seed)

@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 from segmentation.build import build_criterion, build_model
 from tqdm import tqdm
 
 from segmentation.augment import augment_points
-from segmentation.model import SegmentationModel
+from segmentation.bundle import SEG_FORMAT, read_seg_payload, write_seg_bundle
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.core.config import repo_path
 from src.core import distributed
@@ -40,7 +40,7 @@ from src.masks.store import PseudoMaskStore
 from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
 from src.core.seeding import derive_seed
-from src.evaluation.seg import SEG_FORMAT, SEG_KEYS, evaluate_model, method_label, write_seg_eval
+from src.evaluation.seg import evaluate_model, method_label, write_seg_eval
 
 # keys applied afresh when the bundle is written and evaluated: a resumed run may change them
 SEG_FINAL = ("seg.inference.*", "seg.evaluation.*")
@@ -137,7 +137,7 @@ class SegTrainer:
         must be the one `seg.backbone` and `seg.head` build. A resumed run's checkpoint replaces them."""
         if path.is_dir():
             path = path / "checkpoints" / "seg.pt"
-        payload = load_checkpoint(path, SEG_FORMAT, SEG_KEYS)
+        payload = read_seg_payload(path)
         load_weights(self.model, payload["model"], path, "segmentation (seg.init_from)")
 
     def _save(self, epoch: int, step: int) -> None:
@@ -217,15 +217,6 @@ class SegTrainer:
 
     def bundle(self) -> Path:
         return write_seg_bundle(self.ckpt_dir / "seg.pt", self.cfg, self.model, str(self.cfg.seg.targets))
-
-
-def write_seg_bundle(path: Path, cfg: DictConfig, model: SegmentationModel, targets: str) -> Path:
-    """The segmentation bundle (`checkpoints/seg.pt`): weights and the config sections that built them."""
-    return save_checkpoint(path, {
-        "format": SEG_FORMAT, "version": 1, "targets": targets,
-        "seg_cfg": OmegaConf.to_container(cfg.seg, resolve=True),
-        "data_cfg": OmegaConf.to_container(cfg.data, resolve=True), "seed": int(cfg.seed),
-        "model": model.state_dict()})
 
 
 def train_seg(cfg: DictConfig, run_dir: Path) -> dict:

@@ -48,7 +48,8 @@ def test_service_rejects_atypical_latents_without_reconstructing():
 
 
 def test_bundle_carries_the_reference_to_evaluation_and_reward(tmp_path):
-    from priors.evaluation import evaluate_prior, load_prior_bundle
+    from priors.bundle import load_prior_bundle
+    from priors.evaluation import evaluate_prior
     from src.core.checkpoint import load_checkpoint, save_checkpoint
     from src.core.config import load_config
     from src.stages.prior import train_prior

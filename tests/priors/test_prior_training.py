@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from priors.evaluation import load_prior_bundle
+from priors.bundle import load_prior_bundle
 from src.core.config import load_config
 from src.core.errors import GrabsError
 from src.stages.prior import PriorTrainer, train_prior

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from priors.evaluation import load_prior_bundle
+from priors.bundle import load_prior_bundle
 from priors.symmetry import yaw_matrix
 from priors.non_objects import floor_or_wall
 from priors.service import PriorService

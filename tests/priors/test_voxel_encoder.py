@@ -6,7 +6,7 @@ import torch
 
 from priors.build import build_orientation, build_shape_prior, bundle_verdict_settings
 from priors.encoder import PointEncoder
-from priors.evaluation import load_prior_bundle
+from priors.bundle import load_prior_bundle
 from priors.grid_decoder import GridSDFDecoder
 from priors.objectness import ObjectnessJudge
 from priors.voxel_encoder import VoxelEncoder

@@ -10,7 +10,7 @@ import segmentation.scene_frame as scene_frame
 from segmentation.scene_frame import MAX_EXTENT, MAX_POINTS, robust_box, scene_relative_features
 from src.core.errors import GrabsError
 from src.data.scene import load_scene
-from src.evaluation.seg import load_seg_bundle
+from segmentation.bundle import load_seg_bundle
 from src.segment import main as segment_main
 
 ROOT = Path(__file__).resolve().parents[2]

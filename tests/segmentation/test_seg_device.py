@@ -12,7 +12,7 @@ from omegaconf import read_write
 from src.core.config import load_config
 from src.core.device import CPU, module_device, to_device
 from src.core.errors import GrabsError
-from src.evaluation.seg import load_seg_bundle
+from segmentation.bundle import load_seg_bundle
 from src.segment import main as segment_main
 
 no_cuda = pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
@@ -55,7 +55,7 @@ def test_seg_training_on_cuda_without_a_gpu_fails_before_training(cache, tmp_pat
 
 def test_bundle_loads_on_the_cpu_by_default(cache, tmp_path):
     from segmentation.build import build_model
-    from src.stages.seg import write_seg_bundle
+    from segmentation.bundle import write_seg_bundle
 
     cfg = _cfg(tmp_path, cache)
     torch.manual_seed(0)

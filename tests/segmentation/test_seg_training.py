@@ -10,7 +10,7 @@ from src.core.config import load_config
 from src.data.datasets import iter_scenes
 from src.core.errors import GrabsError
 from src.masks.buffer import PseudoMaskBuffer
-from src.evaluation.seg import load_seg_bundle
+from segmentation.bundle import load_seg_bundle
 from src.stages.seg import SegTrainer, gt_instance_masks, lr_factor, train_seg
 
 
