@@ -55,7 +55,7 @@ def time_inference(name: str, model: SegmentationModel, rooms: list) -> dict:
     device = module_device(model)
 
     def segment(room):  # reading the result back to numpy also waits for the device
-        masks, scores = model.segment(to_device(torch.from_numpy(room.points), device))
+        masks, scores = model.segment_scene(room)
         return to_numpy(masks), to_numpy(scores)
 
     segment(rooms[0])  # warm-up

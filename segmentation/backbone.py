@@ -120,16 +120,19 @@ class SparseUNet(nn.Module):
         self.decoder = nn.ModuleList([_blocks(2 * w, w, n, norm) for w in widths[:-1]])
         self.head = nn.Linear(widths[0], out_dim)
 
-    def forward(self, points: list[torch.Tensor], feats: list[torch.Tensor] | None = None) -> list[torch.Tensor]:
-        """B clouds (N_b, 3) [features (N_b, in_dim)] -> B per-point features (N_b, out_dim)."""
+    def forward(self, points: list[torch.Tensor], feats: list[torch.Tensor] | None = None,
+                extra: list[torch.Tensor] | None = None) -> list[torch.Tensor]:
+        """B clouds (N_b, 3) [features (N_b, in_dim)] [extra features (N_b, E)] -> B per-point features (N_b, out_dim)."""
         xyz, f, offset = collate(points, feats)
-        return split_by_offset(self.forward_batched(xyz, offset, f).point_feats, offset)
+        e = None if extra is None else torch.cat(list(extra))
+        return split_by_offset(self.forward_batched(xyz, offset, f, e).point_feats, offset)
 
     def forward_batched(self, points: torch.Tensor, offset: torch.Tensor,
-                        feats: torch.Tensor | None = None) -> BackboneOutput:
+                        feats: torch.Tensor | None = None, extra: torch.Tensor | None = None) -> BackboneOutput:
         """Concatenated clouds (N, 3), offset (B,) cumulative counts, features (N, in_dim).
 
-        Features default to `scene_relative_features` (in_dim must then be 4).
+        Features default to `scene_relative_features` (4), followed by the `extra` per-point features
+        (N, E) when given (colours: in_dim must then be 4 + E).
         """
         check_points(points)
         batch = batch_index_from_offset(offset)
@@ -137,6 +140,8 @@ class SparseUNet(nn.Module):
             raise GrabsError(f"offset ends at {int(offset[-1])} but there are {points.shape[0]} points")
         if feats is None:
             feats = scene_relative_features(points, batch, len(offset))
+            if extra is not None:
+                feats = torch.cat([feats, extra.to(feats.dtype)], dim=1)
         if feats.shape != (points.shape[0], self.in_dim):
             raise GrabsError(f"backbone expects point features ({points.shape[0]}, {self.in_dim}), "
                              f"got {tuple(feats.shape)}")
@@ -163,3 +168,13 @@ class SparseUNet(nn.Module):
         for skip in skips:
             point_to_level.append(skip.parents(2)[point_to_level[-1]])
         return BackboneOutput(voxels.feats[p2v], offset, voxels, p2v, levels, point_to_level[::-1])
+
+
+def with_colour_inputs(state: dict, in_dim: int) -> dict:
+    """A geometry-only network's state dict, its stem widened to `in_dim` inputs with zero weights on
+    the new (colour) ones: the widened network computes what the original did until training moves them."""
+    weight = state.get("backbone.stem.weight")
+    if weight is None or weight.shape[1] >= in_dim:
+        return state
+    pad = weight.new_zeros(weight.shape[0], in_dim - weight.shape[1], weight.shape[2])
+    return {**state, "backbone.stem.weight": torch.cat([weight, pad], dim=1)}

@@ -37,7 +37,11 @@ def build_head(head_cfg, feat_dim: int) -> Mask3DHead:
 def build_model(seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> SegmentationModel:
     """`backbone`: an existing one to share (joint RL + segmentation training); default a new one."""
     settings = resolved_seg_settings(seg_cfg, data_cfg)
-    backbone = build_backbone(seg_cfg.backbone) if backbone is None else backbone
+    colour = bool(seg_cfg.backbone.colour)
+    if backbone is None:
+        backbone = build_backbone(seg_cfg.backbone, in_dim=4 + 3 * colour)
+    elif colour:
+        raise GrabsError("seg.backbone.colour needs the segmentation network's own backbone (not the joint form's shared one)")
     head_cfg = OmegaConf.create({**OmegaConf.to_container(seg_cfg.head), "n_queries": settings["n_queries"]})
     # bundles written before `seg.inference.nms_iou` / `piece_gap` existed take the paper's post-processing
     inference = seg_cfg.inference
@@ -48,7 +52,7 @@ def build_model(seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> Segmen
     if threshold is None or not 0.0 < float(threshold) < 1.0:
         raise GrabsError(f"seg.inference.mask_threshold must be a probability in (0, 1), got {threshold}")
     return SegmentationModel(backbone, build_head(head_cfg, backbone.out_dim), float(threshold),
-                             settings["min_points"], inference.get("nms_iou"), gap)
+                             settings["min_points"], inference.get("nms_iou"), gap, colour)
 
 
 def build_criterion(loss_cfg) -> SetCriterion:

@@ -30,7 +30,7 @@ import trimesh
 from tqdm import tqdm
 
 from src.core.atomic import atomic_path, save_npz
-from src.core.device import CPU, resolve_device, to_device, to_numpy
+from src.core.device import CPU, resolve_device, to_numpy
 from src.data.loaders.scans import expand_sources, load_scan
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             if scene_id in done:
                 raise GrabsError(f"scene id {scene_id} already written from {done[scene_id]}")
             torch.manual_seed(args.seed)
-            masks, scores = model.segment(to_device(torch.from_numpy(scene.points), device))
+            masks, scores = model.segment_scene(scene)
             write_outputs(out, scene_id, scene, to_numpy(masks), to_numpy(scores), label_id, args.format == "scannet",
                           picture=not args.no_pictures)
             done[scene_id] = source

@@ -47,6 +47,8 @@ rooms:                     # synthetic room generation (appendix "Details of Our
                             # inside the room, as a real scan holds (src/data/scan_views.py); raise oversample with it
   contact: null             # our option (null = the paper's): the chance that an object is placed touching one placed
                             # before, facing it (a chair at a table), as real furniture stands
+  colours: null             # our option (null = the paper's: no colours): per_class paints each room when it is loaded
+                            # (a colour per class per room, src/data/room_colours.py), for seg.backbone.colour
   oversample: 2.0           # area-sample oversample x n_points, then farthest-point sampling
   # which object pool each room split draws from; the paper builds training rooms from
   # ShapeNet's *val* objects (so the prior never saw them): object_splits.train=val follows it

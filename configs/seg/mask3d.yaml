@@ -12,6 +12,8 @@ backbone:
   out_dim: 128
   blocks_per_level: 1      # residual blocks per encoder level
   norm: layer              # layer | batch (LayerNorm keeps scenes of a batch independent)
+  colour: false            # our option (false = the paper's geometry only): each point's RGB as 3 more input features;
+                           # every training and segmented scene then needs colours (synthetic rooms: data.rooms.colours)
 head:
   n_queries: null          # null = the dataset's data.segmentation.n_queries (50 real scans, 10 synthetic)
   hidden_dim: 128

@@ -17,6 +17,7 @@ from typing import Iterator
 
 from src.data.loaders import list_s3dis_rooms, list_scannet_scenes, load_s3dis_room, load_scannet_scene
 from src.data.loaders.scans import load_scan, scan_sources
+from src.data.room_colours import room_colours
 from src.data.scene import Scene, load_scene, without_labels
 from src.core.errors import GrabsError
 
@@ -59,7 +60,10 @@ def load_source(data_cfg, source: Path, split: str | None = None) -> Scene:
         scene = load_scan(source, data_cfg.get("label_map"))
         return scene if split == "test" else without_labels(scene)
     if data_cfg.kind == "synthetic":
-        return load_scene(source)
+        scene = load_scene(source)
+        if data_cfg.rooms.colours is not None:
+            scene.colors = room_colours(scene, str(data_cfg.rooms.colours))
+        return scene
     if data_cfg.kind == "npz":   # a room without labels is a scan to discover in, not an error
         return load_scene(source, labels_required=False)
     if data_cfg.kind == "scannet":

@@ -53,6 +53,7 @@ def room_params(data_cfg) -> dict:
     for option in ("scan_views", "contact"):   # an option off: the same hash as rooms made before it existed
         if rooms.get(option) is None:
             rooms.pop(option, None)
+    rooms.pop("colours", None)                  # painted when a room is loaded: the geometry is the same
     return {"version": GENERATOR_VERSION, "rooms": rooms,
             "categories": list(data_cfg.categories), "per_class": dict(data_cfg.objects.per_class)}
 

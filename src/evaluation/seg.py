@@ -11,12 +11,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from segmentation.model import SegmentationModel
 from src.core.atomic import write_json, write_text
-from src.core.device import module_device, to_device, to_numpy
+from src.core.device import to_numpy
 from src.core.paths import scene_file
 from src.data.datasets import iter_scenes
 from src.data.render import render_comparison
@@ -47,11 +46,9 @@ def evaluate_model(model: SegmentationModel, data_cfg, split: str, seed: int, mi
                    n_pictures: int = 3) -> dict:
     """Segment every scene of `split`; returns the metrics plus timing (seconds per scene).
     With `pictures`, the first `n_pictures` scenes are drawn there as ground truth | prediction.
-    Each scene's points go to the model's device; the masks and scores come back as numpy."""
-    device = module_device(model)
-
+    Each scene's points (and colours) go to the model's device; the masks and scores come back as numpy."""
     def predict(scene):
-        masks, scores = model.segment(to_device(torch.from_numpy(scene.points), device))
+        masks, scores = model.segment_scene(scene)
         return to_numpy(masks), to_numpy(scores)
 
     return evaluate_predictor(predict, data_cfg, split, seed, min_points, limit, progress, pictures, n_pictures)

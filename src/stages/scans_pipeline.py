@@ -24,7 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from src.core.atomic import write_json, write_text
 from src.core.config import config_to_yaml, repo_path
-from src.core.device import resolve_device, to_device, to_numpy
+from src.core.device import resolve_device, to_numpy
 from src.core.errors import GrabsError
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
 from src.stages.pipeline import Pipeline, _with, mean_over_seeds, seed_stage
@@ -127,7 +127,7 @@ class ScansPipeline(Pipeline):
                     if net is None:       # no pseudo masks, so no model: it predicts nothing
                         masks, scores = np.zeros((0, scene.num_points), bool), np.zeros(0)
                     else:
-                        m, s = net.segment(to_device(torch.from_numpy(scene.points), device))
+                        m, s = net.segment_scene(scene)
                         masks, scores = to_numpy(m), to_numpy(s)
                     evals[row][k].add(scene, masks, scores)
                     if row == "GrabS (ours)" and k == 0:

@@ -28,6 +28,7 @@ from segmentation.build import build_criterion, build_model
 from tqdm import tqdm
 
 from segmentation.augment import augment_points
+from segmentation.backbone import with_colour_inputs
 from segmentation.bundle import SEG_FORMAT, read_seg_payload, write_seg_bundle
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.core.config import repo_path
@@ -107,6 +108,11 @@ class SegTrainer:
         torch.manual_seed(derive_seed(network_seed(cfg), "seg-init"))
         # built (and initialised) on the CPU, then moved: the same initial weights on every device
         self.model = to_device(build_model(s, cfg.data), self.device)
+        if self.model.colour:
+            uncoloured = [sc.scene_id for sc in self.scenes if sc.colors is None]
+            if uncoloured:
+                raise GrabsError(f"seg.backbone.colour needs coloured scenes, and {uncoloured[0]} has none "
+                                 f"({len(uncoloured)} of {len(self.scenes)}; synthetic rooms: data.rooms.colours=per_class)")
         if s.get("init_from"):
             self._init_from(repo_path(str(s.init_from)))
         self.criterion = build_criterion(s.loss)
@@ -138,7 +144,10 @@ class SegTrainer:
         if path.is_dir():
             path = path / "checkpoints" / "seg.pt"
         payload = read_seg_payload(path)
-        load_weights(self.model, payload["model"], path, "segmentation (seg.init_from)")
+        state = payload["model"]
+        if self.model.colour:    # a geometry-only bundle: its stem takes the colour inputs with zero weights
+            state = with_colour_inputs(state, self.model.backbone.in_dim)
+        load_weights(self.model, state, path, "segmentation (seg.init_from)")
 
     def _save(self, epoch: int, step: int) -> None:
         save_checkpoint(self.ckpt_dir / "seg_last.pt", {
@@ -191,10 +200,11 @@ class SegTrainer:
                 mine = mine or ids[:1]
                 points = to_device([torch.from_numpy(augmented[i]) for i in mine], self.device)
                 tgt = to_device([torch.from_numpy(targets[i]) for i in mine], self.device)
+                colours = [torch.from_numpy(by_id[i].colors) for i in mine] if self.model.colour else None
                 for group in self.optimiser.param_groups:
                     group["lr"] = float(s.lr) * lr_factor(str(s.schedule), (epoch + (b // bs + 1) / n_batches) / epochs)
                 with autocast(self.device, self.amp):
-                    loss = self.criterion(net(points), tgt, self.ranks, share)
+                    loss = self.criterion(net(points, colours), tgt, self.ranks, share)
                 self.optimiser.zero_grad(set_to_none=True)
                 scaled_step(loss["loss"], self.optimiser, self.scaler, self.model.parameters(), float(s.grad_clip))
                 losses.append({k: v.item() for k, v in loss.items() if k in ("loss", "loss_ce", "loss_bce", "loss_dice")})
