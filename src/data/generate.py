@@ -9,7 +9,7 @@ from tqdm import tqdm
 
 from src.data.object_store import ObjectKey, ObjectStore
 from src.data.rooms import generate_room, params_hash, room_params, room_path
-from src.data.scene import Scene, save_scene
+from src.data.scene import save_scene
 
 
 def _room_is_current(path: Path, expected_hash: str) -> bool:
@@ -44,16 +44,6 @@ def generate_objects(data_cfg, seed: int, split: str, n: int, categories, cache_
     for key in tqdm(keys, desc=f"objects/{split}", unit="obj", disable=not progress):
         store.samples(key)
     return keys
-
-
-def rooms_in(folder: str | Path) -> list[Path]:
-    return sorted(Path(folder).glob("*.npz"))
-
-
-def scene_summary(scene: Scene) -> str:
-    objs = scene.meta.get("objects", [])
-    names = ", ".join(o["category"] for o in objs) if objs else f"{len(np.unique(scene.instance[scene.instance > 0]))} instances"
-    return f"{scene.scene_id}: {scene.num_points} points; {names}"
 
 
 def save_object_gallery(store: ObjectStore, keys: list[ObjectKey], out: str | Path, max_shown: int = 24,
