@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from src.evaluation.metrics import InstanceEvaluator, SceneEval, evaluate_scenes, format_table
+from src.evaluation.metrics import InstanceEvaluator, format_table
 
 ALL_KEYS = ("AP", "AP50", "AP25", "RC", "RC50", "RC25", "PR", "PR50", "PR25")
 
@@ -18,19 +18,30 @@ def mask(n, *ranges):
 
 
 def scene(n, gt_ranges, preds, sem=None):
-    """gt_ranges: list of (a, b) -> instance ids 1, 2, ...; preds: list of (score, [ranges])."""
+    """InstanceEvaluator.add arguments (masks, scores, instance, semantic) for one scene.
+
+    gt_ranges: list of (a, b) -> instance ids 1, 2, ...; preds: list of (score, [ranges]).
+    """
     inst = np.zeros(n, dtype=np.int64)
     for i, (a, b) in enumerate(gt_ranges):
         inst[a:b] = i + 1
     masks = np.stack([mask(n, *r) for _, r in preds]) if preds else np.zeros((0, n), dtype=bool)
     scores = np.array([s for s, _ in preds], dtype=float)
     semantic = np.ones(n, dtype=np.int64) if sem is None else np.asarray(sem, dtype=np.int64)
-    return SceneEval(masks, scores, inst, semantic)
+    return masks, scores, inst, semantic
 
 
 def run(*scenes, **kw):
     kw.setdefault("min_points", 1)
-    return evaluate_scenes(scenes, **kw)
+    return evaluate(scenes, **kw)
+
+
+def evaluate(scenes, **kw):
+    """One InstanceEvaluator(**kw) fed every scene, as the evaluation stages feed it."""
+    ev = InstanceEvaluator(**kw)
+    for s in scenes:
+        ev.add(*s)
+    return ev.compute()
 
 
 def test_perfect_predictions():
@@ -155,13 +166,13 @@ def test_multi_scene_pooling():
     # Same result when added one by one.
     ev = InstanceEvaluator(min_points=1)
     for s in (s1, s2):
-        ev.add(s.pred_masks, s.pred_scores, s.gt_instance, s.gt_semantic)
+        ev.add(*s)
     assert ev.compute()["AP"] == pytest.approx(19 / 24)
 
 
 def test_default_min_points_is_100():
     s = scene(300, [(0, 150), (150, 200)], [(0.9, [(0, 150)]), (0.8, [(150, 200)])])
-    res = evaluate_scenes([s])
+    res = evaluate([s])
     assert res["num_gt"] == 1 and res["num_pred"] == 1 and res["AP"] == pytest.approx(1.0)
 
 

@@ -8,8 +8,7 @@ class; "chair" mode (class_ids=[chair_id]) keeps only chair GT and makes every o
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -22,20 +21,6 @@ METRIC_COLUMNS = ("AP", "AP50", "AP25", "RC", "RC50", "RC25", "PR", "PR50", "PR2
 
 class MetricsInputError(GrabsError, ValueError):
     """Malformed evaluator input (a ValueError, and a GrabsError so CLIs print one line)."""
-
-
-@dataclass
-class SceneEval:
-    """Inputs for one scene (N points, K predicted instances).
-
-    pred_masks: (K, N) bool; pred_scores: (K,) float confidences;
-    gt_instance: (N,) int, <= 0 means background / unlabelled (void); gt_semantic: (N,) int.
-    """
-
-    pred_masks: np.ndarray
-    pred_scores: np.ndarray
-    gt_instance: np.ndarray
-    gt_semantic: np.ndarray
 
 
 def _check_inputs(pred_masks, pred_scores, gt_instance, gt_semantic):
@@ -192,14 +177,6 @@ class InstanceEvaluator:
             out[name + "50"] = per[0.5][key]
             out[name + "25"] = per[0.25][key]
         return out
-
-
-def evaluate_scenes(scenes: Iterable[SceneEval], **kwargs) -> dict:
-    """Evaluate SceneEval items with one InstanceEvaluator(**kwargs); returns its compute()."""
-    ev = InstanceEvaluator(**kwargs)
-    for s in scenes:
-        ev.add(s.pred_masks, s.pred_scores, s.gt_instance, s.gt_semantic)
-    return ev.compute()
 
 
 def format_table(results: dict[str, dict], columns=METRIC_COLUMNS) -> str:
