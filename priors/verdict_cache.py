@@ -103,19 +103,6 @@ class VerdictCache:
             self.bytes -= freed
             self.evictions += 1
 
-    def get_or_compute(self, scene_id: Hashable, state: Sequence[float], fn: Callable[[], Any]) -> Any:
-        """The cached verdict, or fn() stored and returned as is (the very object fn returned)."""
-        k = self.key(scene_id, state)
-        item = self._data.get(k)
-        if item is not None:
-            self._data.move_to_end(k)
-            self.hits += 1
-            return item[0]
-        self.misses += 1
-        verdict = fn()
-        self.put(scene_id, state, verdict)
-        return verdict
-
     def __contains__(self, scene_state: tuple[Hashable, Sequence[float]]) -> bool:
         """(scene_id, state) in cache; no counters, no recency change."""
         return self.key(*scene_state) in self._data

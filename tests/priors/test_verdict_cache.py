@@ -47,28 +47,21 @@ def test_lru_eviction_order_and_counters():
     assert len(cache) == 0 and cache.stats()["hits"] == 0 and cache.bytes == 0
 
 
-def test_get_or_compute_returns_exactly_what_fn_returns():
+def test_get_returns_exactly_what_was_put():
     cache = VerdictCache(max_entries=8)
-    calls = []
-
-    def judge(i):
-        def fn():
-            calls.append(i)
-            return Verdict(bool(i % 2), float(i), np.arange(i) % 2 == 0, 10.0 - i)
-        return fn
-
-    fresh = [judge(i)() for i in range(4)]
-    calls.clear()
-    first = [cache.get_or_compute("s", (0.3 * i, 0.0, 1.5), judge(i)) for i in range(4)]
-    again = [cache.get_or_compute("s", (0.3 * i + 1e-13, 0.0, 1.5 * 0.75 / 0.75), judge(i)) for i in range(4)]
-    assert calls == [0, 1, 2, 3]                          # the second pass computed nothing
-    for f, a, b in zip(fresh, first, again):
-        assert a is b                                     # the stored object itself
+    fresh = [Verdict(bool(i % 2), float(i), np.arange(i) % 2 == 0, 10.0 - i) for i in range(4)]
+    for i, verdict in enumerate(fresh):                   # look up, then store the miss (PriorService.score_many)
+        assert cache.get("s", (0.3 * i, 0.0, 1.5)) is None
+        cache.put("s", (0.3 * i, 0.0, 1.5), verdict)
+    again = [cache.get("s", (0.3 * i + 1e-13, 0.0, 1.5 * 0.75 / 0.75)) for i in range(4)]
+    for f, a in zip(fresh, again):
+        assert a is f                                     # the stored object itself
         assert (a.positive, a.chamfer, a.score) == (f.positive, f.chamfer, f.score)
         np.testing.assert_array_equal(a.mask, f.mask)
     assert cache.hits == 4 and cache.misses == 4 and cache.evictions == 0
-    none_cached = cache.get_or_compute("s", (5.0, 5.0, 0.5), lambda: None)
-    assert none_cached is None and cache.get_or_compute("s", (5.0, 5.0, 0.5), lambda: 1) is None  # None is a value
+    missing = object()
+    cache.put("s", (5.0, 5.0, 0.5), None)
+    assert cache.get("s", (5.0, 5.0, 0.5), missing) is None and ("s", (5.0, 5.0, 0.5)) in cache  # None is a value
 
 
 def test_byte_bound_evicts_and_keeps_newest():
