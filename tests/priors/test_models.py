@@ -7,10 +7,11 @@ import torch
 from priors.build import build_diffusion, build_orientation, build_shape_prior
 from priors.diffusion import time_embedding
 from priors.objectness import ObjectnessJudge
+from priors.service import PriorService
 from priors.verdict_settings import VerdictSettings
 from priors.orientation import orientation_loss
-from priors.reconstruction import reconstruct_surface, sdf_volume
 from src.geometry.chamfer import chamfer_distance
+from src.geometry.mesh_extraction import surface_of_volume
 from priors.shape_prior import kl_divergence, sdf_loss
 
 
@@ -126,11 +127,16 @@ class IdentityOrientation(torch.nn.Module):
 
 
 def test_reconstruction_grid_is_exact():
-    vol = sdf_volume(SpherePrior(), torch.zeros(1), resolution=9, extent=1.0)
+    def service(resolution, **kw):
+        return PriorService(IdentityOrientation(), SpherePrior(), sdf_threshold=0.02, chamfer_threshold=0.05,
+                            grid_resolution=resolution, grid_extent=1.0, **kw)
+
+    vol = service(9, coarse_to_fine=False).volumes(torch.zeros(1, 1))[0]
     axis = np.linspace(-1, 1, 9)
     assert vol[4, 4, 4] == pytest.approx(-0.3) and vol[8, 4, 4] == pytest.approx(axis[8] - 0.3)
     assert vol[2, 6, 4] == pytest.approx(math.hypot(axis[2], axis[6]) - 0.3, abs=1e-6)
-    surface = reconstruct_surface(SpherePrior(), torch.zeros(1), 33, 1.0, 2000)
+    # the surface as the prior evaluation takes it: the service's volume, then marching cubes
+    surface = surface_of_volume(service(33).volumes(torch.zeros(1, 1))[0], 1.0, 2000)
     assert np.abs(np.linalg.norm(surface, axis=1) - 0.3).max() < 0.01
 
 
