@@ -21,7 +21,8 @@ from torch import nn
 from segmentation.sparse_conv import SparseConv3d, SparseConvTranspose3d, SubmanifoldConv3d
 from segmentation.sparse_tensor import SparseTensor
 from segmentation.scene_frame import scene_relative_features
-from segmentation.voxelize import batch_index_from_offset, check_points, collate, split_by_offset, voxel_mean, voxelize
+from segmentation.voxelize import (batch_index_from_offset, check_points, collate, devoxelize, split_by_offset, voxel_mean,
+                                   voxelize)
 from src.core.errors import GrabsError
 
 NORMS = ("layer", "batch")
@@ -162,4 +163,4 @@ class SparseUNet(nn.Module):
         point_to_level = [p2v]
         for skip in skips:
             point_to_level.append(skip.parents(2)[point_to_level[-1]])
-        return BackboneOutput(voxels.feats[p2v], offset, voxels, p2v, levels, point_to_level[::-1])
+        return BackboneOutput(devoxelize(voxels.feats, p2v), offset, voxels, p2v, levels, point_to_level[::-1])
