@@ -25,13 +25,12 @@ def build_backbone(cfg: Mapping[str, Any], in_dim: int = 4) -> SparseUNet:
 
 def build_head(head_cfg, feat_dim: int) -> Mask3DHead:
     """From `seg.head` (with `n_queries` resolved) over backbone features of `feat_dim`."""
-    get = head_cfg.get
-    return Mask3DHead(feat_dim, hidden_dim=int(get("hidden_dim", 128)), n_queries=int(head_cfg.n_queries),
-                      n_heads=int(head_cfg.n_heads), ffn_dim=int(head_cfg.ffn_dim), n_layers=int(head_cfg.n_layers),
-                      query_init=str(get("query_init", "learned")), max_attention_points=get("max_attention_points", 2048),
-                      subset_sampling=str(get("subset_sampling", "random")),
-                      masked_attention=bool(get("masked_attention", True)), dropout=float(get("dropout", 0.0)),
-                      mask_position=bool(get("mask_position", False)))
+    h = head_cfg
+    return Mask3DHead(feat_dim, hidden_dim=int(h.hidden_dim), n_queries=int(h.n_queries), n_heads=int(h.n_heads),
+                      ffn_dim=int(h.ffn_dim), n_layers=int(h.n_layers), query_init=str(h.query_init),
+                      max_attention_points=h.max_attention_points, subset_sampling=str(h.subset_sampling),
+                      masked_attention=bool(h.masked_attention), dropout=float(h.dropout),
+                      mask_position=bool(h.mask_position))
 
 
 def build_model(seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> SegmentationModel:
@@ -53,6 +52,6 @@ def build_model(seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> Segmen
 
 def build_criterion(loss_cfg) -> SetCriterion:
     """From `seg.loss`."""
-    points = loss_cfg.get("match_points", None)
+    points = loss_cfg.match_points
     return SetCriterion(float(loss_cfg.class_weight), float(loss_cfg.bce_weight), float(loss_cfg.dice_weight),
                         float(loss_cfg.no_object_weight), None if points is None else int(points))

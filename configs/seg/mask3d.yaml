@@ -19,13 +19,17 @@ head:
   ffn_dim: 1024
   n_layers: 1
   query_init: learned      # learned | fps
-  max_attention_points: 2048   # cross-attention sees a random subset this large; masks cover all points
+  max_attention_points: 2048   # cross-attention sees a subset this large (null: all points); masks cover all points
+  subset_sampling: random  # random | fps: how that subset is drawn
+  masked_attention: true   # each query attends only to the points its previous mask covers (all where it is empty)
+  dropout: 0.0             # in the decoder layers' attention and feed-forward
   mask_position: false     # our option: add a Fourier encoding of xyz to the per-point mask features
 loss:
   class_weight: 2.0
   bce_weight: 5.0
   dice_weight: 2.0
   no_object_weight: 0.1
+  match_points: null       # Hungarian matching costs on this many random points per scene (Mask3D); null = all points
 lr: 1.0e-4
 weight_decay: 0.0
 schedule: constant         # constant | onecycle (linear warm-up 5%, cosine decay to 0)

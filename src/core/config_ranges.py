@@ -124,7 +124,8 @@ RANGES: dict[Range, tuple[str, ...]] = {
         "data.segmentation.n_queries",
         "baselines.hdbscan.min_cluster_size", "baselines.hdbscan.min_samples", "baselines.efem.n_seeds",
         "baselines.random_containers.per_scene"),
-    COUNT.or_null(): ("seg.head.n_queries", "seg.head.max_attention_points", "data.rooms.scan_views"),
+    COUNT.or_null(): ("seg.head.n_queries", "seg.head.max_attention_points", "seg.loss.match_points",
+                      "data.rooms.scan_views"),
     NON_NEGATIVE_COUNT: (
         "seed", "prior.validation.every", "prior.clutter_warmup", "prior.kl_warmup", "rl.ppo.drop_failed_min",
         "rl.container.min_points", "seg.evaluation.min_points", "data.segmentation.min_points",
@@ -156,7 +157,7 @@ RANGES: dict[Range, tuple[str, ...]] = {
     ABOVE_ONE: ("rl.reward.split.gap",),
     ABOVE_ONE.or_null(): ("seg.inference.piece_gap",),
     NON_NEGATIVE: (
-        "*.weight_decay", "seg.loss.*", "rl.ppo.entropy_coef", "rl.ppo.critic_coef", "prior.kl_weight",
+        "*.weight_decay", "seg.loss.*_weight", "rl.ppo.entropy_coef", "rl.ppo.critic_coef", "prior.kl_weight",
         "prior.service.lipschitz", "prior.orientation.l1_weight", "prior.orientation.max_tilt_deg",
         "prior.sdf_loss.far_*", "rl.container.structure.min_extent", "seg.augment.xy_shift",
         "data.objects.clutter.noise_std", "data.objects.clutter.max_fragment_ratio", "data.object_size_bounds.min_spread"),
@@ -166,7 +167,7 @@ RANGES: dict[Range, tuple[str, ...]] = {
     FINITE.or_null(): ("prior.logvar_init",),
     DECAY: ("prior.ema_decay",),
     PROBABILITY: (
-        "rl.ppo.gamma", "rl.ppo.gae_lambda", "rl.ppo.drop_failed_fraction", "rl.masks.merge_iou", "rl.masks.containment",
+        "seg.head.dropout", "rl.ppo.gamma", "rl.ppo.gae_lambda", "rl.ppo.drop_failed_fraction", "rl.masks.merge_iou", "rl.masks.containment",
         "rl.container.structure.min_fraction", "baselines.hdbscan.max_fraction", "prior.objectness.latent_check.quantile",
         "prior.oracle.coverage", "prior.oracle.purity", "prior.sdf_loss.near_fraction", "prior.negatives.p",
         "prior.negatives.*.p", "prior.negatives.*.p_*", "prior.negatives.mixture.max_share", "data.objects.clutter.p_*"),
