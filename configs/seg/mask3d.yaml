@@ -1,6 +1,7 @@
 # Segmentation branch (Mask3D head over the shared sparse U-Net backbone), trained on pseudo masks.
 targets: pseudo            # pseudo | gt (gt = supervised upper bound, labelled as such)
-pseudo_masks: null         # pseudo-mask store written by `train rl` (default: runs/<run.name of rl>/pseudo_masks)
+pseudo_masks: null         # pseudo-mask store written by `train rl` (its runs/<run.name>/pseudo_masks); targets: pseudo
+                           # needs it set (null is refused), `train pipeline` sets it to its own rl run's store
 init_from: null          # our option: a segmentation bundle (e.g. weights/seg_synthetic.pt) whose weights start the
                          # network (fine-tuning); seg.backbone and seg.head must build the same network
 seed: null                 # the network's init and epoch draws; null = the run's seed (the rooms always follow that)
