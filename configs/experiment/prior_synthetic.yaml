@@ -1,5 +1,4 @@
-# The recipe of the prior shipped as `weights/prior_synthetic.pt` until 2026-12-18 (verdict AUC 0.711;
-# superseded by configs/experiment/prior_grid_best.yaml, weights/README.md): the quick networks and data,
+# A stage-1 recipe with the quick networks and data (verdict AUC 0.711; docs/stage1.md):
 # f_G fine-tuned from the quick configuration's 3x-trained prior (tests/fixtures/quick_prior.pt) with
 # three of our options and a 100x stronger KL than quick's, for 1500 iterations.
 extends: quick
