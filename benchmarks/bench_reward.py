@@ -30,7 +30,7 @@ from benchmarks.common import machine, write_results  # noqa: E402
 from priors.build import bundle_verdict_settings  # noqa: E402
 from priors.coarse_to_fine import sdf_volume_coarse_to_fine  # noqa: E402
 from priors.bundle import load_prior_bundle  # noqa: E402
-from priors.service import STAGES, PriorService  # noqa: E402
+from priors.service import VERDICT_STEPS, PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
 from src.core.config import load_config  # noqa: E402
 from src.core.device import CPU, resolve_device  # noqa: E402
@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> dict:
              f"{grid['max_gradient_median']:.1f}, max {grid['max_gradient_max']:.1f}.", "",
              "Where the time goes (wall seconds over all containers, the same run):", "",
              "| step | naive loop (s) | batched service (s) | × |", "|---|---|---|---|"]
-    for step in (*STAGES, "other"):
+    for step in (*VERDICT_STEPS, "other"):
         a, b = stages["naive"][step], stages["batched"][step]
         lines.append(f"| {step} | {a:.3f} | {b:.3f} | {a / b if b > 0 else float('nan'):.1f} |")
     lines += [f"| total | {t_naive:.3f} | {t_batched:.3f} | {result['batched_speedup']:.1f} |", "",

@@ -47,7 +47,7 @@ from src.geometry.mesh_extraction import mesh_from_volume
 
 MASK_SCORE_OFFSET = 10.0  # a positive's mask score is 10 - Chamfer (the paper's)
 REWEIGHT_ROUNDS = ((5.0, 0.2), (20.0, 0.15))  # (sharpness, weight cut) of the authors' two rounds
-STAGES = ("orientation", "encoder", "sdf_points", "grid", "surface")
+VERDICT_STEPS = ("orientation", "encoder", "sdf_points", "grid", "surface")   # the timed steps of a verdict
 
 
 @dataclass
@@ -132,7 +132,7 @@ class PriorService:
         # wall seconds per step, summed over calls (for the benchmark's breakdown): orientation
         # (f_R + canonicalise), encoder (f_G latents), sdf_points (the decoder at the container
         # points), grid (SDF volumes), surface (marching cubes, samples, Chamfer)
-        self.stage_seconds = {k: 0.0 for k in STAGES}
+        self.stage_seconds = {k: 0.0 for k in VERDICT_STEPS}
 
     @classmethod
     def from_bundle(cls, bundle: dict, settings: VerdictSettings | None = None, service_cfg=None,

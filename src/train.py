@@ -30,8 +30,8 @@ from src.core.seeding import seed_everything
 # stages that train data-parallel under torchrun (the others run in one process)
 DATA_PARALLEL = ("seg", "prior")
 
-# stage -> (module, function(cfg, run_dir) -> summary); imported only when the stage runs
-STAGES = {
+# command -> (module, function(cfg, run_dir) -> summary); imported only when the command runs
+COMMANDS = {
     "data": ("src.stages.data", "run_data_stage"),
     "prior": ("src.stages.prior", "train_prior"),
     "seg": ("src.stages.seg", "train_seg"),
@@ -47,12 +47,12 @@ WHOLE_RUN_CONFIG = ("pipeline",)
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m src.train", description="Train a stage of the GrabS pipeline.")
-    p.add_argument("stage", help=f"one of: {', '.join(STAGES)}")
+    p.add_argument("stage", help=f"one of: {', '.join(COMMANDS)}")
     p.add_argument("overrides", nargs="*", help="group choices and dotted overrides, e.g. experiment=smoke rl.ppo.clip=0.2")
     p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     args = p.parse_intermixed_args(argv)  # options may sit between the overrides
-    if args.stage not in STAGES:
-        raise GrabsError(f"unknown stage '{args.stage}'; available: {', '.join(STAGES)}")
+    if args.stage not in COMMANDS:
+        raise GrabsError(f"unknown stage '{args.stage}'; available: {', '.join(COMMANDS)}")
     cfg = load_config(args.overrides)
     if args.stage == "joint":                                 # `train rl` with rl.joint=true
         cfg = load_config([*args.overrides, "rl.joint=true"])
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         run_dir = ranks.broadcast(run_dir if ranks.is_main else None)
         if ranks.is_main:
             print(f"run directory: {run_dir}")
-        module, function = STAGES[args.stage]
+        module, function = COMMANDS[args.stage]
         if args.stage == "pipeline" and cfg.data.kind == "scans":   # your own scans: src/stages/scans_pipeline.py
             module, function = "src.stages.scans_pipeline", "run_scans_pipeline"
         result = getattr(importlib.import_module(module), function)(cfg, run_dir)

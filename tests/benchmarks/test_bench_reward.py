@@ -4,7 +4,7 @@ import json
 from pathlib import Path
 
 from benchmarks.bench_reward import main
-from priors.service import STAGES
+from priors.service import VERDICT_STEPS
 
 FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "quick_prior.pt"
 
@@ -18,8 +18,8 @@ def test_bench_reward_on_the_trained_prior(tmp_path):
     assert saved["cache"]["hits"] == 8                      # the warm pass: every verdict cached
     for scorer, total in (("naive", 8 / saved["naive_per_s"]), ("batched", 8 / saved["batched_per_s"])):
         stages = saved["stage_seconds"][scorer]
-        assert set(stages) == {*STAGES, "other"}
-        assert all(stages[step] > 0 for step in STAGES)      # every step of the service ran, and was timed ...
+        assert set(stages) == {*VERDICT_STEPS, "other"}
+        assert all(stages[step] > 0 for step in VERDICT_STEPS)      # every step of the service ran, and was timed ...
         assert stages["other"] >= 0                          # ... inside this scorer's run (not across runs)
         assert abs(sum(stages.values()) - total) < 1e-6      # "other" closes the sum
     assert "| grid |" in (tmp_path / "out" / "reward.md").read_text()
