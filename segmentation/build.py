@@ -38,7 +38,7 @@ def build_model(seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> Segmen
     settings = resolved_seg_settings(seg_cfg, data_cfg)
     backbone = build_backbone(seg_cfg.backbone) if backbone is None else backbone
     head_cfg = OmegaConf.create({**OmegaConf.to_container(seg_cfg.head), "n_queries": settings["n_queries"]})
-    # bundles written before `seg.inference.nms_iou` / `piece_gap` existed take the paper's post-processing
+    # a seg config without `nms_iou` / `piece_gap` gets the paper's post-processing (neither)
     inference = seg_cfg.inference
     gap = inference.get("piece_gap")
     if gap is not None and not float(gap) > 1.0:

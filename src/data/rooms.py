@@ -50,7 +50,7 @@ class PlacedObject:
 def room_params(data_cfg) -> dict:
     """Everything that determines a room besides its seed (hashed into the cache check)."""
     rooms = OmegaConf.to_container(data_cfg.rooms, resolve=True)
-    for option in ("scan_views", "contact"):   # an option off: the same hash as rooms made before it existed
+    for option in ("scan_views", "contact"):   # an option off (null) is left out: the hash of a config without the key
         if rooms.get(option) is None:
             rooms.pop(option, None)
     return {"version": GENERATOR_VERSION, "rooms": rooms,

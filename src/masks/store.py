@@ -14,7 +14,7 @@ On-disk format (version 1) of the merged masks:
         scores    (K,) float32             10 - Chamfer of the verdict that produced the mask
         hits      (K,) int32               positives that found the mask: the one that produced it, those
                                            it replaced and every later one merged into it (IoU >= 0.5 and
-                                           no higher score); files written before this key read as 1 each
+                                           no higher score); a file without this key reads as 1 each
         version   ()  int64                incremented on every rewrite of this scene
 
 Every scene file is replaced atomically (written beside, then renamed), so a reader never sees
