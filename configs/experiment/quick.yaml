@@ -42,7 +42,7 @@ seg:
   batch_size: 4
   epochs: 24
   network_seeds: 2   # each row the mean of two networks: with the schedule annealed to 0, two seeds on the same pseudo masks
-                     # differ by 0.05-1.1 AP50 (up to 6 before; docs/measurements/stage2.md, 13th session)
+                     # differ by 0.05-1.1 AP50 (docs/measurements/stage2.md, 13th session)
   inference:
     nms_iou: 0.5     # mask NMS: +2.2 AP50 for the GrabS, random and supervised rows of a quick run
     piece_gap: 3.0   # each mask split into its pieces: +7.7 AP50 for the GrabS branch of a quick run (docs/measurements/stage2.md)
