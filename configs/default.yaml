@@ -21,7 +21,8 @@ run:
   wandb_project: grabs
   progress: true         # tqdm progress bars
   deterministic: true    # torch's deterministic algorithms: the same seed gives the same run (false: maybe faster on a GPU)
-  results: results       # the pipeline writes its table to <results>/<experiment>/
+  results: runs/results  # the pipeline writes its table to <results>/<experiment>/ (run.results=results: the
+                         # committed tables of results/)
   allow_config_change: false  # true: resume a run whose config.yaml differs in keys that change the result
                          # (otherwise a one-line error naming them; docs/safety.md)
 

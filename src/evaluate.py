@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     sub = p.add_subparsers(dest="what", required=True)
     prior = sub.add_parser("prior", help="orientation error, reconstructions and the objectness verdict")
     prior.add_argument("checkpoint", help="a prior bundle (checkpoints/prior.pt) or its run directory")
-    prior.add_argument("--out", default=None, help="output folder (default: <run>/eval, or results/priors/<name> "
+    prior.add_argument("--out", default=None, help="output folder (default: <run>/eval, or runs/eval/prior_<name> "
                                                    "for a bundle outside a run's checkpoints/)")
     prior.add_argument("--objects-per-class", type=int, default=None)
     prior.add_argument("--non-objects-per-kind", type=int, default=None)
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     base.add_argument("--split", default="test")
     base.add_argument("--limit", type=int, default=None)
     base.add_argument("--min-points", type=int, default=100)
-    base.add_argument("--out", default=None, help="output stem (default: results/baselines/<name>_<split>)")
+    base.add_argument("--out", default=None, help="output stem (default: runs/eval/baseline_<name>_<split>)")
     base.add_argument("--no-progress", action="store_true")
     buf = sub.add_parser("buffer", help="what pseudo-mask buffers hold against ground truth: IoU, kinds of error, "
                                         "precision over RL iterations")
@@ -116,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     path = bundle["path"]
     if args.scans is not None:
         return _evaluate_prior_on_scans(args, bundle)
-    default = path.parent.parent / "eval" if path.parent.name == "checkpoints" else Path("results") / "priors" / path.stem
+    default = path.parent.parent / "eval" if path.parent.name == "checkpoints" else Path("runs") / "eval" / f"prior_{path.stem}"
     out = Path(args.out) if args.out else default if args.split == "test" else default / args.split
     summary = evaluate_prior(bundle, out, args.objects_per_class, args.non_objects_per_kind, args.cache_dir,
                              progress=not args.no_progress, split=args.split)
@@ -154,7 +154,7 @@ def _evaluate_baseline(args) -> int:
 
     cfg = load_config(args.overrides)
     predict = build_baseline(args.name, cfg, rl_run=args.rl_run)
-    out = Path(args.out) if args.out else Path("results") / "baselines" / f"{args.name}_{args.split}"
+    out = Path(args.out) if args.out else Path("runs") / "eval" / f"baseline_{args.name}_{args.split}"
     torch.manual_seed(int(cfg.seed))
     result = evaluate_predictor(predict, cfg.data, args.split, int(cfg.seed), args.min_points, args.limit,
                                 progress=not args.no_progress, pictures=out.parent / f"pictures_{args.name}",

@@ -21,7 +21,7 @@ import argparse
 import importlib
 
 from src.core import distributed
-from src.core.config import config_to_yaml, load_config
+from src.core.config import CONFIG_DIR, config_to_yaml, group_choices, load_config
 from src.core.errors import GrabsError, run_cli
 from src.core.run_dir import open_run_dir, record_config
 from src.core.seeding import seed_everything
@@ -45,8 +45,18 @@ COMMANDS = {
 WHOLE_RUN_CONFIG = ("pipeline",)
 
 
+def experiments_help() -> str:
+    """One line per experiment: its name and the first line of its file's header comment."""
+    lines = ["experiments (experiment=NAME, applied last; default paper):"]
+    for name in group_choices("experiment"):
+        first = (CONFIG_DIR / "experiment" / f"{name}.yaml").read_text().split("\n", 1)[0]
+        lines.append(f"  {name:28s} {first.lstrip('#').strip()}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m src.train", description="Train a stage of the GrabS pipeline.")
+    p = argparse.ArgumentParser(prog="python -m src.train", description="Train a stage of the GrabS pipeline.",
+                                epilog=experiments_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("stage", help=f"one of: {', '.join(COMMANDS)}")
     p.add_argument("overrides", nargs="*", help="group choices and dotted overrides, e.g. experiment=smoke rl.ppo.clip=0.2")
     p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")

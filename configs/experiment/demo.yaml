@@ -1,3 +1,5 @@
+# Every stage of `quick`, sized to finish in minutes on 2 CPU cores (`make demo`).
+#
 # `make demo`: the pipeline of `experiment=quick`, with its agent and its options (listed in quick.yaml's
 # header), sized to finish in minutes on 2 CPU cores: fewer rooms and objects, 20 RL iterations, one
 # network per segmentation row, briefly trained, no paper-reward row. A demonstration of the

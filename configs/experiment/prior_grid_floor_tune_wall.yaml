@@ -1,3 +1,5 @@
+# The recipe of the shipped prior's last step (docs/prior_recipe.md).
+#
 # The recipe of the shipped prior (weights/prior_synthetic.pt; weights/README.md): its last step, a
 # fine-tune of both networks of the bundle `vg-floor-tune-share` on the quick data. The commands of
 # every step before it, each this file with overrides: docs/prior_recipe.md.

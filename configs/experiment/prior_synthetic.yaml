@@ -1,3 +1,5 @@
+# A stage-1 recipe on the quick networks and data (verdict AUC 0.711).
+#
 # A stage-1 recipe with the quick networks and data (verdict AUC 0.711; docs/stage1.md):
 # f_G fine-tuned from the quick configuration's 3x-trained prior (tests/fixtures/quick_prior.pt) with
 # three of our options and a 100x stronger KL than quick's, for 1500 iterations.

@@ -1,3 +1,5 @@
+# A meaningful run on 2 CPU cores with our options (the README's synthetic table, about 1.6 h).
+#
 # A meaningful run on 2 CPU cores: fewer and smaller samples and networks, shorter budgets. It also
 # turns on these options beside the paper (each documented where it is defined):
 #   prior.pretrained (the shipped prior), prior.decoder.fourier_frequencies and latent_scale,

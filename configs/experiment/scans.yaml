@@ -1,3 +1,5 @@
+# GrabS on a folder of your own scans (data.root=MY_SCANS).
+#
 # GrabS on a folder of your own scans (data=scans: z up, metres, labelled or not):
 #   python -m src.train pipeline experiment=scans data.root=MY_SCANS
 # discovery with the shipped prior on the scans' points, the segmentation branch trained on what the agent

@@ -1,4 +1,4 @@
-# Seconds, for tests: tiny sizes everywhere, no wandb, no progress bars.
+# Seconds, for the tests: tiny sizes everywhere, no wandb, no progress bars.
 run:
   wandb: disabled
   progress: false
