@@ -19,7 +19,7 @@ def build_encoder(encoder_cfg) -> PointEncoder:
 
 def build_shape_encoder(encoder_cfg) -> PointEncoder | VoxelEncoder:
     """f_G's encoder: PointNet++ (the paper's, `shape_kind: pointnet2`) or our occupancy CNN (`voxel`)."""
-    kind = str(encoder_cfg.get("shape_kind", "pointnet2"))
+    kind = str(encoder_cfg.shape_kind)
     if kind == "pointnet2":
         return build_encoder(encoder_cfg)
     if kind == "voxel":
@@ -39,8 +39,8 @@ def build_shape_prior(prior_cfg) -> ShapePrior:
                       int(prior_cfg.decoder.width), int(prior_cfg.decoder.n_blocks), kind=kind,
                       fourier_frequencies=int(prior_cfg.decoder.fourier_frequencies),
                       latent_scale=float(prior_cfg.decoder.latent_scale),
-                      logvar_init=None if prior_cfg.get("logvar_init") is None else float(prior_cfg.logvar_init),
-                      latent_norm=str(prior_cfg.get("latent_norm", "none")),
+                      logvar_init=None if prior_cfg.logvar_init is None else float(prior_cfg.logvar_init),
+                      latent_norm=str(prior_cfg.latent_norm),
                       decoder_kind=str(prior_cfg.decoder.kind),
                       grid={"resolution": int(g.resolution), "channels": int(g.channels), "extent": float(g.extent)})
 
@@ -69,7 +69,7 @@ def build_verdict_settings(prior_cfg, chamfer_threshold: float) -> VerdictSettin
     return VerdictSettings(float(o.sdf_threshold), float(chamfer_threshold), bool(o.reweight_rounds),
                            int(o.min_candidate_points), int(m.grid_resolution), float(m.grid_extent),
                            int(m.n_surface_samples), int(prior_cfg.diffusion.ddim_steps),
-                           input_scale(o.get("input_scale")))
+                           input_scale(o.input_scale))
 
 
 def bundle_verdict_settings(bundle: dict) -> VerdictSettings:

@@ -98,19 +98,17 @@ class PriorBatchSampler:
         neg = self.prior_cfg.negatives
         admitted = with_sdf if negatives is None else negatives
         p_structure = float(neg.p) if admitted else 0.0
-        partial_cfg = neg.get("partial")
-        p_partial = float(partial_cfg.p) if admitted and partial_cfg is not None else 0.0
-        mixture_cfg = neg.get("mixture")
-        p_mixture = float(mixture_cfg.p) if admitted and mixture_cfg is not None else 0.0
-        floor_cfg = neg.get("on_floor")
-        p_on_floor = float(floor_cfg.p) if admitted and floor_cfg is not None else 0.0
+        partial_cfg, mixture_cfg, floor_cfg = neg.partial, neg.mixture, neg.on_floor
+        p_partial = float(partial_cfg.p) if admitted else 0.0
+        p_mixture = float(mixture_cfg.p) if admitted else 0.0
+        p_on_floor = float(floor_cfg.p) if admitted else 0.0
         if p_on_floor > 0 and not (0.0 < min(floor_cfg.keep) <= max(floor_cfg.keep) <= 1.0
                                    and 0.0 <= min(floor_cfg.floor_share) <= max(floor_cfg.floor_share) < 1.0):
             raise GrabsError("prior.negatives.on_floor needs 0 < keep <= 1 and 0 <= floor_share < 1, got "
                              f"keep {list(floor_cfg.keep)}, floor_share {list(floor_cfg.floor_share)}")
         if p_mixture > 0 and not 0.5 < float(mixture_cfg.max_share) <= 1.0:
             raise GrabsError(f"prior.negatives.mixture.max_share must lie in (0.5, 1], got {mixture_cfg.max_share}")
-        symmetric = bool(self.prior_cfg.orientation.get("symmetric_loss", False))
+        symmetric = bool(self.prior_cfg.orientation.symmetric_loss)
         clouds, masks, queries, sdfs, turns = [], [], [], [], []
         for key in keys:
             # our option (p 0 = the paper, and no draw): a sample of room structure only, whose

@@ -218,7 +218,7 @@ class PriorTrainer:
         model.train().requires_grad_(True)
         # our option (0 = the paper): an EMA of the weights, which validation and the bundle use; a
         # checkpoint written without one starts it from the weights it resumes with
-        average = make_average(model, float(self.cfg.prior.get("ema_decay", 0.0)))
+        average = make_average(model, float(self.cfg.prior.ema_decay))
         if average is not None and "ema" in state:
             average.load_state_dict(state["ema"])
         if self.ranks.is_main:                           # iterations after the checkpoint are trained again
@@ -232,11 +232,11 @@ class PriorTrainer:
         bar = tqdm(range(start, iterations), desc=f"prior/{stage}", disable=not self.cfg.run.progress,
                    initial=start, total=iterations)
         p = self.cfg.prior
-        clutter_warmup = int(p.get("clutter_warmup", 0) or 0) if stage == "generative" else 0
-        kl_warmup = int(p.get("kl_warmup", 0) or 0) if stage == "generative" else 0
-        milestones = [int(m) for m in p.get("lr_milestones", [])] if stage == "generative" else []
+        clutter_warmup = int(p.clutter_warmup) if stage == "generative" else 0
+        kl_warmup = int(p.kl_warmup) if stage == "generative" else 0
+        milestones = [int(m) for m in p.lr_milestones] if stage == "generative" else []
         validate_every = int(p.validation.every) if self.ranks.is_main else 0
-        select = str(p.validation.get("select", "last"))
+        select = str(p.validation.select)
         if select not in ("last", "best"):
             raise GrabsError(f"prior.validation.select must be last or best, got {select}")
         if select == "best" and not int(p.validation.every):
