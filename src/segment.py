@@ -8,7 +8,8 @@ folders of them, expanded to their scenes. CKPT: a segmentation bundle or its ru
 Per scene, in DIR:
   <scene>.npz  points (N, 3), masks (K, N) bool, scores (K,) best first, instance (N,) (0 = none;
                each point takes its best-scoring mask), label_id
-  <scene>.ply  the points coloured by predicted instance (unassigned points grey)
+  <scene>.ply  the points coloured by predicted instance (unassigned points grey), with per-vertex
+               `instance` (as in the .npz) and `score` (its mask's score; 0 for none) properties
   <scene>.png  the prediction; ground truth | prediction where the input is labelled
   scannet/<scene>.txt + scannet/predicted_masks/  with --format scannet (src/evaluation/scannet_export.py)
 
@@ -45,10 +46,15 @@ def bundle_label_id(payload: dict) -> int:
     return int(class_ids[0]) if class_ids else 1
 
 
-def write_ply(path: Path, points: np.ndarray, instance: np.ndarray) -> None:
-    """points (N, 3), predicted instance ids (N,) -> a coloured point-cloud PLY (atomic)."""
+def write_ply(path: Path, points: np.ndarray, instance: np.ndarray, score: np.ndarray) -> None:
+    """points (N, 3), predicted instance ids (N,) (0 = none), their masks' scores (N,) -> a binary PLY
+    point cloud (atomic) with per-vertex colours, `instance` (int) and `score` (float), for filtering
+    by instance in CloudCompare or MeshLab. trimesh writes custom vertex properties only for a mesh,
+    so the points go out as a mesh with no faces."""
     rgb = np.round(instance_colors(instance) * 255).astype(np.uint8)
-    cloud = trimesh.PointCloud(points, colors=np.concatenate([rgb, np.full((len(rgb), 1), 255, np.uint8)], 1))
+    cloud = trimesh.Trimesh(vertices=points, vertex_colors=np.concatenate([rgb, np.full((len(rgb), 1), 255, np.uint8)], 1),
+                            vertex_attributes={"instance": np.asarray(instance, np.int32),
+                                               "score": np.asarray(score, np.float32)}, process=False)
     with atomic_path(path, suffix=".ply") as tmp:
         cloud.export(tmp, file_type="ply")
 
@@ -62,7 +68,7 @@ def write_outputs(out: Path, scene_id: str, scene: Scene, masks: np.ndarray, sco
     file_name(scene_id, "scene id")                        # it names every output below
     save_npz(out / f"{scene_id}.npz", points=scene.points, masks=masks, scores=scores.astype(np.float32),
              instance=pred, label_id=np.int64(label_id))
-    write_ply(out / f"{scene_id}.ply", scene.points, pred)
+    write_ply(out / f"{scene_id}.ply", scene.points, pred, np.concatenate([[0.0], scores])[pred])
     if picture:
         if (scene.instance > 0).any():
             render_comparison(scene.points, [("ground truth", scene.instance), ("prediction", pred)],

@@ -72,6 +72,11 @@ def test_segment_writes_outputs_and_skips_bad_inputs(env):
         assert len(cloud.vertices) == len(points) and np.allclose(cloud.vertices, points)
         grey = (np.asarray(cloud.colors)[:, :3] == 199).all(1)  # BACKGROUND_RGB 0.78 -> 199
         assert np.array_equal(grey, ~masks.any(0))
+        vertex = cloud.metadata["_ply_raw"]["vertex"]["data"]        # the PLY's own per-vertex properties
+        assert vertex["instance"].dtype == np.int32 and vertex["score"].dtype == np.float32
+        instance = np.load(env.out / f"{sid}.npz")["instance"]
+        assert np.array_equal(vertex["instance"], instance)
+        assert np.array_equal(vertex["score"], np.concatenate([[0], scores])[instance].astype(np.float32))
         lines = (env.out / "scannet" / f"{sid}.txt").read_text().splitlines()
         assert len(lines) == len(scores) and lines[0].startswith(f"predicted_masks/{sid}_0.txt 1 ")
         # the exported files hold exactly the masks and scores of the .npz
