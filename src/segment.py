@@ -1,9 +1,10 @@
-"""`python -m src.segment INPUT... --ckpt CKPT --out DIR [--format scannet] [--device cuda]` — segment scans with a
-trained model.
+"""`python -m src.segment INPUT... [--ckpt CKPT] --out DIR [--format scannet] [--device cuda]` — segment scans
+with a trained model (the Python form: `from src import segment, segment_files`, src/api.py).
 
 INPUT: any scan `src/data/loaders/scans.py` reads, labelled or not: room `.npz` files, `.ply` point
 clouds or meshes, VoteNet `<scene>_vert.npy` scans, ScanNet scene folders, S3DIS room folders, or
-folders of them, expanded to their scenes. CKPT: a segmentation bundle or its run directory.
+folders of them, expanded to their scenes. CKPT: a segmentation bundle or its run directory (default:
+the shipped weights/seg_synthetic.pt).
 
 Per scene, in DIR:
   <scene>.npz  points (N, 3), masks (K, N) bool, scores (K,) best first, instance (N,) (0 = none;
@@ -25,14 +26,16 @@ import argparse
 import sys
 from pathlib import Path
 
+import types
+
 import numpy as np
-import torch
 import trimesh
 from tqdm import tqdm
 
+from src.api import load_model, load_source, run_model
 from src.core.atomic import atomic_path, save_npz
-from src.core.device import CPU, resolve_device, to_device, to_numpy
-from src.data.loaders.scans import expand_sources, load_scan
+from src.core.device import CPU
+from src.data.loaders.scans import expand_sources
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene
 from src.core.errors import GrabsError, run_cli
@@ -83,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m src.segment", description="Segment point clouds with a trained model.")
     p.add_argument("inputs", nargs="+", metavar="INPUT", help=".npz rooms, .ply scans, VoteNet *_vert.npy scans, ScanNet/S3DIS scene folders "
                                                               "or folders of them")
-    p.add_argument("--ckpt", required=True, help="a segmentation bundle (checkpoints/seg.pt) or its run directory")
+    p.add_argument("--ckpt", default=None, help="a segmentation bundle (checkpoints/seg.pt) or its run directory "
+                                                "(default: the shipped weights/seg_synthetic.pt)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--format", choices=("scannet",), default=None, help="also write the ScanNet benchmark layout")
     p.add_argument("--label-map", default=None, help="ScanNet scannetv2-labels.combined.tsv for labelled scene "
@@ -95,29 +99,20 @@ def main(argv: list[str] | None = None) -> int:
     add_inference_arguments(p)
     args = p.parse_args(argv)
 
-    from segmentation.bundle import load_seg_bundle
-
     out = output_folder(args.out)
-    device = resolve_device(args.device)  # a missing GPU: one line, exit 2, before the bundle is read
-    model, payload = load_seg_bundle(args.ckpt, device, inference_overrides(args))
+    model, payload = load_model(args.ckpt, args.device, inference_overrides(args))
     label_id = bundle_label_id(payload)
     out.mkdir(parents=True, exist_ok=True)
     sources = expand_sources(args.inputs)
     failed, done = [], {}
     for source in tqdm(sources, desc="segment", unit="scene", disable=args.no_progress):
         try:
-            try:
-                scene = load_scan(source, args.label_map)
-                scene_id = scene.scene_id
-            except GrabsError:
-                raise
-            except Exception as exc:  # any unreadable file: skipped, never the end of the batch
-                raise GrabsError(f"{source}: unreadable ({type(exc).__name__}: {exc})") from None
+            scene = load_source(source, args.label_map)   # an unreadable file: skipped, never the end of the batch
+            scene_id = scene.scene_id
             if scene_id in done:
                 raise GrabsError(f"scene id {scene_id} already written from {done[scene_id]}")
-            torch.manual_seed(args.seed)
-            masks, scores = model.segment(to_device(torch.from_numpy(scene.points), device))
-            write_outputs(out, scene_id, scene, to_numpy(masks), to_numpy(scores), label_id, args.format == "scannet",
+            masks, scores = run_model(model, scene.points, args.seed)
+            write_outputs(out, scene_id, scene, masks, scores, label_id, args.format == "scannet",
                           picture=not args.no_pictures)
             done[scene_id] = source
         except (GrabsError, OSError, ValueError) as exc:
@@ -128,6 +123,18 @@ def main(argv: list[str] | None = None) -> int:
           + (f"; {len(failed)} skipped" if failed else ""))
     return 1 if failed else 0
 
+
+class _CallableModule(types.ModuleType):
+    """Python binds a package's submodule to the package attribute of its name, so `from src import
+    segment` finds this module once it has been imported; calling it is the API's `segment`."""
+
+    def __call__(self, *args, **kwargs):
+        from src.api import segment
+
+        return segment(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
 
 if __name__ == "__main__":
     run_cli(main)

@@ -1,9 +1,9 @@
 """The floor plan of docs/design.md, checked from the imports themselves (function-level ones included).
 
 Ground: src.core, src.geometry, src.data, src.masks. Lower: envs, policies, priors, segmentation, which
-import only the ground (and themselves). Roof: src.rl, src.stages, src.evaluation, src.baselines and the
-entry points, which may import anything below. No import climbs, and no modules import each other in a
-cycle."""
+import only the ground (and themselves). Roof: src.rl, src.stages, src.evaluation, src.baselines, the API
+(src.api, re-exported by src/__init__.py) and the entry points, which may import anything below. No
+import climbs, and no modules import each other in a cycle."""
 from __future__ import annotations
 
 import ast
@@ -12,7 +12,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("src", "envs", "policies", "priors", "segmentation")
 GROUND = ("core", "geometry", "data", "masks")
-ROOF = ("rl", "stages", "evaluation", "baselines", "train", "evaluate", "segment")
+ROOF = ("rl", "stages", "evaluation", "baselines", "api", "train", "evaluate", "segment")
 LEVEL = {"ground": 0, "lower": 1, "roof": 2}
 
 
@@ -41,7 +41,9 @@ def floor(module: str) -> str:
     parts = module.split(".")
     if parts[0] != "src":
         return "lower"
-    if len(parts) == 1 or parts[1] in GROUND:
+    if len(parts) == 1:
+        return "roof"                   # src/__init__.py: the API's front door (src/api.py), imported lazily
+    if parts[1] in GROUND:
         return "ground"
     assert parts[1] in ROOF, f"{module}: a src/ package the floor plan does not name (tests/test_layers.py)"
     return "roof"
