@@ -18,7 +18,10 @@ from omegaconf.errors import OmegaConfBaseException
 from src.core.config_ranges import check_ranges, range_of
 from src.core.errors import GrabsError
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+# An installed wheel carries configs/ (and the shipped weights/seg_synthetic.pt) under src/_shipped/
+# (setup.py); a checkout has no such folder and reads the repository's top-level configs/.
+_SHIPPED = Path(__file__).resolve().parents[1] / "_shipped"
+CONFIG_DIR = (_SHIPPED if _SHIPPED.is_dir() else Path(__file__).resolve().parents[2]) / "configs"
 EXPERIMENT_GROUP = "experiment"
 
 
@@ -192,7 +195,8 @@ def load_config(overrides: Iterable[str] = (), config_dir: Path | str = CONFIG_D
 
 def repo_path(path: str) -> Path:
     """A relative path from the working directory where it exists there, else from the repository
-    root (so config values such as `weights/prior_synthetic.pt` work from any working directory)."""
+    root, or from src/_shipped/ in an installed wheel (so config values such as
+    `weights/prior_synthetic.pt` work from any working directory)."""
     p = Path(path)
     root = CONFIG_DIR.parent
     return p if p.is_absolute() or p.exists() or not (root / p).exists() else root / p
