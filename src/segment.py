@@ -14,9 +14,10 @@ Per scene, in DIR:
   <scene>.png  the prediction; ground truth | prediction where the input is labelled
   scannet/<scene>.txt + scannet/predicted_masks/  with --format scannet (src/evaluation/scannet_export.py)
 
-Scene ids as in `src/data/loaders/scans.py` (a file's stem, a ScanNet folder's name, ...). The ScanNet label_id of every prediction is the chair id
-(the bundle's `data.segmentation.eval_class_ids[0]`) for a chair-mode bundle, else 1 (class
-agnostic). A bad input is reported on one line and skipped; the exit status is 1 if any was.
+Scene ids as in `src/data/loaders/scans.py` (a file's stem, a ScanNet folder's name, ...). The ScanNet
+label_id of every prediction is --label-id if given (one of the 18 ids ScanNet's evaluator scores), else
+the chair id (the bundle's `data.segmentation.eval_class_ids[0]`) for a chair-mode bundle, else 5, chair
+(class agnostic: `AGNOSTIC_LABEL_ID`, src/evaluation/scannet_export.py). A bad input is reported on one line and skipped; the exit status is 1 if any was.
 --device (cpu | cuda | cuda:N, default cpu) is where the network runs; a device this machine lacks
 is a one-line error (exit status 2) before anything is read.
 """
@@ -41,12 +42,12 @@ from src.data.scene import Scene
 from src.core.errors import GrabsError, run_cli
 from src.core.paths import file_name, output_folder
 from src.evaluation.inference_flags import add_inference_arguments, inference_overrides
-from src.evaluation.scannet_export import write_scannet_predictions
+from src.evaluation.scannet_export import AGNOSTIC_LABEL_ID, scored_label_id, write_scannet_predictions
 
 def bundle_label_id(payload: dict) -> int:
-    """The ScanNet label_id of the bundle's predictions: its chair id in chair mode, else 1."""
+    """The ScanNet label_id of the bundle's predictions: its chair id in chair mode, else AGNOSTIC_LABEL_ID."""
     class_ids = ((payload.get("data_cfg") or {}).get("segmentation") or {}).get("eval_class_ids")
-    return int(class_ids[0]) if class_ids else 1
+    return int(class_ids[0]) if class_ids else AGNOSTIC_LABEL_ID
 
 
 def write_ply(path: Path, points: np.ndarray, instance: np.ndarray, score: np.ndarray) -> None:
@@ -90,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
                                                 "(default: the shipped weights/seg_synthetic.pt)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--format", choices=("scannet",), default=None, help="also write the ScanNet benchmark layout")
+    p.add_argument("--label-id", type=int, default=None,
+                   help="the label_id of every prediction in the ScanNet layout (default: the bundle's chair id, "
+                        f"else {AGNOSTIC_LABEL_ID}, chair, which ScanNet's evaluator scores)")
     p.add_argument("--label-map", default=None, help="ScanNet scannetv2-labels.combined.tsv for labelled scene "
                                                      "folders (default: looked up beside them)")
     p.add_argument("--seed", type=int, default=0, help="torch seed set before each scene (default 0)")
@@ -100,8 +104,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     out = output_folder(args.out)
+    label_id = None if args.label_id is None else scored_label_id(args.label_id)
     model, payload = load_model(args.ckpt, args.device, inference_overrides(args))
-    label_id = bundle_label_id(payload)
+    label_id = bundle_label_id(payload) if label_id is None else label_id
     out.mkdir(parents=True, exist_ok=True)
     sources = expand_sources(args.inputs)
     failed, done = [], {}

@@ -17,7 +17,8 @@ from src.data.scene import load_scene
 from src.core.errors import GrabsError
 from src.evaluate import main as evaluate_main
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator
-from src.evaluation.scannet_export import evaluate_prediction_folder, read_scannet_predictions, write_scannet_predictions
+from src.evaluation.scannet_export import (AGNOSTIC_LABEL_ID, evaluate_prediction_folder, read_scannet_predictions,
+                                           write_scannet_predictions)
 from src.segment import main as segment_main
 from segmentation.bundle import write_seg_bundle
 
@@ -66,7 +67,7 @@ def test_segment_writes_outputs_and_skips_bad_inputs(env):
             assert (env.out / f"{sid}.{ext}").is_file(), f"{sid}.{ext}"
         with np.load(env.out / f"{sid}.npz") as z:
             masks, scores, points = z["masks"], z["scores"], z["points"]
-            assert masks.dtype == bool and masks.shape == (len(scores), len(points)) and int(z["label_id"]) == 1
+            assert masks.dtype == bool and masks.shape == (len(scores), len(points)) and int(z["label_id"]) == AGNOSTIC_LABEL_ID
         assert len(scores) > 0 and np.all(scores[:-1] >= scores[1:])
         cloud = trimesh.load(env.out / f"{sid}.ply", process=False)
         assert len(cloud.vertices) == len(points) and np.allclose(cloud.vertices, points)
@@ -78,10 +79,10 @@ def test_segment_writes_outputs_and_skips_bad_inputs(env):
         assert np.array_equal(vertex["instance"], instance)
         assert np.array_equal(vertex["score"], np.concatenate([[0], scores])[instance].astype(np.float32))
         lines = (env.out / "scannet" / f"{sid}.txt").read_text().splitlines()
-        assert len(lines) == len(scores) and lines[0].startswith(f"predicted_masks/{sid}_0.txt 1 ")
+        assert len(lines) == len(scores) and lines[0].startswith(f"predicted_masks/{sid}_0.txt 5 ")
         # the exported files hold exactly the masks and scores of the .npz
         m2, s2, labels = read_scannet_predictions(env.out / "scannet", sid, len(points))
-        assert np.array_equal(m2, masks) and np.array_equal(s2, scores.astype(np.float64)) and (labels == 1).all()
+        assert np.array_equal(m2, masks) and np.array_equal(s2, scores.astype(np.float64)) and (labels == 5).all()
     assert len(load_scene(env.rooms[1]).points) == 4000 and len(np.load(env.out / "scan0.npz")["points"]) == 1500
     assert not list(env.out.glob("nan_room*")) and not list(env.out.glob("corrupt*"))
 

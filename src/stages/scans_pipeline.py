@@ -27,6 +27,7 @@ from src.core.config import config_to_yaml, repo_path
 from src.core.device import resolve_device, to_device, to_numpy
 from src.core.errors import GrabsError
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
+from src.evaluation.scannet_export import AGNOSTIC_LABEL_ID
 from src.stages.pipeline import Pipeline, _with, mean_over_seeds, seed_stage
 from src.stages.seg import network_seed
 
@@ -131,7 +132,7 @@ class ScansPipeline(Pipeline):
                         masks, scores = to_numpy(m), to_numpy(s)
                     evals[row][k].add(scene, masks, scores)
                     if row == "GrabS (ours)" and k == 0:
-                        write_outputs(out, scene.scene_id, scene, masks, scores, 1, scannet=True)
+                        write_outputs(out, scene.scene_id, scene, masks, scores, AGNOSTIC_LABEL_ID, scannet=True)
         rows = {}
         for row, per_net in evals.items():
             results = [e.result() for e in per_net]
