@@ -11,7 +11,8 @@
 
 The second `seg` form evaluates a ScanNet-benchmark prediction folder (`<scene>.txt` +
 `predicted_masks/`, as `python -m src.segment --format scannet` writes) against the ground-truth
-scenes of a folder (room .npz files matched by file stem, ScanNet or S3DIS scene folders).
+scenes of a folder (room .npz files matched by file stem, ScanNet or S3DIS scene folders, or the
+ScanNet benchmark's ground-truth `<scene>.txt` files: one `semantic_id * 1000 + instance_id` a vertex).
 Both write `<STEM>.md`, `<STEM>.csv` and `<STEM>.json`.
 """
 from __future__ import annotations
@@ -52,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
                      help="a segmentation bundle (checkpoints/seg.pt) or its run directory")
     seg.add_argument("--pred", default=None, help="ScanNet-format prediction folder (<scene>.txt, predicted_masks/)")
     seg.add_argument("--gt", default=None, help="ground-truth scenes: room .npz files (id = file stem), "
-                                                "ScanNet scene folders or S3DIS room folders")
+                                                "ScanNet scene folders, S3DIS room folders, or the ScanNet "
+                                                "benchmark's <scene>.txt files (semantic*1000+instance a vertex)")
     seg.add_argument("--chair-id", type=int, default=None,
                      help="chair mode with this semantic id (ScanNet 5, S3DIS 9); default class agnostic")
     seg.add_argument("--classes", default=None,

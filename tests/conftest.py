@@ -19,6 +19,20 @@ def smoke_cfg():
 
 
 @pytest.fixture(scope="module")
+def tiny_seg_bundle(tmp_path_factory):
+    """An untrained smoke-size segmentation bundle (it predicts a few large masks), seed 0."""
+    import torch
+
+    from segmentation.build import build_model
+    from segmentation.bundle import write_seg_bundle
+    from src.core.config import load_config
+
+    cfg = load_config(["experiment=smoke"])
+    torch.manual_seed(0)
+    return write_seg_bundle(tmp_path_factory.mktemp("tiny_seg") / "seg.pt", cfg, build_model(cfg.seg, cfg.data), "gt")
+
+
+@pytest.fixture(scope="module")
 def smoke_rooms_cache(tmp_path_factory):
     """A private data cache holding the smoke-size synthetic rooms of the train and test splits."""
     from src.core.config import load_config

@@ -5,28 +5,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 import src.api as api
-from segmentation.build import build_model
-from segmentation.bundle import write_seg_bundle
 from src import Segmentation, segment, segment_files
-from src.core.config import load_config
 from src.core.errors import GrabsError
 from src.data.scene import load_scene
 from src.segment import main as segment_main
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "synthetic_room.npz"
-
-
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    """An untrained smoke-size bundle (it predicts a few large masks)."""
-    root = tmp_path_factory.mktemp("api")
-    cfg = load_config(["experiment=smoke"])
-    torch.manual_seed(0)
-    return write_seg_bundle(root / "seg.pt", cfg, build_model(cfg.seg, cfg.data), "gt")
 
 
 def cli_result(tmp_path, source, *ckpt):
@@ -36,8 +23,8 @@ def cli_result(tmp_path, source, *ckpt):
 
 
 @pytest.mark.parametrize("bundle", ["tiny", "shipped"])
-def test_api_masks_equal_the_cli_output(bundle, tiny, tmp_path):
-    ckpt = tiny if bundle == "tiny" else None                       # None: the shipped weights/seg_synthetic.pt
+def test_api_masks_equal_the_cli_output(bundle, tiny_seg_bundle, tmp_path):
+    ckpt = tiny_seg_bundle if bundle == "tiny" else None           # None: the shipped weights/seg_synthetic.pt
     masks, scores = cli_result(tmp_path, EXAMPLE, *(["--ckpt", str(ckpt)] if ckpt else []))
     scene = load_scene(EXAMPLE, labels_required=False)
     result = segment(scene.points, scene.colors, ckpt=ckpt)
@@ -47,24 +34,25 @@ def test_api_masks_equal_the_cli_output(bundle, tiny, tmp_path):
     assert np.all(result.scores[:-1] >= result.scores[1:])
 
 
-def test_segment_files_yields_each_scene_as_the_api_segments_it(tiny, tmp_path):
+def test_segment_files_yields_each_scene_as_the_api_segments_it(tiny_seg_bundle, tmp_path):
     np.savez(tmp_path / "small.npz", points=load_scene(EXAMPLE, labels_required=False).points[:3000])
-    out = list(segment_files([EXAMPLE, tmp_path], ckpt=tiny))
+    out = list(segment_files([EXAMPLE, tmp_path], ckpt=tiny_seg_bundle))
     assert [scene.scene_id for scene, _ in out] == ["synthetic_room", "small"]
     for scene, result in out:
-        again = segment(scene.points, ckpt=tiny)
+        again = segment(scene.points, ckpt=tiny_seg_bundle)
         assert np.array_equal(result.masks, again.masks) and np.array_equal(result.scores, again.scores)
     assert (out[0][0].instance > 0).any()                         # the example room's labels come along
     with pytest.raises(GrabsError, match="input not found"):
-        list(segment_files([tmp_path / "missing.npz"], ckpt=tiny))
+        list(segment_files([tmp_path / "missing.npz"], ckpt=tiny_seg_bundle))
 
 
-def test_the_model_is_loaded_once_per_bundle_and_device(tiny):
-    first = api.load_model(tiny)
+def test_the_model_is_loaded_once_per_bundle_and_device(tiny_seg_bundle):
+    first = api.load_model(tiny_seg_bundle)
     misses = api._cached_model.cache_info().misses
-    assert api.load_model(str(tiny))[0] is first[0] and api.load_model(tiny, "cpu")[0] is first[0]
+    assert api.load_model(str(tiny_seg_bundle))[0] is first[0]
+    assert api.load_model(tiny_seg_bundle, "cpu")[0] is first[0]
     assert api._cached_model.cache_info().misses == misses
-    assert api.load_model(tiny, inference={"nms_iou": 0.5})[0] is not first[0]
+    assert api.load_model(tiny_seg_bundle, inference={"nms_iou": 0.5})[0] is not first[0]
 
 
 @pytest.mark.parametrize("points, colors, message", [
@@ -74,9 +62,9 @@ def test_the_model_is_loaded_once_per_bundle_and_device(tiny):
     ([["a", "b", "c"]], None, "must be numeric arrays"),
     (np.zeros((4, 3)), np.zeros((3, 3)), r"colors have shape \(3, 3\), expected \(4, 3\)"),
 ])
-def test_bad_points_are_one_line_errors(points, colors, message, tiny):
+def test_bad_points_are_one_line_errors(points, colors, message, tiny_seg_bundle):
     with pytest.raises(GrabsError, match=message) as err:
-        segment(points, colors, ckpt=tiny)
+        segment(points, colors, ckpt=tiny_seg_bundle)
     assert "\n" not in str(err.value)
 
 

@@ -1,4 +1,5 @@
-"""Predictions in the ScanNet benchmark layout, and their evaluation against ground-truth scenes.
+"""Predictions in the ScanNet benchmark layout, and their evaluation against ground-truth scenes, or the
+benchmark's ground-truth `<scene>.txt` files (one `semantic * 1000 + instance` a vertex).
 
   <dir>/<scene>.txt                      one line per instance: `predicted_masks/<scene>_<k>.txt <label_id> <confidence>`
   <dir>/predicted_masks/<scene>_<k>.txt  one `0` / `1` per point, in the scene's point order
@@ -14,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from src.core.atomic import write_text
-from src.data.loaders.scannet import SCANNET_INSTANCE_IDS
-from src.data.loaders.scans import LABEL_MAP, load_scan, scan_sources
+from src.data.loaders.scannet import SCANNET_INSTANCE_IDS, read_scannet_gt_txt
+from src.data.loaders.scans import LABEL_MAP, expand_sources, load_scan, scan_sources
 from src.data.scene import Scene
 from src.core.errors import GrabsError
 from src.core.paths import inside, scene_file
@@ -112,8 +113,24 @@ def prediction_scenes(pred_dir: str | Path) -> list[str]:
 
 def gt_sources(gt_dir: str | Path) -> dict[str, Path]:
     """Scene id -> source of every scan in a GT folder (`src/data/loaders/scans.py`: room `.npz` files,
-    VoteNet `_vert.npy` scans, ScanNet and S3DIS scene folders, ...)."""
+    VoteNet `_vert.npy` scans, ScanNet and S3DIS scene folders, ...), or, in a folder of no scans, of
+    every `<scene>.txt` (the benchmark's ground truth, `read_scannet_gt_txt`)."""
+    gt_dir = Path(gt_dir)
+    if gt_dir.is_dir() and expand_sources([gt_dir]) == [gt_dir]:          # no scans in it
+        txt = {p.stem: p for p in sorted(gt_dir.glob("*.txt")) if p.is_file()}
+        if not txt:
+            raise GrabsError(f"{gt_dir}: no ground truth (room .npz, .ply, *_vert.npy, ScanNet or S3DIS scene "
+                             "folders, or the benchmark's <scene>.txt files)")
+        return txt
     return scan_sources(gt_dir)
+
+
+def gt_labels(source: Path, label_map: Path | None) -> tuple[np.ndarray, np.ndarray]:
+    """One GT source (`gt_sources`) -> instance (N,), semantic (N,) over its vertices."""
+    if source.suffix == ".txt":
+        return read_scannet_gt_txt(source)
+    gt: Scene = load_scan(source, label_map)
+    return gt.instance, gt.semantic
 
 
 def _label_map(gt_dir: Path, label_map: str | Path | None) -> Path | None:
@@ -172,14 +189,14 @@ def evaluate_prediction_folder(pred_dir: str | Path, gt_dir: str | Path, chair_i
     evaluator = InstanceEvaluator(class_ids=class_ids, min_points=min_points,
                                   void_semantic_ids=(0,) if class_ids is None else ())
     for scene_id in sorted(sources):
-        gt: Scene = load_scan(sources[scene_id], lmap)
+        instance, semantic = gt_labels(sources[scene_id], lmap)
         if scene_id in scenes:
-            masks, scores, labels = read_scannet_predictions(pred_dir, scene_id, gt.num_points)
+            masks, scores, labels = read_scannet_predictions(pred_dir, scene_id, len(instance))
         else:                                                    # no detections
-            masks, scores, labels = np.zeros((0, gt.num_points), bool), np.zeros(0), np.zeros(0, np.int64)
+            masks, scores, labels = np.zeros((0, len(instance)), bool), np.zeros(0), np.zeros(0, np.int64)
         if match_labels:
             masks, scores = masks[labels == int(chair_id)], scores[labels == int(chair_id)]
-        evaluator.add(masks, scores, gt.instance, gt.semantic)
+        evaluator.add(masks, scores, instance, semantic)
     result = evaluator.compute()
     result.update(split=Path(gt_dir).name, scenes=len(sources), gt_without_predictions=len(sources) - len(scenes),
                   mode="class-agnostic" if class_ids is None else f"classes {list(class_ids)}")

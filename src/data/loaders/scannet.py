@@ -121,6 +121,29 @@ def load_scannet_scene(scene_dir: str | Path, label_map: str | Path | None = Non
                  class_names=class_names, meta={"source": "scannet", "path": str(scene_dir)})
 
 
+def read_scannet_gt_txt(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """The benchmark's ground truth `<scene>.txt` (one integer a vertex, semantic id * 1000 + instance id,
+    instance id 0 = no instance), as ScanNet's export_train_mesh_for_evaluation writes it -> instance (N,)
+    int32 (1, 2, ... per distinct labelled value, 0 = none), NYU40 semantic (N,) int32."""
+    path = Path(path)
+    try:
+        tokens = path.read_bytes().split()
+    except OSError as exc:
+        raise GrabsError(f"{path}: unreadable ground-truth file ({exc})") from None
+    if not tokens:
+        raise GrabsError(f"{path}: empty ground-truth file (one integer a vertex expected)")
+    values = np.asarray(tokens)
+    bad = np.flatnonzero(~np.char.isdigit(values))
+    if len(bad):
+        raise GrabsError(f"{path}:{bad[0] + 1}: expected a non-negative integer (semantic * 1000 + instance), "
+                         f"got {values[bad[0]].decode(errors='replace')!r}")
+    ids = values.astype(np.int64)
+    labelled = ids % 1000 > 0
+    instance = np.zeros(len(ids), np.int32)
+    instance[labelled] = np.unique(ids[labelled], return_inverse=True)[1] + 1
+    return instance, (ids // 1000).astype(np.int32)
+
+
 def list_scannet_scenes(root: str | Path) -> list[Path]:
     """Scene folders under `<root>/scans/` (sorted)."""
     scans = Path(root) / "scans"
