@@ -49,13 +49,13 @@ def _cached_model(path: str, modified_ns: int, device: str, inference: tuple):
     return load_seg_bundle(path, device, dict(inference))
 
 
-def load_model(ckpt: str | Path | None = None, device: str = "cpu", inference: dict | None = None):
+def load_model(ckpt: str | Path | None = None, device: str | None = None, inference: dict | None = None):
     """A segmentation bundle (default: the shipped one) -> (model in eval mode on `device`, payload),
     loaded once per (file and its modification time, device, `inference` options)."""
     from segmentation.bundle import seg_bundle_path
-    from src.core.device import resolve_device
+    from src.core.device import CPU, resolve_device
 
-    device = resolve_device(device)                     # a missing GPU: one line, before the file is read
+    device = resolve_device(CPU if device is None else device)   # a missing GPU: one line, before the file is read
     path = seg_bundle_path(shipped_seg_weights() if ckpt is None else ckpt)
     if not path.is_file():
         raise GrabsError(f"checkpoint not found: {path}")
@@ -87,15 +87,16 @@ def as_scene(points, colors=None, scene_id: str = "points") -> Scene:
     return Scene(scene_id, points, zeros, zeros.copy(), colors=colors)
 
 
-def segment(points, colors=None, ckpt: str | Path | None = None, device: str = "cpu",
+def segment(points, colors=None, ckpt: str | Path | None = None, device: str | None = None,
             inference: dict | None = None, seed: int = 0) -> Segmentation:
     """Segment one point cloud into object instances.
 
     points: (N, 3) float array, z up, in the units the model was trained on (the shipped model:
     synthetic rooms, see examples/). colors: optional (N, 3) in [0, 1]; checked, though GrabS's
     networks read geometry only. ckpt: a segmentation bundle or its run directory (default: the
-    shipped `weights/seg_synthetic.pt`). device: cpu | cuda | cuda:N. inference: `seg.inference`
-    overrides (mask_threshold, min_points, nms_iou, piece_gap). seed: torch's seed before the pass.
+    shipped `weights/seg_synthetic.pt`). device: cpu | cuda | cuda:N (default: the CPU).
+    inference: `seg.inference` overrides (mask_threshold, min_points, nms_iou, piece_gap).
+    seed: torch's seed before the pass.
     Returns Segmentation(masks (K, N) bool, scores (K,) float32), best first: what
     `python -m src.segment` writes for the same input.
     """
@@ -116,7 +117,7 @@ def load_source(source: str | Path, label_map: str | Path | None = None) -> Scen
         raise GrabsError(f"{source}: unreadable ({type(exc).__name__}: {exc})") from None
 
 
-def segment_files(inputs: Iterable[str | Path], ckpt: str | Path | None = None, device: str = "cpu",
+def segment_files(inputs: Iterable[str | Path], ckpt: str | Path | None = None, device: str | None = None,
                   inference: dict | None = None, seed: int = 0,
                   label_map: str | Path | None = None) -> Iterator[tuple[Scene, Segmentation]]:
     """Segment scan files and folders (room .npz, .ply, VoteNet *_vert.npy, ScanNet/S3DIS scene folders,

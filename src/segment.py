@@ -17,7 +17,8 @@ Per scene, in DIR:
 Scene ids as in `src/data/loaders/scans.py` (a file's stem, a ScanNet folder's name, ...). The ScanNet
 label_id of every prediction is --label-id if given (one of the 18 ids ScanNet's evaluator scores), else
 the chair id (the bundle's `data.segmentation.eval_class_ids[0]`) for a chair-mode bundle, else 5, chair
-(class agnostic: `AGNOSTIC_LABEL_ID`, src/evaluation/scannet_export.py). A bad input is reported on one line and skipped; the exit status is 1 if any was.
+(class agnostic: `AGNOSTIC_LABEL_ID`, src/evaluation/scannet_export.py). A bad input is reported on
+one line and skipped; the exit status is 1 if any was.
 --device (cpu | cuda | cuda:N, default cpu) is where the network runs; a device this machine lacks
 is a one-line error (exit status 2) before anything is read.
 """
@@ -56,7 +57,8 @@ def write_ply(path: Path, points: np.ndarray, instance: np.ndarray, score: np.nd
     by instance in CloudCompare or MeshLab. trimesh writes custom vertex properties only for a mesh,
     so the points go out as a mesh with no faces."""
     rgb = np.round(instance_colors(instance) * 255).astype(np.uint8)
-    cloud = trimesh.Trimesh(vertices=points, vertex_colors=np.concatenate([rgb, np.full((len(rgb), 1), 255, np.uint8)], 1),
+    rgba = np.concatenate([rgb, np.full((len(rgb), 1), 255, np.uint8)], 1)
+    cloud = trimesh.Trimesh(vertices=points, vertex_colors=rgba,
                             vertex_attributes={"instance": np.asarray(instance, np.int32),
                                                "score": np.asarray(score, np.float32)}, process=False)
     with atomic_path(path, suffix=".ply") as tmp:

@@ -64,7 +64,7 @@ def test_evaluate_seg_cli_reads_a_gt_txt_folder(folders, tmp_path):
     pred, rooms, gt_txt, _ = folders
     for gt, stem in ((rooms, tmp_path / "rooms_eval"), (gt_txt, tmp_path / "txt_eval")):
         assert evaluate_main(["seg", "--pred", str(pred), "--gt", str(gt), "--out", str(stem), "--method", "m"]) == 0
-    rows = [json.loads(stem.with_suffix(".json").read_text()) for stem in (tmp_path / "rooms_eval", tmp_path / "txt_eval")]
+    rows = [json.loads((tmp_path / f"{name}_eval.json").read_text()) for name in ("rooms", "txt")]
     assert rows[0] == rows[1] | {"split": rows[0]["split"]}
 
 

@@ -1,7 +1,8 @@
 """Predictions in the ScanNet benchmark layout, and their evaluation against ground-truth scenes, or the
 benchmark's ground-truth `<scene>.txt` files (one `semantic * 1000 + instance` a vertex).
 
-  <dir>/<scene>.txt                      one line per instance: `predicted_masks/<scene>_<k>.txt <label_id> <confidence>`
+  <dir>/<scene>.txt                      one line per instance:
+                                         `predicted_masks/<scene>_<k>.txt <label_id> <confidence>`
   <dir>/predicted_masks/<scene>_<k>.txt  one `0` / `1` per point, in the scene's point order
 
 Mask files are written first and `<scene>.txt` last (atomically), so an interrupted export never
