@@ -1,20 +1,24 @@
-"""`python -m src.segment INPUT... --ckpt CKPT --out DIR [--format scannet] [--device cuda]` — segment scans with a
-trained model.
+"""`python -m src.segment INPUT... [--ckpt CKPT] --out DIR [--format scannet] [--device cuda]` — segment scans
+with a trained model (the Python form: `from src import segment, segment_files`, src/api.py).
 
 INPUT: any scan `src/data/loaders/scans.py` reads, labelled or not: room `.npz` files, `.ply` point
 clouds or meshes, VoteNet `<scene>_vert.npy` scans, ScanNet scene folders, S3DIS room folders, or
-folders of them, expanded to their scenes. CKPT: a segmentation bundle or its run directory.
+folders of them, expanded to their scenes. CKPT: a segmentation bundle or its run directory (default:
+the shipped weights/seg_synthetic.pt).
 
 Per scene, in DIR:
   <scene>.npz  points (N, 3), masks (K, N) bool, scores (K,) best first, instance (N,) (0 = none;
                each point takes its best-scoring mask), label_id
-  <scene>.ply  the points coloured by predicted instance (unassigned points grey)
+  <scene>.ply  the points coloured by predicted instance (unassigned points grey), with per-vertex
+               `instance` (as in the .npz) and `score` (its mask's score; 0 for none) properties
   <scene>.png  the prediction; ground truth | prediction where the input is labelled
   scannet/<scene>.txt + scannet/predicted_masks/  with --format scannet (src/evaluation/scannet_export.py)
 
-Scene ids as in `src/data/loaders/scans.py` (a file's stem, a ScanNet folder's name, ...). The ScanNet label_id of every prediction is the chair id
-(the bundle's `data.segmentation.eval_class_ids[0]`) for a chair-mode bundle, else 1 (class
-agnostic). A bad input is reported on one line and skipped; the exit status is 1 if any was.
+Scene ids as in `src/data/loaders/scans.py` (a file's stem, a ScanNet folder's name, ...). The ScanNet
+label_id of every prediction is --label-id if given (one of the 18 ids ScanNet's evaluator scores), else
+the chair id (the bundle's `data.segmentation.eval_class_ids[0]`) for a chair-mode bundle, else 5, chair
+(class agnostic: `AGNOSTIC_LABEL_ID`, src/evaluation/scannet_export.py). A bad input is reported on
+one line and skipped; the exit status is 1 if any was.
 --device (cpu | cuda | cuda:N, default cpu) is where the network runs; a device this machine lacks
 is a one-line error (exit status 2) before anything is read.
 """
@@ -24,31 +28,39 @@ import argparse
 import sys
 from pathlib import Path
 
+import types
+
 import numpy as np
-import torch
 import trimesh
 from tqdm import tqdm
 
+from src.api import load_model, load_source, run_model
 from src.core.atomic import atomic_path, save_npz
-from src.core.device import CPU, resolve_device, to_numpy
-from src.data.loaders.scans import expand_sources, load_scan
+from src.core.device import CPU
+from src.data.loaders.scans import expand_sources
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene
 from src.core.errors import GrabsError, run_cli
 from src.core.paths import file_name, output_folder
 from src.evaluation.inference_flags import add_inference_arguments, inference_overrides
-from src.evaluation.scannet_export import write_scannet_predictions
+from src.evaluation.scannet_export import AGNOSTIC_LABEL_ID, scored_label_id, write_scannet_predictions
 
 def bundle_label_id(payload: dict) -> int:
-    """The ScanNet label_id of the bundle's predictions: its chair id in chair mode, else 1."""
+    """The ScanNet label_id of the bundle's predictions: its chair id in chair mode, else AGNOSTIC_LABEL_ID."""
     class_ids = ((payload.get("data_cfg") or {}).get("segmentation") or {}).get("eval_class_ids")
-    return int(class_ids[0]) if class_ids else 1
+    return int(class_ids[0]) if class_ids else AGNOSTIC_LABEL_ID
 
 
-def write_ply(path: Path, points: np.ndarray, instance: np.ndarray) -> None:
-    """points (N, 3), predicted instance ids (N,) -> a coloured point-cloud PLY (atomic)."""
+def write_ply(path: Path, points: np.ndarray, instance: np.ndarray, score: np.ndarray) -> None:
+    """points (N, 3), predicted instance ids (N,) (0 = none), their masks' scores (N,) -> a binary PLY
+    point cloud (atomic) with per-vertex colours, `instance` (int) and `score` (float), for filtering
+    by instance in CloudCompare or MeshLab. trimesh writes custom vertex properties only for a mesh,
+    so the points go out as a mesh with no faces."""
     rgb = np.round(instance_colors(instance) * 255).astype(np.uint8)
-    cloud = trimesh.PointCloud(points, colors=np.concatenate([rgb, np.full((len(rgb), 1), 255, np.uint8)], 1))
+    rgba = np.concatenate([rgb, np.full((len(rgb), 1), 255, np.uint8)], 1)
+    cloud = trimesh.Trimesh(vertices=points, vertex_colors=rgba,
+                            vertex_attributes={"instance": np.asarray(instance, np.int32),
+                                               "score": np.asarray(score, np.float32)}, process=False)
     with atomic_path(path, suffix=".ply") as tmp:
         cloud.export(tmp, file_type="ply")
 
@@ -62,7 +74,7 @@ def write_outputs(out: Path, scene_id: str, scene: Scene, masks: np.ndarray, sco
     file_name(scene_id, "scene id")                        # it names every output below
     save_npz(out / f"{scene_id}.npz", points=scene.points, masks=masks, scores=scores.astype(np.float32),
              instance=pred, label_id=np.int64(label_id))
-    write_ply(out / f"{scene_id}.ply", scene.points, pred)
+    write_ply(out / f"{scene_id}.ply", scene.points, pred, np.concatenate([[0.0], scores])[pred])
     if picture:
         if (scene.instance > 0).any():
             render_comparison(scene.points, [("ground truth", scene.instance), ("prediction", pred)],
@@ -77,9 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m src.segment", description="Segment point clouds with a trained model.")
     p.add_argument("inputs", nargs="+", metavar="INPUT", help=".npz rooms, .ply scans, VoteNet *_vert.npy scans, ScanNet/S3DIS scene folders "
                                                               "or folders of them")
-    p.add_argument("--ckpt", required=True, help="a segmentation bundle (checkpoints/seg.pt) or its run directory")
+    p.add_argument("--ckpt", default=None, help="a segmentation bundle (checkpoints/seg.pt) or its run directory "
+                                                "(default: the shipped weights/seg_synthetic.pt)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--format", choices=("scannet",), default=None, help="also write the ScanNet benchmark layout")
+    p.add_argument("--label-id", type=int, default=None,
+                   help="the label_id of every prediction in the ScanNet layout (default: the bundle's chair id, "
+                        f"else {AGNOSTIC_LABEL_ID}, chair, which ScanNet's evaluator scores)")
     p.add_argument("--label-map", default=None, help="ScanNet scannetv2-labels.combined.tsv for labelled scene "
                                                      "folders (default: looked up beside them)")
     p.add_argument("--seed", type=int, default=0, help="torch seed set before each scene (default 0)")
@@ -89,29 +105,21 @@ def main(argv: list[str] | None = None) -> int:
     add_inference_arguments(p)
     args = p.parse_args(argv)
 
-    from segmentation.bundle import load_seg_bundle
-
     out = output_folder(args.out)
-    device = resolve_device(args.device)  # a missing GPU: one line, exit 2, before the bundle is read
-    model, payload = load_seg_bundle(args.ckpt, device, inference_overrides(args))
-    label_id = bundle_label_id(payload)
+    label_id = None if args.label_id is None else scored_label_id(args.label_id)
+    model, payload = load_model(args.ckpt, args.device, inference_overrides(args))
+    label_id = bundle_label_id(payload) if label_id is None else label_id
     out.mkdir(parents=True, exist_ok=True)
     sources = expand_sources(args.inputs)
     failed, done = [], {}
     for source in tqdm(sources, desc="segment", unit="scene", disable=args.no_progress):
         try:
-            try:
-                scene = load_scan(source, args.label_map)
-                scene_id = scene.scene_id
-            except GrabsError:
-                raise
-            except Exception as exc:  # any unreadable file: skipped, never the end of the batch
-                raise GrabsError(f"{source}: unreadable ({type(exc).__name__}: {exc})") from None
+            scene = load_source(source, args.label_map)   # an unreadable file: skipped, never the end of the batch
+            scene_id = scene.scene_id
             if scene_id in done:
                 raise GrabsError(f"scene id {scene_id} already written from {done[scene_id]}")
-            torch.manual_seed(args.seed)
-            masks, scores = model.segment_scene(scene)
-            write_outputs(out, scene_id, scene, to_numpy(masks), to_numpy(scores), label_id, args.format == "scannet",
+            masks, scores = run_model(model, scene, args.seed)
+            write_outputs(out, scene_id, scene, masks, scores, label_id, args.format == "scannet",
                           picture=not args.no_pictures)
             done[scene_id] = source
         except (GrabsError, OSError, ValueError) as exc:
@@ -122,6 +130,18 @@ def main(argv: list[str] | None = None) -> int:
           + (f"; {len(failed)} skipped" if failed else ""))
     return 1 if failed else 0
 
+
+class _CallableModule(types.ModuleType):
+    """Python binds a package's submodule to the package attribute of its name, so `from src import
+    segment` finds this module once it has been imported; calling it is the API's `segment`."""
+
+    def __call__(self, *args, **kwargs):
+        from src.api import segment
+
+        return segment(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
 
 if __name__ == "__main__":
     run_cli(main)
