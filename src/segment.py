@@ -10,6 +10,7 @@ Per scene, in DIR:
                each point takes its best-scoring mask), label_id
   <scene>.ply  the points coloured by predicted instance (unassigned points grey)
   <scene>.png  the prediction; ground truth | prediction where the input is labelled
+  <scene>.html the same in 3D (src/data/viewer.py); index.html lists the scenes with their AP if labelled
   scannet/<scene>.txt + scannet/predicted_masks/  with --format scannet (src/evaluation/scannet_export.py)
 
 Scene ids as in `src/data/loaders/scans.py` (a file's stem, a ScanNet folder's name, ...). The ScanNet label_id of every prediction is the chair id
@@ -34,6 +35,7 @@ from src.core.device import CPU, resolve_device, to_numpy
 from src.data.loaders.scans import expand_sources, load_scan
 from src.data.render import instance_colors, render_comparison, render_scene
 from src.data.scene import Scene
+from src.data.viewer import write_index, write_view
 from src.core.errors import GrabsError, run_cli
 from src.core.paths import file_name, output_folder
 from src.evaluation.inference_flags import add_inference_arguments, inference_overrides
@@ -54,9 +56,9 @@ def write_ply(path: Path, points: np.ndarray, instance: np.ndarray) -> None:
 
 
 def write_outputs(out: Path, scene_id: str, scene: Scene, masks: np.ndarray, scores: np.ndarray, label_id: int,
-                  scannet: bool, picture: bool = True) -> None:
-    """All per-scene files (see the module docstring); masks (K, N) bool, scores (K,)."""
-    from src.evaluation.seg import masks_to_instance
+                  scannet: bool, picture: bool = True) -> dict:
+    """All per-scene files (see the module docstring); masks (K, N) bool, scores (K,). Returns the scene's index row."""
+    from src.evaluation.seg import masks_to_instance, scene_ap
 
     pred = masks_to_instance(masks, scores).astype(np.int32)
     file_name(scene_id, "scene id")                        # it names every output below
@@ -69,8 +71,12 @@ def write_outputs(out: Path, scene_id: str, scene: Scene, masks: np.ndarray, sco
                               out / f"{scene_id}.png", title=scene_id)
         else:
             render_scene(scene.points, pred, out / f"{scene_id}.png", title=f"{scene_id}: {len(scores)} instances")
+        write_view(scene.points, [("ground truth", scene.instance)] * bool((scene.instance > 0).any())
+                   + [("prediction", pred, scores)], out / f"{scene_id}.html", title=scene_id)
     if scannet:
         write_scannet_predictions(out / "scannet", scene_id, masks, scores, label_id)
+    return {"scene": scene_id, "points": scene.num_points, "masks": len(scores),
+            **(scene_ap(scene, masks, scores) if picture else {})}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -84,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
                                                      "folders (default: looked up beside them)")
     p.add_argument("--seed", type=int, default=0, help="torch seed set before each scene (default 0)")
     p.add_argument("--device", default=CPU.type, help="where the network runs: cpu | cuda | cuda:N (default cpu)")
-    p.add_argument("--no-pictures", action="store_true", help="skip the .png pictures")
+    p.add_argument("--no-pictures", action="store_true", help="skip the .png pictures and .html views")
     p.add_argument("--no-progress", action="store_true")
     add_inference_arguments(p)
     args = p.parse_args(argv)
@@ -97,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     label_id = bundle_label_id(payload)
     out.mkdir(parents=True, exist_ok=True)
     sources = expand_sources(args.inputs)
-    failed, done = [], {}
+    failed, done, rows = [], {}, []
     for source in tqdm(sources, desc="segment", unit="scene", disable=args.no_progress):
         try:
             try:
@@ -111,13 +117,15 @@ def main(argv: list[str] | None = None) -> int:
                 raise GrabsError(f"scene id {scene_id} already written from {done[scene_id]}")
             torch.manual_seed(args.seed)
             masks, scores = model.segment_scene(scene)
-            write_outputs(out, scene_id, scene, to_numpy(masks), to_numpy(scores), label_id, args.format == "scannet",
-                          picture=not args.no_pictures)
+            rows.append(write_outputs(out, scene_id, scene, to_numpy(masks), to_numpy(scores), label_id,
+                                      args.format == "scannet", picture=not args.no_pictures))
             done[scene_id] = source
         except (GrabsError, OSError, ValueError) as exc:
             failed.append(source)
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             tqdm.write(f"error: skipped {msg if str(source) in msg else f'{source}: {msg}'}", file=sys.stderr)
+    if rows and not args.no_pictures:
+        write_index(out, rows)
     print(f"segmented {len(done)} of {len(sources)} scene(s) into {out}"
           + (f"; {len(failed)} skipped" if failed else ""))
     return 1 if failed else 0

@@ -19,6 +19,8 @@ from src.core.device import to_numpy
 from src.core.paths import scene_file
 from src.data.datasets import iter_scenes
 from src.data.render import render_comparison
+from src.data.scene import Scene
+from src.data.viewer import AP_COLUMNS, write_view
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
 
 def masks_to_instance(masks: np.ndarray, scores: np.ndarray) -> np.ndarray:
@@ -28,6 +30,16 @@ def masks_to_instance(masks: np.ndarray, scores: np.ndarray) -> np.ndarray:
     for k in np.argsort(scores):  # ascending, so better masks paint over worse ones
         ids[masks[k]] = k + 1
     return ids
+
+
+def scene_ap(scene: Scene, masks: np.ndarray, scores: np.ndarray, min_points: int = 100) -> dict:
+    """Class-agnostic AP_COLUMNS of one scene's masks (K, N) bool and scores (K,); {} for an unlabelled scene."""
+    if not (scene.instance > 0).any():
+        return {}
+    evaluator = InstanceEvaluator(min_points=min_points, void_semantic_ids=(0,))
+    evaluator.add(masks, scores, scene.instance, scene.semantic)
+    result = evaluator.compute()
+    return {c: result[c] for c in AP_COLUMNS}
 
 
 def method_label(targets: str) -> str:
@@ -45,7 +57,8 @@ def evaluate_model(model: SegmentationModel, data_cfg, split: str, seed: int, mi
                    limit: int | None = None, progress: bool = True, pictures: Path | None = None,
                    n_pictures: int = 3) -> dict:
     """Segment every scene of `split`; returns the metrics plus timing (seconds per scene).
-    With `pictures`, the first `n_pictures` scenes are drawn there as ground truth | prediction.
+    With `pictures`, the first `n_pictures` scenes are drawn there as ground truth | prediction (.png, and
+    the interactive .html of src/data/viewer.py).
     Each scene's points (and colours) go to the model's device; the masks and scores come back as numpy."""
     def predict(scene):
         masks, scores = model.segment_scene(scene)
@@ -68,10 +81,12 @@ def evaluate_predictor(predict, data_cfg, split: str, seed: int, min_points: int
         seconds.append(time.perf_counter() - t0)
         evaluator.add(masks, scores, scene.instance, scene.semantic)
         if pictures is not None and len(seconds) <= n_pictures:
+            pred = masks_to_instance(masks, scores)
             render_comparison(scene.points, [("input", np.zeros(scene.num_points, np.int64)),
-                                             ("ground truth", scene.instance),
-                                             ("prediction", masks_to_instance(masks, scores))],
+                                             ("ground truth", scene.instance), ("prediction", pred)],
                               scene_file(pictures, scene.scene_id, ".png"), title=scene.scene_id)
+            write_view(scene.points, [("ground truth", scene.instance), ("prediction", pred, scores)],
+                       scene_file(pictures, scene.scene_id, ".html"), title=scene.scene_id)
     result = evaluator.compute()
     result.update(split=split, scenes=len(scenes), mode="class-agnostic" if data_cfg.segmentation.eval_class_ids is None
                   else f"classes {list(data_cfg.segmentation.eval_class_ids)}",
