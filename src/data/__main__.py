@@ -2,7 +2,8 @@
 
   python -m src.data rooms --split train --n 4000 --out data/rooms [experiment=quick ...]
   python -m src.data objects --split train --n 20 --out data_cache [--picture objects.png]
-  python -m src.data show data/rooms/train/train_00000.npz --out room.png   (or a ScanNet / S3DIS scene)
+  python -m src.data show data/rooms/train/train_00000.npz --out room.png   (or a ScanNet / S3DIS scene;
+      room.html beside it is the same scene in 3D, src/data/viewer.py)
 
 Trailing `key=value` tokens are config overrides (see configs/); `--seed` defaults to `seed`.
 """
@@ -33,7 +34,7 @@ def _parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show", help="render a scene coloured by instance")
     show.add_argument("room", help="a room .npz, a ScanNet scene folder or _vh_clean_2.ply, or an S3DIS room folder")
     show.add_argument("--label-map", default=None, help="ScanNet scannetv2-labels.combined.tsv (labelled scenes)")
-    show.add_argument("--out", required=True, help="PNG file to write")
+    show.add_argument("--out", required=True, help="PNG file to write (and its 3D view, the .html beside it)")
     for s in (rooms, objects):
         s.add_argument("--seed", type=int, default=None, help="default: the config's seed")
         s.add_argument("overrides", nargs="*", help="config overrides, e.g. experiment=smoke data.rooms.n_points=8000")
@@ -45,10 +46,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "show":
         from src.data.loaders import load_any_scene
         from src.data.render import render_scene
+        from src.data.viewer import write_view
 
         scene = load_any_scene(args.room, args.label_map)
         out = render_scene(scene.points, scene.instance, args.out, title=scene.scene_id)
-        print(f"wrote {out}")
+        view = write_view(scene.points, [("instances", scene.instance)], out.with_suffix(".html"), title=scene.scene_id)
+        print(f"wrote {out} and {view} (3D view)")
         return 0
     cfg = load_config(args.overrides)
     seed = cfg.seed if args.seed is None else args.seed

@@ -12,6 +12,7 @@ from src.core.run_dir import check_config, record_config
 from src.data.generate import generate_objects, generate_rooms, save_object_gallery
 from src.data.object_store import ObjectStore
 from src.data.render import render_scene
+from src.data.viewer import write_view
 from src.data.rooms import synthetic_rooms_dir
 from src.data.scene import load_scene
 from src.core.errors import GrabsError
@@ -46,6 +47,8 @@ def run_data_stage(cfg: DictConfig, run_dir: Path) -> dict:
     for path in test_rooms:
         scene = load_scene(path)
         render_scene(scene.points, scene.instance, scene_file(run_dir, scene.scene_id, ".png"), title=scene.scene_id)
+        write_view(scene.points, [("instances", scene.instance)], scene_file(run_dir, scene.scene_id, ".html"),
+                   title=scene.scene_id)
     save_object_gallery(ObjectStore(cfg.data, seed, cfg.data.cache_dir), keys, run_dir / "objects.png", seed=seed)
     write_json(run_dir / "data_summary.json", summary)
     logger.close()
