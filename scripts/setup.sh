@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# One-shot set-up on a fresh machine: system libraries for open3d, a virtual
+# One-shot set-up on a fresh machine: system libraries for open3d, chromium (for the viewer test), a virtual
 # environment, torch 2.13.0 (CPU build, installed first so nothing pulls a CUDA
 # build), then this project with its dev extra. Safe to re-run.
 #   GPU=1 bash scripts/setup.sh   (or `make setup GPU=1`): a CUDA build of torch 2.13.0 instead. pip's
@@ -18,8 +18,10 @@ for pair in libGL.so.1:libgl1 libEGL.so.1:libegl1 libX11.so.6:libx11-6 \
     lib=${pair%%:*}; pkg=${pair##*:}
     ldconfig -p | grep -q "$lib" || missing+=("$pkg")
 done
+# chromium (headless) draws the 3D views in tests/test_viewer.py.
+command -v chromium >/dev/null || missing+=(chromium)
 if [ ${#missing[@]} -gt 0 ]; then
-    echo "[setup] installing system libraries: ${missing[*]}"
+    echo "[setup] installing system packages: ${missing[*]}"
     SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
     $SUDO apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}"
