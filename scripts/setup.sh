@@ -18,13 +18,17 @@ for pair in libGL.so.1:libgl1 libEGL.so.1:libegl1 libX11.so.6:libx11-6 \
     lib=${pair%%:*}; pkg=${pair##*:}
     ldconfig -p | grep -q "$lib" || missing+=("$pkg")
 done
-# chromium (headless) draws the 3D views in tests/test_viewer.py.
-command -v chromium >/dev/null || missing+=(chromium)
+SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
 if [ ${#missing[@]} -gt 0 ]; then
-    echo "[setup] installing system packages: ${missing[*]}"
-    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    echo "[setup] installing system libraries: ${missing[*]}"
     $SUDO apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${missing[@]}"
+fi
+# chromium (headless) draws the 3D views in tests/test_viewer.py; without it that one test skips
+if ! command -v chromium >/dev/null; then
+    echo "[setup] installing chromium (the viewer's browser test)"
+    { $SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium; } \
+        || echo "[setup] chromium could not be installed: tests/test_viewer.py's browser test will skip"
 fi
 
 if [ ! -x "$VENV/bin/python" ]; then
