@@ -23,6 +23,7 @@ import importlib
 from src.core import distributed
 from src.core.config import CONFIG_DIR, config_to_yaml, group_choices, load_config
 from src.core.errors import GrabsError, run_cli
+from src.core.run_banner import stage_banner
 from src.core.run_dir import open_run_dir, record_config
 from src.core.seeding import seed_everything
 
@@ -84,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
             run_dir, lock = open_run_dir(cfg, args.stage)
         run_dir = ranks.broadcast(run_dir if ranks.is_main else None)
         if ranks.is_main:
+            print(stage_banner(cfg, args.stage))
             print(f"run directory: {run_dir}")
         module, function = COMMANDS[args.stage]
         if args.stage == "pipeline" and cfg.data.kind == "scans":   # your own scans: src/stages/scans_pipeline.py
