@@ -98,7 +98,9 @@ class PriorBatchSampler:
         neg = self.prior_cfg.negatives
         admitted = with_sdf if negatives is None else negatives
         p_structure = float(neg.p) if admitted else 0.0
-        partial_cfg, mixture_cfg, floor_cfg = neg.partial, neg.mixture, neg.on_floor
+        partial_cfg = neg.partial
+        mixture_cfg = neg.mixture
+        floor_cfg = neg.on_floor
         p_partial = float(partial_cfg.p) if admitted else 0.0
         p_mixture = float(mixture_cfg.p) if admitted else 0.0
         p_on_floor = float(floor_cfg.p) if admitted else 0.0
