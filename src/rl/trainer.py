@@ -71,7 +71,7 @@ class RLTrainer:
         self.base.add_scene_listener(lambda s: self.encoder.set_scene(torch.from_numpy(s.points)))
         self.actor, self.critic = build_actor_critic(cfg.policy, self.encoder)
         self.actor, self.critic = to_device(self.actor, self.device), to_device(self.critic, self.device)
-        self.trainable = str(cfg.policy.kind) != "random"     # the random policy has nothing to train
+        self.trainable = any(True for _ in self.actor.parameters())   # a parameter-free policy has nothing to train
         if self.trainable:
             from torchrl.objectives import ClipPPOLoss
             from torchrl.objectives.value import GAE
