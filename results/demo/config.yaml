@@ -8,9 +8,11 @@ run:
   wandb_project: grabs
   progress: true
   deterministic: true
-  results: results
+  results: runs/results
+  allow_config_change: false
 baselines:
   paper_reward: false
+  synthetic_model: null
   hdbscan:
     min_cluster_size: 100
     min_samples: 10
@@ -86,6 +88,9 @@ data:
     - 1.0
     wall_height: 1.2
     max_attempts: 1000
+    scan_views: null
+    contact: null
+    colours: null
     oversample: 2.0
     object_splits:
       train: train
@@ -97,6 +102,7 @@ data:
     n_queries: 10
     min_points: 0
     eval_class_ids: null
+    chair_class_id: null
   scenes:
     train: 20
     val: 4
@@ -221,6 +227,7 @@ prior:
     sdf_threshold: 0.02
     reweight_rounds: true
     min_candidate_points: 50
+    input_scale: null
     latent_check:
       enabled: false
       k: 5
@@ -320,6 +327,7 @@ rl:
 seg:
   targets: pseudo
   pseudo_masks: null
+  init_from: null
   seed: null
   network_seeds: 1
   backbone:
@@ -332,6 +340,7 @@ seg:
     out_dim: 64
     blocks_per_level: 1
     norm: layer
+    colour: false
   head:
     n_queries: 20
     hidden_dim: 64
@@ -340,12 +349,16 @@ seg:
     n_layers: 2
     query_init: learned
     max_attention_points: 1024
+    subset_sampling: random
+    masked_attention: true
+    dropout: 0.0
     mask_position: true
   loss:
     class_weight: 2.0
     bce_weight: 5.0
     dice_weight: 2.0
     no_object_weight: 0.1
+    match_points: null
   lr: 0.001
   weight_decay: 0.0
   schedule: onecycle
