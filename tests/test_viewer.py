@@ -51,11 +51,16 @@ def env(tmp_path_factory):
     return SimpleNamespace(root=root, out=out, code=code, scene=scene)
 
 
+def _page(path) -> str:
+    """A page's text with JSON's \\uXXXX escapes decoded (plotly escapes non-ASCII unless orjson is installed)."""
+    return re.sub(r"\\u([0-9a-fA-F]{4})", lambda m: chr(int(m.group(1), 16)), path.read_text())
+
+
 def test_segment_writes_a_page_per_scene_and_an_index(env):
     assert env.code == 0
     assert (env.out / PLOTLY_JS).stat().st_size > 1_000_000              # one offline copy of plotly.js
     for sid in ("room_a", "scan_b"):
-        page = (env.out / f"{sid}.html").read_text()
+        page = _page(env.out / f"{sid}.html")
         assert '<script charset="utf-8" src="plotly.min.js"></script>' in page and "cdn.plot.ly" not in page
         assert re.search(r'"name":"1 · score [0-9.]+ · [0-9]+ pts"', page)   # legend: id, score, point count
         assert "Showing all" in page and len(page) < 1_000_000
@@ -80,7 +85,7 @@ def test_large_scenes_are_subsampled_deterministically(tmp_path):
     assert np.array_equal(subsample(50, 100), np.arange(50))
     points = np.random.default_rng(0).normal(size=(70_000, 3)).astype(np.float32)
     ids = (np.arange(70_000) % 3).astype(np.int32)
-    page = write_view(points, [("instances", ids)], tmp_path / "big.html").read_text()
+    page = _page(write_view(points, [("instances", ids)], tmp_path / "big.html"))
     assert "60,000 of 70,000 points (a fixed random subsample" in page
     assert '"name":"1 · 23333 pts"' in page                                     # counts over all points
 
