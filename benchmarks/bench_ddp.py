@@ -64,7 +64,7 @@ def main() -> None:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        base = [f"experiment={args.experiment}", f"data.cache_dir={args.cache_dir}", "run.progress=false", "run.wandb=disabled"]
+        base = [f"experiment={args.experiment}", f"data.cache_dir={args.cache_dir}", "run.progress=false", "logger=csv"]
         subprocess.run([sys.executable, "-m", "src.train", "data", *base, f"run.root={root}", "run.name=data"],
                        check=True, capture_output=True)
         rows = []

@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> dict:
     for name in devices:
         device = resolve_device(name)
         cfg = load_config([f"experiment={args.experiment}", f"device={name}", f"amp={precision(args.amp)}",
-                           "run.wandb=disabled", "run.progress=false"])
+                           "logger=csv", "run.progress=false"])
         for stage in ("orientation", "generative"):
             rows.append({"stage": stage, "device": str(device), "amp": precision(args.amp),
                          **time_steps(cfg, stage, device, precision(args.amp), args.steps)})

@@ -40,7 +40,7 @@ from src.core.seeding import seed_everything  # noqa: E402
 
 def run_policy(overrides: list[str], policy: str, iterations: int, eval_scenes: list, root: Path) -> dict:
     cfg = load_config([*overrides, f"policy={policy}", f"rl.iterations={iterations}", f"run.root={root}",
-                       f"run.name={policy}", "run.wandb=disabled"])
+                       f"run.name={policy}", "logger=csv"])
     seed_everything(int(cfg.seed), bool(cfg.run.deterministic))
     shutil.rmtree(root / policy, ignore_errors=True)
     (root / policy / "checkpoints").mkdir(parents=True)

@@ -68,7 +68,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         base = [f"experiment={args.experiment}", f"data.cache_dir={args.cache_dir}", "run.progress=false",
-                "run.wandb=disabled", f"rl.prior_checkpoint={args.prior}"]
+                "logger=csv", f"rl.prior_checkpoint={args.prior}"]
         subprocess.run([sys.executable, "-m", "src.train", "data", *base, f"run.root={root}", "run.name=data"],
                        check=True, capture_output=True)
         from src.core.config import load_config

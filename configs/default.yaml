@@ -13,11 +13,13 @@ defaults:
 seed: 0                  # every entry point derives all randomness from this
 device: cpu              # cpu | cuda | cuda:N: where every stage runs its networks (src/core/device.py)
 amp: "off"               # off | bf16 | fp16: mixed precision of the forward passes on CUDA (ignored on CPU)
+logger: wandb            # csv | wandb | tensorboard: where a run's scalars go besides its own CSV files
+                         # (torchrl.record.loggers; csv: the CSV files alone; src/core/run_logger.py)
 
 run:
   root: runs             # run directories are created below this folder
   name: null             # default: <stage>-<experiment>-s<seed>-<timestamp>
-  wandb: offline         # offline | online | disabled (no network by default)
+  wandb: offline         # offline | online: wandb's mode when logger=wandb (no network by default)
   wandb_project: grabs
   progress: true         # tqdm progress bars
   deterministic: true    # torch's deterministic algorithms: the same seed gives the same run (false: maybe faster on a GPU)

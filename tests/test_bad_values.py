@@ -58,6 +58,8 @@ def test_a_config_value_out_of_range_is_one_line_before_any_work(tmp_path, capsy
     ("rl", "policy.trunk_hidden=0", "policy.trunk_hidden=0", "an integer >= 1"),
     ("rl", "seed=-1", "seed=-1", "an integer >= 0"),
     ("prior", "prior.objectness.input_scale=-2", "prior.objectness.input_scale=-2", 'a finite number > 0, "extent", or null'),
+    ("data", "logger=mlflow", "logger='mlflow'", "one of csv, wandb, tensorboard"),
+    ("data", "run.wandb=disabled", "run.wandb='disabled'", "one of offline, online"),
 ])
 def test_every_kind_of_key_out_of_range_is_one_line_before_any_work(tmp_path, capsys, stage, token, shown, words):
     err = one_line_error(train_main, [stage, "experiment=smoke", f"run.root={tmp_path / 'runs'}", token], capsys)

@@ -79,7 +79,7 @@ def test_run_dir_and_csv_logger(tmp_path):
     record_config(run_dir, cfg)
     assert OmegaConf.load(run_dir / "config.yaml").choices.experiment == "smoke"
     lock.release()
-    log = RunLogger(run_dir, cfg, mode="disabled")
+    log = RunLogger(run_dir, cfg)
     log.log("train", 0, loss=1.5, acc=0.1)
     log.log("train", 1, loss=1.0, acc=0.2)
     # a resumed run appends under the existing header

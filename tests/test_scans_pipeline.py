@@ -10,7 +10,7 @@ from src.core.config import load_config
 from src.data.datasets import iter_scenes
 from tests.scan_folders import in_metres, write_ply, write_unlabelled_npz, write_votenet
 
-SMOKE = ["run.wandb=disabled", "run.progress=false", "prior.pretrained=tests/fixtures/quick_prior.pt",
+SMOKE = ["logger=csv", "run.progress=false", "prior.pretrained=tests/fixtures/quick_prior.pt",
          "prior.evaluation.non_objects_per_kind=2", "rl.iterations=2", "rl.n_agents=3", "rl.ppo.epochs=1",
          "rl.ppo.minibatch_size=16", "policy.n_points=128", "policy.feature_dim=16", "policy.trunk_hidden=32",
          "seg.epochs=1", "seg.batch_size=2", "seg.backbone.widths=[8,16]", "seg.backbone.out_dim=16",

@@ -1,6 +1,6 @@
 # Seconds, for the tests: tiny sizes everywhere, no wandb, no progress bars.
+logger: csv
 run:
-  wandb: disabled
   progress: false
 data:
   objects:

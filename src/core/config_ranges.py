@@ -20,6 +20,7 @@ from functools import lru_cache
 from typing import Any, Callable, Iterable
 
 from src.core.errors import GrabsError
+from src.core.run_logger import LOGGERS, WANDB_MODES
 
 
 def _integer(v: Any) -> bool:
@@ -84,6 +85,11 @@ OBJECT_SIZE = Range('a finite number > 0, or "metric"', lambda v: v == "metric" 
 def power_of_two(least: int) -> Range:
     """Grid sizes halved down to 4 nodes per axis: 4 * 2^k, at least `least`."""
     return Range(f"a power of two >= {least}", lambda v: _integer(v) and v >= least and v & (v - 1) == 0, integer=True)
+
+
+def one_of(*names: str) -> Range:
+    """A name from a fixed set."""
+    return Range(f"one of {', '.join(names)}", lambda v: v in names)
 
 
 def list_of(kind: Range, words: str, empty: bool = False) -> Range:
@@ -180,6 +186,8 @@ RANGES: dict[Range, tuple[str, ...]] = {
     PORT: ("rl.collector.tcp_port", "rl.collector.priors_port"),
     INPUT_SCALE: ("prior.objectness.input_scale",),
     OBJECT_SIZE: ("data.rooms.object_size",),
+    one_of(*LOGGERS): ("logger",),
+    one_of(*WANDB_MODES): ("run.wandb",),
 }
 
 

@@ -31,7 +31,7 @@ from src.core.paths import inside, output_folder
 CONFIG_NAME = "config.yaml"
 # where and how a run reports, not what it computes (seg.network_seeds: read by the pipeline alone,
 # which trains one folder per network seed)
-OPERATIONAL = ("choices.*", "run.root", "run.name", "run.wandb", "run.wandb_project", "run.progress", "run.results",
+OPERATIONAL = ("choices.*", "logger", "run.root", "run.name", "run.wandb", "run.wandb_project", "run.progress", "run.results",
                "run.allow_config_change", "data.cache_dir", "rl.collector.tcp_port", "rl.collector.priors_port",
                "rl.collector.slurm.*", "seg.network_seeds")
 # budgets: a run resumed with more epochs or iterations continues the same run (seg.epochs only with

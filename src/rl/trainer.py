@@ -94,7 +94,7 @@ class RLTrainer:
 
             self.joint = JointSegmentation(cfg, self.backbone, self.buffer.reader(int(cfg.rl.masks.min_hits)), make_rng(int(cfg.seed), "rl-joint"))
             self.base.add_scene_listener(self.joint.remember)
-        self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
+        self.logger = RunLogger.for_run(self.run_dir, cfg)
         self.iteration = 0
 
     # --- checkpoints ---------------------------------------------------------------------------

@@ -27,7 +27,7 @@ def run_data_stage(cfg: DictConfig, run_dir: Path) -> dict:
     if cfg.data.kind != "synthetic":
         raise GrabsError(f"the data stage generates synthetic data; data.kind is '{cfg.data.kind}' (use data=synthetic)")
     check_config(run_dir, cfg)
-    logger = RunLogger(run_dir, cfg, mode=cfg.run.wandb)
+    logger = RunLogger.for_run(run_dir, cfg)
     record_config(run_dir, cfg)                           # the stage has started
     seed, progress = int(cfg.seed), bool(cfg.run.progress)
     summary: dict = {"rooms_dir": str(rooms_dir(cfg)), "cache_dir": str(cfg.data.cache_dir)}

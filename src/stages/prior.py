@@ -104,7 +104,7 @@ class PriorTrainer:
             if network is not None:
                 network.to(self.device)
         self.ranks = distributed.current()
-        self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb) if self.ranks.is_main else None
+        self.logger = RunLogger.for_run(self.run_dir, cfg) if self.ranks.is_main else None
         self._validation = None  # built on first use: VerdictValidation of prior.validation
 
     def _init_from(self, path: Path) -> None:

@@ -118,7 +118,7 @@ class SegTrainer:
         self.criterion = build_criterion(s.loss)
         self.optimiser = torch.optim.AdamW(self.model.parameters(), lr=float(s.lr), weight_decay=float(s.weight_decay))
         self.scaler = grad_scaler(self.device, self.amp)  # fp16 on CUDA only; a pass-through otherwise
-        self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb) if self.ranks.is_main else None
+        self.logger = RunLogger.for_run(self.run_dir, cfg) if self.ranks.is_main else None
 
     def targets(self) -> dict[str, np.ndarray]:
         """scene_id -> target masks (T, N) bool for every scene that has any (re-read each epoch)."""
