@@ -69,7 +69,7 @@ class Mask3DHead(nn.Module):
     forward(feats, xyz) with feats a list of B tensors (N_i, feat_dim) and xyz a list of (N_i, 3)
     returns {"class_logits": (B, Q, 2), "mask_logits": [B x (Q, N_i)], "aux": [dict, ...]}; `aux`
     holds the same predictions from the queries before each decoder layer (Mask3D supervises
-    every stage), the top-level keys are those after the last layer.
+    every stage; left out under `torch.inference_mode`), the top-level keys are those after the last layer.
 
     query_init: "learned" = Q learned content + positional embeddings; "fps" = positions of Q
     farthest-point-sampled scene points, Fourier-encoded, plus learned content per query.
@@ -165,16 +165,23 @@ class Mask3DHead(nn.Module):
             q_pos = torch.stack([self.pos_enc(u[n][farthest_point_sample(u[n][None], self.n_queries)[0]])
                                  for u, n in zip(unit, near)])
 
-        stages = [self._predict(q, mask_feats)]
+        # Inference reads only the last stage: the earlier ones are predicted on the attended
+        # subsets alone (the masks of masked attention), not over every point, and no `aux` is returned.
+        inference = torch.is_inference_mode_enabled()
+        on_subsets = [f[s] for f, s in zip(mask_feats, subsets)] if inference and len(self.layers) else None
+        stages = [self._predict(q, on_subsets or mask_feats)]
         for layer in self.layers:
             block = pad.unsqueeze(1).expand(b, self.n_queries, m).clone()  # (B, Q, M)
             if self.masked_attention:
                 for i, s in enumerate(subsets):
-                    off = stages[-1]["mask_logits"][i].detach()[:, s] <= 0.0  # sigmoid <= 0.5
+                    logits = stages[-1]["mask_logits"][i].detach()
+                    off = (logits if inference else logits[:, s]) <= 0.0  # sigmoid <= 0.5
                     off[off.all(dim=1)] = False  # an empty mask would leave nothing to attend to
                     block[i, :, :len(s)] = off
             q = layer(q, q_pos, keys, k_pos, block)
-            stages.append(self._predict(q, mask_feats))
+            last = layer is self.layers[-1]
+            stages.append(self._predict(q, mask_feats if last or not inference else on_subsets))
         out = stages[-1]
-        out["aux"] = stages[:-1]
+        if not inference:
+            out["aux"] = stages[:-1]
         return out

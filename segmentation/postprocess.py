@@ -2,6 +2,7 @@
 with no NMS; `nms_iou` and `piece_gap` are our options)."""
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from src.core.errors import GrabsError
@@ -58,7 +59,13 @@ def _split_pieces(masks: torch.Tensor, points: torch.Tensor, gap: float,
                   min_points: int) -> tuple[torch.Tensor, torch.Tensor]:
     """masks (K, N) bool -> their pieces (P, N) bool and the mask each came from (P,) long."""
     xyz = points.detach().cpu().numpy()
-    pieces = [torch.from_numpy(mask_pieces(xyz, m.cpu().numpy(), gap, min_points, MIN_PIECE_SHARE)) for m in masks]
+    found: dict[bytes, torch.Tensor] = {}      # equal masks (a poor model's often are) split once
+    pieces = []
+    for m in masks.cpu().numpy():
+        key = np.packbits(m).tobytes()
+        if key not in found:
+            found[key] = torch.from_numpy(mask_pieces(xyz, m, gap, min_points, MIN_PIECE_SHARE))
+        pieces.append(found[key])
     owner = torch.cat([torch.full((len(p),), k, dtype=torch.long) for k, p in enumerate(pieces)]) if pieces \
         else torch.zeros(0, dtype=torch.long)
     split = torch.cat(pieces) if pieces else masks.new_zeros((0, masks.shape[1]))

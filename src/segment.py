@@ -27,68 +27,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
-
 import types
 
-import numpy as np
-import trimesh
-from tqdm import tqdm
-
-from src.api import load_model, load_source, run_model
-from src.core.atomic import atomic_path, save_npz
-from src.core.device import CPU
-from src.data.loaders.scans import expand_sources
-from src.data.render import instance_colors, render_comparison, render_scene
-from src.data.scene import Scene
-from src.data.viewer import write_index, write_view
 from src.core.errors import GrabsError, run_cli
-from src.core.paths import file_name, output_folder
 from src.evaluation.inference_flags import add_inference_arguments, inference_overrides
-from src.evaluation.scannet_export import AGNOSTIC_LABEL_ID, scored_label_id, write_scannet_predictions
+from src.evaluation.label_ids import AGNOSTIC_LABEL_ID, scored_label_id
 
-def bundle_label_id(payload: dict) -> int:
-    """The ScanNet label_id of the bundle's predictions: its chair id in chair mode, else AGNOSTIC_LABEL_ID."""
-    class_ids = ((payload.get("data_cfg") or {}).get("segmentation") or {}).get("eval_class_ids")
-    return int(class_ids[0]) if class_ids else AGNOSTIC_LABEL_ID
-
-
-def write_ply(path: Path, points: np.ndarray, instance: np.ndarray, score: np.ndarray) -> None:
-    """points (N, 3), predicted instance ids (N,) (0 = none), their masks' scores (N,) -> a binary PLY
-    point cloud (atomic) with per-vertex colours, `instance` (int) and `score` (float), for filtering
-    by instance in CloudCompare or MeshLab. trimesh writes custom vertex properties only for a mesh,
-    so the points go out as a mesh with no faces."""
-    rgb = np.round(instance_colors(instance) * 255).astype(np.uint8)
-    rgba = np.concatenate([rgb, np.full((len(rgb), 1), 255, np.uint8)], 1)
-    cloud = trimesh.Trimesh(vertices=points, vertex_colors=rgba,
-                            vertex_attributes={"instance": np.asarray(instance, np.int32),
-                                               "score": np.asarray(score, np.float32)}, process=False)
-    with atomic_path(path, suffix=".ply") as tmp:
-        cloud.export(tmp, file_type="ply")
-
-
-def write_outputs(out: Path, scene_id: str, scene: Scene, masks: np.ndarray, scores: np.ndarray, label_id: int,
-                  scannet: bool, picture: bool = True) -> dict:
-    """All per-scene files (see the module docstring); masks (K, N) bool, scores (K,). Returns the scene's index row."""
-    from src.evaluation.seg import masks_to_instance, scene_ap
-
-    pred = masks_to_instance(masks, scores).astype(np.int32)
-    file_name(scene_id, "scene id")                        # it names every output below
-    save_npz(out / f"{scene_id}.npz", points=scene.points, masks=masks, scores=scores.astype(np.float32),
-             instance=pred, label_id=np.int64(label_id))
-    write_ply(out / f"{scene_id}.ply", scene.points, pred, np.concatenate([[0.0], scores])[pred])
-    if picture:
-        if (scene.instance > 0).any():
-            render_comparison(scene.points, [("ground truth", scene.instance), ("prediction", pred)],
-                              out / f"{scene_id}.png", title=scene_id)
-        else:
-            render_scene(scene.points, pred, out / f"{scene_id}.png", title=f"{scene_id}: {len(scores)} instances")
-        write_view(scene.points, [("ground truth", scene.instance)] * bool((scene.instance > 0).any())
-                   + [("prediction", pred, scores)], out / f"{scene_id}.html", title=scene_id)
-    if scannet:
-        write_scannet_predictions(out / "scannet", scene_id, masks, scores, label_id)
-    return {"scene": scene_id, "points": scene.num_points, "masks": len(scores),
-            **(scene_ap(scene, masks, scores) if picture else {})}
+# Parsing imports neither torch nor the readers (`--help` answers at once); `main` imports them once
+# the arguments are read.
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -105,11 +51,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--label-map", default=None, help="ScanNet scannetv2-labels.combined.tsv for labelled scene "
                                                      "folders (default: looked up beside them)")
     p.add_argument("--seed", type=int, default=0, help="torch seed set before each scene (default 0)")
-    p.add_argument("--device", default=CPU.type, help="where the network runs: cpu | cuda | cuda:N (default cpu)")
+    p.add_argument("--device", default="cpu", help="where the network runs: cpu | cuda | cuda:N (default cpu)")
     p.add_argument("--no-pictures", action="store_true", help="skip the .png pictures and .html views")
     p.add_argument("--no-progress", action="store_true")
     add_inference_arguments(p)
     args = p.parse_args(argv)
+
+    from tqdm import tqdm
+
+    from src.api import load_model, load_source, run_model
+    from src.core.paths import output_folder
+    from src.data.loaders.scans import expand_sources
+    from src.data.viewer import write_index
+    from src.evaluation.prediction_outputs import bundle_label_id, write_outputs
 
     out = output_folder(args.out)
     label_id = None if args.label_id is None else scored_label_id(args.label_id)

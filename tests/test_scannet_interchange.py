@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from src.core.errors import GrabsError
-from src.data.loaders.scannet import SCANNET_INSTANCE_IDS, read_scannet_gt_txt
+from src.data.loaders.scannet import read_scannet_gt_txt
+from src.data.scannet_ids import SCANNET_INSTANCE_IDS
 from src.data.scene import load_scene
 from src.evaluate import main as evaluate_main
 from src.evaluation.metrics import METRIC_COLUMNS
-from src.evaluation.scannet_export import (AGNOSTIC_LABEL_ID, evaluate_prediction_folder, read_scannet_predictions,
-                                           write_scannet_predictions)
+from src.evaluation.label_ids import AGNOSTIC_LABEL_ID
+from src.evaluation.scannet_export import evaluate_prediction_folder, read_scannet_predictions, write_scannet_predictions
 from src.segment import main as segment_main
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "synthetic_room.npz"

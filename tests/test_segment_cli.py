@@ -17,8 +17,8 @@ from src.data.scene import load_scene
 from src.core.errors import GrabsError
 from src.evaluate import main as evaluate_main
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator
-from src.evaluation.scannet_export import (AGNOSTIC_LABEL_ID, evaluate_prediction_folder, read_scannet_predictions,
-                                           write_scannet_predictions)
+from src.evaluation.label_ids import AGNOSTIC_LABEL_ID
+from src.evaluation.scannet_export import evaluate_prediction_folder, read_scannet_predictions, write_scannet_predictions
 from src.segment import main as segment_main
 from segmentation.bundle import write_seg_bundle
 

@@ -20,7 +20,6 @@ from functools import lru_cache
 from typing import Any, Callable, Iterable
 
 from src.core.errors import GrabsError
-from src.core.run_logger import LOGGERS, WANDB_MODES
 
 
 def _integer(v: Any) -> bool:
@@ -85,6 +84,10 @@ OBJECT_SIZE = Range('a finite number > 0, or "metric"', lambda v: v == "metric" 
 def power_of_two(least: int) -> Range:
     """Grid sizes halved down to 4 nodes per axis: 4 * 2^k, at least `least`."""
     return Range(f"a power of two >= {least}", lambda v: _integer(v) and v >= least and v & (v - 1) == 0, integer=True)
+
+
+LOGGERS = ("csv", "wandb", "tensorboard")       # `logger`: src/core/run_logger.py
+WANDB_MODES = ("offline", "online")              # `run.wandb`
 
 
 def one_of(*names: str) -> Range:

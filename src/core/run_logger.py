@@ -22,10 +22,8 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from src.core.atomic import atomic_path
+from src.core.config_ranges import LOGGERS, WANDB_MODES
 from src.core.errors import GrabsError
-
-LOGGERS = ("csv", "wandb", "tensorboard")
-WANDB_MODES = ("offline", "online")
 
 
 class RunLogger:

@@ -23,7 +23,7 @@ from priors.objectness import ObjectnessJudge
 from src.core.atomic import write_json, write_text
 from src.core.errors import GrabsError
 from src.core.seeding import make_rng
-from src.data.loaders.scannet import SCANNET_INSTANCE_IDS
+from src.data.scannet_ids import SCANNET_INSTANCE_IDS
 from src.data.loaders.scans import load_scan, scan_sources
 
 CROP_KINDS = ("object", "part", "pair", "structure")

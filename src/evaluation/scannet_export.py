@@ -16,19 +16,15 @@ from pathlib import Path
 import numpy as np
 
 from src.core.atomic import write_text
-from src.data.loaders.scannet import SCANNET_INSTANCE_IDS, read_scannet_gt_txt
+from src.data.loaders.scannet import read_scannet_gt_txt
 from src.data.loaders.scans import LABEL_MAP, expand_sources, load_scan, scan_sources
+from src.data.scannet_ids import SCANNET_INSTANCE_IDS
 from src.data.scene import Scene
 from src.core.errors import GrabsError
 from src.core.paths import inside, scene_file
 from src.evaluation.metrics import InstanceEvaluator
 
 MASK_DIR = "predicted_masks"
-# The label_id of class-agnostic predictions. ScanNet's evaluate_semantic_instance.py scores only the 18
-# SCANNET_INSTANCE_IDS and matches a prediction only to ground truth of its own label, so class-agnostic
-# masks labelled chair (NYU40 5) are scored in its chair row: the paper's ScanNet protocol, where every
-# prediction counts as a chair (docs/design.md §4). `python -m src.segment --label-id` picks another.
-AGNOSTIC_LABEL_ID = 5
 
 
 def write_scannet_predictions(out_dir: str | Path, scene_id: str, masks: np.ndarray, scores: np.ndarray,
@@ -139,14 +135,6 @@ def _label_map(gt_dir: Path, label_map: str | Path | None) -> Path | None:
         return Path(label_map)
     found = [p / LABEL_MAP for p in (gt_dir, gt_dir.parent) if (p / LABEL_MAP).is_file()]
     return found[0] if found else None
-
-
-def scored_label_id(label_id: int) -> int:
-    """`--label-id`: one of the ids ScanNet's evaluator scores (SCANNET_INSTANCE_IDS), else a GrabsError."""
-    if label_id not in SCANNET_INSTANCE_IDS:
-        raise GrabsError(f"--label-id {label_id}: ScanNet's evaluator scores only "
-                         f"{', '.join(map(str, SCANNET_INSTANCE_IDS))}")
-    return label_id
 
 
 def parse_class_ids(text: str | None) -> tuple[int, ...] | None:

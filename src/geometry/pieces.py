@@ -12,6 +12,7 @@ piece. scipy's k-d tree and connected components do the work; only the rules on 
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -23,7 +24,9 @@ def piece_labels(points: np.ndarray, gap: float) -> np.ndarray:
     spacing = float(np.median(tree.query(points, 2)[0][:, 1]))
     if spacing <= 0:                                        # duplicated points: one location, one piece
         return np.zeros(len(points), dtype=np.int64)
-    links = tree.sparse_distance_matrix(tree, gap * spacing, output_type="coo_matrix")
+    pairs = tree.query_pairs(gap * spacing, output_type="ndarray")            # (E, 2), i < j
+    m = len(points)
+    links = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
     return connected_components(links, directed=False)[1]
 
 

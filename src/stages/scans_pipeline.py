@@ -27,7 +27,7 @@ from src.core.config import config_to_yaml, repo_path
 from src.core.device import resolve_device, to_numpy
 from src.core.errors import GrabsError
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
-from src.evaluation.scannet_export import AGNOSTIC_LABEL_ID
+from src.evaluation.label_ids import AGNOSTIC_LABEL_ID
 from src.stages.pipeline import Pipeline, _with, mean_over_seeds, seed_stage
 from src.stages.seg import network_seed
 
@@ -105,7 +105,7 @@ class ScansPipeline(Pipeline):
         """Every scan through each row's model; the GrabS model's outputs written per scan."""
         from src.data.datasets import iter_scenes
         from segmentation.bundle import load_seg_bundle
-        from src.segment import write_outputs
+        from src.evaluation.prediction_outputs import write_outputs
 
         cfg, seed = self.cfg, int(self.cfg.seed)
         device, min_points = resolve_device(cfg.device), int(cfg.seg.evaluation.min_points)

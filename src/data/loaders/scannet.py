@@ -17,10 +17,6 @@ import trimesh
 from src.data.scene import Scene
 from src.core.errors import GrabsError
 
-# The ScanNet benchmark's 18 instance classes as NYU40 ids (cabinet, bed, chair, sofa, table, door, window,
-# bookshelf, picture, counter, desk, curtain, refrigerator, shower curtain, toilet, sink, bathtub,
-# other furniture); walls (1), floors (2) and every other id are void in its evaluation.
-SCANNET_INSTANCE_IDS = (3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 24, 28, 33, 34, 36, 39)
 
 
 def read_label_map(path: str | Path) -> tuple[dict[str, int], dict[int, str]]:
