@@ -336,3 +336,32 @@ def test_model_takes_nms_from_config_and_old_bundles_keep_the_paper_postprocessi
     for bad in (0.0, 1.5, None):
         with pytest.raises(GrabsError, match="mask_threshold must be a probability"):
             build_model(OmegaConf.create({**seg, "inference": {**seg["inference"], "mask_threshold": bad}}), cfg.data)
+
+
+@pytest.mark.parametrize("masked_attention", [True, False])
+def test_inference_mode_gives_the_last_stage_alone_with_the_same_logits(masked_attention):
+    """Under inference_mode the earlier stages are predicted on the attended subsets only: the last
+    stage is the one of the full forward, and no `aux` comes back."""
+    torch.manual_seed(0)
+    head = small_head(masked_attention=masked_attention).eval()
+    feats, xyz = scenes([500, 90])
+    with torch.no_grad():
+        full = head(feats, xyz)
+    with torch.inference_mode():
+        fast = head(feats, xyz)
+    assert "aux" not in fast and len(full["aux"]) == 2
+    torch.testing.assert_close(fast["class_logits"], full["class_logits"], atol=1e-5, rtol=1e-5)
+    for a, b in zip(fast["mask_logits"], full["mask_logits"]):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)
+
+
+def test_equal_masks_split_into_the_same_pieces():
+    """A poor model's masks are often equal: each is split once, and every copy keeps its pieces."""
+    g = torch.Generator().manual_seed(0)
+    points = torch.cat([torch.rand(300, 3, generator=g), torch.rand(300, 3, generator=g) + 5.0])  # two blobs
+    cls = torch.tensor([[BIG, -BIG]] * 3)
+    logits = torch.full((3, 600), BIG)
+    logits[2, :300] = -BIG                                     # the third: the second blob alone
+    masks, scores = postprocess(cls, logits, min_points=10, points=points, piece_gap=3.0)
+    assert masks.shape == (5, 600)                             # 2 + 2 pieces of the equal masks, 1 of the third
+    assert sorted(int(m.sum()) for m in masks) == [300] * 5
