@@ -70,6 +70,23 @@ def time_inference(name: str, model: SegmentationModel, rooms: list) -> dict:
             **peak_gpu_mb(device)}
 
 
+STAGES = ("seg.voxelize", "seg.kernel_maps", *(f"seg.level{l}.{d}" for l in range(6) for d in ("down", "up")),
+          "seg.head", "seg.postprocess")
+
+
+def time_breakdown(model: SegmentationModel, rooms: list) -> dict:
+    """Milliseconds per room in each labelled stage (torch.profiler over the rooms, after a warm-up;
+    kernel maps are also inside the level that first needs them). Profiling adds its own overhead."""
+    from torch.profiler import ProfilerActivity, profile
+
+    model.segment_scene(rooms[0])
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for room in rooms:
+            model.segment_scene(room)
+    spent = {e.key: e.cpu_time_total / 1e3 / len(rooms) for e in prof.key_averages()}
+    return {k: spent[k] for k in STAGES if k in spent}
+
+
 def time_training(row: dict, model: SegmentationModel, seg_cfg, rooms: list, train_steps: int,
                   amp: str = "off") -> dict:
     if train_steps:
@@ -124,6 +141,8 @@ def main() -> None:
         cfg = load_config([f"experiment={exp}"])
         models.append((f"experiment={exp} (untrained)", to_device(build_model(cfg.seg, cfg.data), device).eval(), cfg.seg))
     rows = [time_inference(name, model, rooms) for name, model, _ in models]
+    for row, (_, model, _) in zip(rows, models):
+        row["breakdown_ms"] = time_breakdown(model, rooms)
     for row, (_, model, seg_cfg) in zip(rows, models):
         if seg_cfg is not None:
             time_training(row, model, seg_cfg, rooms, args.train_steps, args.amp)
@@ -138,6 +157,12 @@ def main() -> None:
         train_rss = f"{r['peak_rss_mb_training']:.0f}" if "peak_rss_mb_training" in r else "-"
         lines.append(f"| {r['name']} | {r['parameters'] / 1e6:.2f} M | {r['infer_median_s']:.3f}, {r['infer_p90_s']:.3f} | "
                      f"{r['peak_rss_mb_inference']:.0f} | {train} | {train_rss} |")
+    lines += ["", "Inference time per room by stage, ms (torch.profiler; levels: l = 0 finest, down = encoder side, "
+              "up = decoder side):", "", "| stage | " + " | ".join(r["name"] for r in rows) + " |",
+              "|---|" + "---|" * len(rows)]
+    for stage in STAGES:
+        if any(stage in r["breakdown_ms"] for r in rows):
+            lines.append(f"| {stage[4:]} | " + " | ".join(f"{r['breakdown_ms'].get(stage, 0.0):.1f}" for r in rows) + " |")
     lines += ["", f"{rows[0]['rooms']} synthetic rooms of {rows[0]['n_points']} points (10 queries); peak RSS is the "
               "whole process's (Python, torch and the rooms included), up to that row's phase: all inference runs "
               "first, smallest model first, then the training steps."]

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import torch
 from torch import nn
+from torch.profiler import record_function
 
 from segmentation.sparse_conv import SparseConv3d, SparseConvTranspose3d, SubmanifoldConv3d
 from segmentation.sparse_tensor import SparseTensor
@@ -139,30 +140,36 @@ class SparseUNet(nn.Module):
         batch = batch_index_from_offset(offset)
         if batch.shape[0] != points.shape[0]:
             raise GrabsError(f"offset ends at {int(offset[-1])} but there are {points.shape[0]} points")
-        if feats is None:
-            feats = scene_relative_features(points, batch, len(offset))
-            if extra is not None:
-                feats = torch.cat([feats, extra.to(feats.dtype)], dim=1)
-        if feats.shape != (points.shape[0], self.in_dim):
-            raise GrabsError(f"backbone expects point features ({points.shape[0]}, {self.in_dim}), "
-                             f"got {tuple(feats.shape)}")
-        coords, p2v = voxelize(points, self.voxel_size, batch)
-        x = SparseTensor(coords, voxel_mean(feats.to(self.head.weight.dtype), p2v, len(coords)))
+        with record_function("seg.voxelize"):     # labels of the time breakdown (benchmarks/bench_seg.py)
+            if feats is None:
+                feats = scene_relative_features(points, batch, len(offset))
+                if extra is not None:
+                    feats = torch.cat([feats, extra.to(feats.dtype)], dim=1)
+            if feats.shape != (points.shape[0], self.in_dim):
+                raise GrabsError(f"backbone expects point features ({points.shape[0]}, {self.in_dim}), "
+                                 f"got {tuple(feats.shape)}")
+            coords, p2v = voxelize(points, self.voxel_size, batch)
+            x = SparseTensor(coords, voxel_mean(feats.to(self.head.weight.dtype), p2v, len(coords)))
 
-        x = self.stem_act(self.stem(x))
+        with record_function("seg.level0.down"):
+            x = self.stem_act(self.stem(x))
         skips = []
         for level, blocks in enumerate(self.encoder):
-            x = blocks(x)
+            with record_function(f"seg.level{level}.down"):
+                x = blocks(x)
             if level < len(self.down):
                 skips.append(x)
-                x = self.down_act[level](self.down[level](x))
+                with record_function(f"seg.level{level + 1}.down"):
+                    x = self.down_act[level](self.down[level](x))
         levels = [x]
         for level in range(len(self.up) - 1, -1, -1):
             skip = skips[level]
-            up = self.up_act[level](self.up[level](x, skip))
-            x = self.decoder[level](skip.with_feats(torch.cat([up.feats, skip.feats], dim=1)))
+            with record_function(f"seg.level{level}.up"):
+                up = self.up_act[level](self.up[level](x, skip))
+                x = self.decoder[level](skip.with_feats(torch.cat([up.feats, skip.feats], dim=1)))
             levels.append(x)
-        voxels = x.with_feats(self.head(x.feats))
+        with record_function("seg.level0.up"):
+            voxels = x.with_feats(self.head(x.feats))
 
         # Row of every point at each level, composing the cached child -> parent maps.
         point_to_level = [p2v]

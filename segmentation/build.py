@@ -6,7 +6,6 @@ from typing import Any, Mapping
 from omegaconf import OmegaConf
 
 from segmentation.backbone import SparseUNet
-from segmentation.criterion import SetCriterion
 from segmentation.mask3d_head import Mask3DHead
 from segmentation.model import SegmentationModel, resolved_seg_settings
 from src.core.errors import GrabsError
@@ -54,8 +53,10 @@ def build_model(seg_cfg, data_cfg, backbone: SparseUNet | None = None) -> Segmen
                              settings["min_points"], inference.get("nms_iou"), gap, colour)
 
 
-def build_criterion(loss_cfg) -> SetCriterion:
-    """From `seg.loss`."""
+def build_criterion(loss_cfg):
+    """The `SetCriterion` of `seg.loss` (imported here: inference needs neither it nor scipy's matcher)."""
+    from segmentation.criterion import SetCriterion
+
     points = loss_cfg.match_points
     return SetCriterion(float(loss_cfg.class_weight), float(loss_cfg.bce_weight), float(loss_cfg.dice_weight),
                         float(loss_cfg.no_object_weight), None if points is None else int(points))

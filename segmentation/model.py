@@ -5,6 +5,7 @@ from typing import Sequence
 
 import torch
 from torch import nn
+from torch.profiler import record_function
 
 from segmentation.backbone import SparseUNet
 from segmentation.mask3d_head import Mask3DHead
@@ -39,7 +40,9 @@ class SegmentationModel(nn.Module):
             if colours is None or any(c is None for c in colours):
                 raise GrabsError("this segmentation model reads colours (seg.backbone.colour) and a scene has none")
             extra = [c.to(p.device, p.dtype) - 0.5 for c, p in zip(colours, points)]
-        return self.head(self.backbone(list(points), extra=extra), list(points))
+        feats = self.backbone(list(points), extra=extra)
+        with record_function("seg.head"):
+            return self.head(feats, list(points))
 
     @torch.inference_mode()
     def segment(self, points: torch.Tensor, colours: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -50,8 +53,9 @@ class SegmentationModel(nn.Module):
         self.eval()
         out = self([points], [colours])
         self.train(was_training)
-        return postprocess(out["class_logits"][0], out["mask_logits"][0], self.mask_threshold, self.min_points,
-                           self.nms_iou, points, self.piece_gap)
+        with record_function("seg.postprocess"):
+            return postprocess(out["class_logits"][0], out["mask_logits"][0], self.mask_threshold, self.min_points,
+                               self.nms_iou, points, self.piece_gap)
 
     def segment_scene(self, scene) -> tuple[torch.Tensor, torch.Tensor]:
         """`segment` of a `Scene` (its points, and its colours when it has them), on the model's device."""

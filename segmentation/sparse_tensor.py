@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import torch
+from torch.profiler import record_function
 
 from src.core.errors import GrabsError
 
@@ -177,32 +178,36 @@ class SparseTensor:
         """
         key = ("subm", kernel_size)
         if key not in self.cache:
-            r = kernel_size // 2
-            if r > HASH_PAD:
-                raise GrabsError(f"submanifold kernel_size {kernel_size} exceeds {2 * HASH_PAD + 1}")
-            offsets = kernel_offsets(kernel_size, centred=True).to(self.coords.device)  # (K3, 3)
-            centre = offsets.shape[0] // 2
-            _, extent, keys, _, _ = self._hash()
-            delta = (offsets[:centre, 0] * extent[2] + offsets[:centre, 1]) * extent[3] + offsets[:centre, 2]
-            # Offsets k < centre only: offset k3-1-k is -offset_k, whose pairs are the same
-            # pairs reversed (j = i + d  <=>  i = j - d). Halves the searches.
-            nbr = self._find(keys.unsqueeze(0) + delta.unsqueeze(1))                    # (centre, M)
-            found = nbr >= 0
-            k_idx, site = found.nonzero(as_tuple=True)      # sorted by k, then by site
-            nbr = nbr[k_idx, site]
-            counts = torch.bincount(k_idx, minlength=centre).tolist()
-            ends = torch.cumsum(torch.tensor([0] + counts), 0).tolist()
-            ins, outs = [nbr[:0]], [site[:0]]               # (a 1x1x1 kernel has no pairs)
-            for k in range(centre):                          # offsets before the centre
-                ins.append(nbr[ends[k]:ends[k + 1]])
-                outs.append(site[ends[k]:ends[k + 1]])
-            for k in range(centre - 1, -1, -1):              # their mirrors, in kernel order
-                ins.append(site[ends[k]:ends[k + 1]])
-                outs.append(nbr[ends[k]:ends[k + 1]])
-            all_counts = counts + [0] + counts[::-1]
-            bounds = tuple(torch.cumsum(torch.tensor([0] + all_counts), 0).tolist())
-            self.cache[key] = KernelMap(torch.cat(ins), torch.cat(outs), bounds, len(self), identity=centre)
+            with record_function("seg.kernel_maps"):
+                self.cache[key] = self._submanifold_map(kernel_size)
         return self.cache[key]
+
+    def _submanifold_map(self, kernel_size: int) -> KernelMap:
+        r = kernel_size // 2
+        if r > HASH_PAD:
+            raise GrabsError(f"submanifold kernel_size {kernel_size} exceeds {2 * HASH_PAD + 1}")
+        offsets = kernel_offsets(kernel_size, centred=True).to(self.coords.device)  # (K3, 3)
+        centre = offsets.shape[0] // 2
+        _, extent, keys, _, _ = self._hash()
+        delta = (offsets[:centre, 0] * extent[2] + offsets[:centre, 1]) * extent[3] + offsets[:centre, 2]
+        # Offsets k < centre only: offset k3-1-k is -offset_k, whose pairs are the same
+        # pairs reversed (j = i + d  <=>  i = j - d). Halves the searches.
+        nbr = self._find(keys.unsqueeze(0) + delta.unsqueeze(1))                    # (centre, M)
+        found = nbr >= 0
+        k_idx, site = found.nonzero(as_tuple=True)      # sorted by k, then by site
+        nbr = nbr[k_idx, site]
+        counts = torch.bincount(k_idx, minlength=centre).tolist()
+        ends = torch.cumsum(torch.tensor([0] + counts), 0).tolist()
+        ins, outs = [nbr[:0]], [site[:0]]               # (a 1x1x1 kernel has no pairs)
+        for k in range(centre):                          # offsets before the centre
+            ins.append(nbr[ends[k]:ends[k + 1]])
+            outs.append(site[ends[k]:ends[k + 1]])
+        for k in range(centre - 1, -1, -1):              # their mirrors, in kernel order
+            ins.append(site[ends[k]:ends[k + 1]])
+            outs.append(nbr[ends[k]:ends[k + 1]])
+        all_counts = counts + [0] + counts[::-1]
+        bounds = tuple(torch.cumsum(torch.tensor([0] + all_counts), 0).tolist())
+        return KernelMap(torch.cat(ins), torch.cat(outs), bounds, len(self), identity=centre)
 
     def downsample_map(self, stride: int) -> tuple[torch.Tensor, KernelMap]:
         """Coarse coords (M', 4) = unique(floor(coords / stride)) per batch, and the child map.
@@ -213,21 +218,24 @@ class SparseTensor:
         """
         key = ("down", stride)
         if key not in self.cache:
-            xyz = torch.div(self.coords[:, 1:], stride, rounding_mode="floor")
-            parent_xyz = torch.cat([self.coords[:, :1], xyz], dim=1)
-            lo = parent_xyz.min(dim=0).values
-            extent = parent_xyz.max(dim=0).values - lo + 1
-            keys = linearise(parent_xyz, lo, extent)
-            uniq, parent = torch.unique(keys, sorted=True, return_inverse=True)
-            coarse = delinearise(uniq, lo, extent)
-            child = self.coords[:, 1:] - stride * xyz                                  # (M, 3)
-            k_of = (child[:, 0] * stride + child[:, 1]) * stride + child[:, 2]
-            k_sorted, perm = torch.sort(k_of, stable=True)
-            counts = torch.bincount(k_sorted, minlength=stride ** 3)
-            bounds = (0, *torch.cumsum(counts, 0).tolist())
-            kmap = KernelMap(perm, parent[perm], bounds, coarse.shape[0])
-            self.cache[key] = (coarse, kmap)
+            with record_function("seg.kernel_maps"):
+                self.cache[key] = self._downsample_map(stride)
         return self.cache[key]
+
+    def _downsample_map(self, stride: int) -> tuple[torch.Tensor, KernelMap]:
+        xyz = torch.div(self.coords[:, 1:], stride, rounding_mode="floor")
+        parent_xyz = torch.cat([self.coords[:, :1], xyz], dim=1)
+        lo = parent_xyz.min(dim=0).values
+        extent = parent_xyz.max(dim=0).values - lo + 1
+        keys = linearise(parent_xyz, lo, extent)
+        uniq, parent = torch.unique(keys, sorted=True, return_inverse=True)
+        coarse = delinearise(uniq, lo, extent)
+        child = self.coords[:, 1:] - stride * xyz                                  # (M, 3)
+        k_of = (child[:, 0] * stride + child[:, 1]) * stride + child[:, 2]
+        k_sorted, perm = torch.sort(k_of, stable=True)
+        counts = torch.bincount(k_sorted, minlength=stride ** 3)
+        bounds = (0, *torch.cumsum(counts, 0).tolist())
+        return coarse, KernelMap(perm, parent[perm], bounds, coarse.shape[0])
 
     def downsample(self, stride: int, feats: torch.Tensor) -> SparseTensor:
         """The coarse tensor (coords from `downsample_map`) carrying feats (M', C)."""

@@ -62,7 +62,6 @@ def main(argv: list[str] | None = None) -> int:
     from src.api import load_model, load_source, run_model
     from src.core.paths import output_folder
     from src.data.loaders.scans import expand_sources
-    from src.data.viewer import write_index
     from src.evaluation.prediction_outputs import bundle_label_id, write_outputs
 
     out = output_folder(args.out)
@@ -87,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             tqdm.write(f"error: skipped {msg if str(source) in msg else f'{source}: {msg}'}", file=sys.stderr)
     if rows and not args.no_pictures:
+        from src.data.viewer import write_index
+
         write_index(out, rows)
     print(f"segmented {len(done)} of {len(sources)} scene(s) into {out}"
           + (f"; {len(failed)} skipped" if failed else ""))

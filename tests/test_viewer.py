@@ -15,7 +15,7 @@ from segmentation.bundle import write_seg_bundle
 from src.core.config import load_config
 from src.core.errors import GrabsError
 from src.data.__main__ import main as data_main
-from src.data.render import instance_colors
+from src.data.palette import instance_colors
 from src.data.scene import Scene, save_scene
 from src.data.viewer import PLOTLY_JS, subsample, write_view
 from src.segment import main as segment_main

@@ -11,15 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-BACKGROUND_RGB = (0.78, 0.78, 0.78)
-
-
-def instance_colors(instance: np.ndarray) -> np.ndarray:
-    """(N,) instance ids -> (N, 3) RGB; id 0 (background) is light grey, others a fixed palette."""
-    palette = np.concatenate([plt.get_cmap("tab10")(np.arange(10)), plt.get_cmap("Dark2")(np.arange(8))])[:, :3]
-    colors = palette[(np.asarray(instance) - 1) % len(palette)]
-    colors[np.asarray(instance) <= 0] = BACKGROUND_RGB
-    return colors
+from src.data.palette import instance_colors  # noqa: E402
 
 
 def _set_equal(ax, points: np.ndarray) -> None:

@@ -21,7 +21,7 @@ from plotly.subplots import make_subplots
 
 from src.core.atomic import write_text
 from src.core.errors import GrabsError
-from src.data.render import instance_colors
+from src.data.palette import instance_colors
 
 MAX_POINTS = 60_000
 PLOTLY_JS = "plotly.min.js"
@@ -91,7 +91,7 @@ def _panel_traces(points: np.ndarray, ids: np.ndarray, scores: np.ndarray | None
 def write_view(points: np.ndarray, panels: Sequence[tuple], out: str | os.PathLike, title: str = "") -> Path:
     """Write the interactive page `out` (.html) of a scene, points (N, 3), with one 3D panel per
     (name, instance ids (N,)) or (name, instance ids (N,), scores (K,)) in `panels`; with scores, instance
-    id i is mask i - 1 (src/evaluation/seg.py: masks_to_instance). Writes plotly.min.js beside it once."""
+    id i is mask i - 1 (src/evaluation/prediction_outputs.py: masks_to_instance). Writes plotly.min.js beside it once."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     points = np.asarray(points)

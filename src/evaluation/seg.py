@@ -22,15 +22,7 @@ from src.data.render import render_comparison
 from src.data.scene import Scene
 from src.data.viewer import AP_COLUMNS, write_view
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
-
-def masks_to_instance(masks: np.ndarray, scores: np.ndarray) -> np.ndarray:
-    """masks (K, N) bool, scores (K,) -> instance ids (N,) (0 = none): each point takes the
-    best-scoring mask that covers it (for pictures; the metric uses the masks themselves)."""
-    ids = np.zeros(masks.shape[1], dtype=np.int64)
-    for k in np.argsort(scores):  # ascending, so better masks paint over worse ones
-        ids[masks[k]] = k + 1
-    return ids
-
+from src.evaluation.prediction_outputs import masks_to_instance
 
 def scene_ap(scene: Scene, masks: np.ndarray, scores: np.ndarray, min_points: int = 100) -> dict:
     """Class-agnostic AP_COLUMNS of one scene's masks (K, N) bool and scores (K,); {} for an unlabelled scene."""

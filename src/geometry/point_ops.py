@@ -8,9 +8,7 @@ networks. `farthest_point_indices` is open3d's sampler on one numpy cloud, for d
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 import torch
-from scipy.spatial import cKDTree
 
 
 def farthest_point_sample(xyz: torch.Tensor, m: int, valid: torch.Tensor | None = None) -> torch.Tensor:
@@ -100,6 +98,9 @@ def gather(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
 
 def farthest_point_indices(points: np.ndarray, n: int) -> np.ndarray:
     """Indices (n,) of a farthest-point subset (open3d's sampler, mapped back by exact lookup)."""
+    import open3d as o3d   # here, not at the top: the networks' FPS above needs neither (inference start-up)
+    from scipy.spatial import cKDTree
+
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
     picked = np.asarray(cloud.farthest_point_down_sample(int(n)).points)
     _, idx = cKDTree(points).query(picked)

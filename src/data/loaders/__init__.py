@@ -1,20 +1,34 @@
-"""Readers of real dataset formats; every scene reader returns `src.data.scene.Scene`."""
+"""Readers of real dataset formats; every scene reader returns `src.data.scene.Scene`.
+
+The readers are imported on first use (`from src.data.loaders import load_scannet_scene` still
+works), so reading a room `.npz` loads neither trimesh nor open3d.
+"""
 from __future__ import annotations
 
+from importlib import import_module
 from pathlib import Path
+from typing import Any
 
-from src.data.loaders.s3dis import list_s3dis_rooms, load_s3dis_room
-from src.data.loaders.scannet import list_scannet_scenes, load_scannet_scene
-from src.data.loaders.shapenet import SHAPENET_SYNSETS, ShapeNetObjects, load_shapenet_mesh
-from src.data.scene import Scene, load_scene
 from src.core.errors import GrabsError
 
-__all__ = ["SHAPENET_SYNSETS", "ShapeNetObjects", "list_s3dis_rooms", "list_scannet_scenes", "load_any_scene",
-           "load_s3dis_room", "load_scannet_scene", "load_shapenet_mesh"]
+_HOMES = {"SHAPENET_SYNSETS": "shapenet", "ShapeNetObjects": "shapenet", "load_shapenet_mesh": "shapenet",
+          "list_s3dis_rooms": "s3dis", "load_s3dis_room": "s3dis",
+          "list_scannet_scenes": "scannet", "load_scannet_scene": "scannet"}
+__all__ = sorted([*_HOMES, "load_any_scene"])
 
 
-def load_any_scene(path: str | Path, label_map: str | Path | None = None) -> Scene:
-    """A room `.npz`, a ScanNet scene folder or `_vh_clean_2.ply`, or an S3DIS room folder."""
+def __getattr__(name: str) -> Any:
+    if name in _HOMES:
+        return getattr(import_module(f"src.data.loaders.{_HOMES[name]}"), name)
+    raise AttributeError(f"module 'src.data.loaders' has no attribute {name!r}")
+
+
+def load_any_scene(path: str | Path, label_map: str | Path | None = None):
+    """A room `.npz`, a ScanNet scene folder or `_vh_clean_2.ply`, or an S3DIS room folder -> Scene."""
+    from src.data.loaders.s3dis import load_s3dis_room
+    from src.data.loaders.scannet import load_scannet_scene
+    from src.data.scene import load_scene
+
     path = Path(path)
     if path.suffix == ".npz":
         return load_scene(path)

@@ -12,7 +12,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from src.data.scene import Scene
 from src.core.errors import GrabsError
@@ -52,6 +51,8 @@ def _read_json(path: Path, what: str) -> dict:
 
 def read_scannet_ply(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     """Vertices (N, 3) float32 and colours (N, 3) in [0, 1] (or None) of a ScanNet mesh, in file order."""
+    import trimesh   # here, not at the top: reading an .npz needs no mesh library
+
     if not path.is_file():
         raise GrabsError(f"ScanNet mesh not found: {path}")
     try:

@@ -15,7 +15,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from src.core.errors import GrabsError
 from src.data.loaders.s3dis import load_s3dis_room
@@ -80,6 +79,8 @@ def scan_sources(folder: str | Path) -> dict[str, Path]:
 
 def read_ply_points(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     """A PLY point cloud or mesh -> vertices (N, 3) float32, colours (N, 3) in [0, 1] or None."""
+    import trimesh   # here, not at the top: reading an .npz needs no mesh library
+
     try:
         geom = trimesh.load(path, process=False, file_type="ply")
     except Exception as exc:  # trimesh raises many kinds for a damaged file
