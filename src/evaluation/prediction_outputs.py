@@ -31,6 +31,19 @@ def masks_to_instance(masks: np.ndarray, scores: np.ndarray) -> np.ndarray:
     return ids
 
 
+def scene_ap(scene: Scene, masks: np.ndarray, scores: np.ndarray, min_points: int = 100) -> dict:
+    """Class-agnostic AP_COLUMNS of one scene's masks (K, N) bool and scores (K,); {} for an unlabelled scene."""
+    from src.data.viewer import AP_COLUMNS
+    from src.evaluation.metrics import InstanceEvaluator
+
+    if not (scene.instance > 0).any():
+        return {}
+    evaluator = InstanceEvaluator(min_points=min_points, void_semantic_ids=(0,))
+    evaluator.add(masks, scores, scene.instance, scene.semantic)
+    result = evaluator.compute()
+    return {c: result[c] for c in AP_COLUMNS}
+
+
 def write_ply(path: Path, points: np.ndarray, instance: np.ndarray, score: np.ndarray) -> None:
     """points (N, 3), predicted instance ids (N,) (0 = none), their masks' scores (N,) -> a binary PLY
     point cloud (atomic) with per-vertex colours, `instance` (int) and `score` (float), for filtering
@@ -62,7 +75,6 @@ def write_outputs(out: Path, scene_id: str, scene: Scene, masks: np.ndarray, sco
     if picture:   # the plotting and viewer libraries are imported only when asked for
         from src.data.render import render_comparison, render_scene
         from src.data.viewer import write_view
-        from src.evaluation.seg import scene_ap
 
         if (scene.instance > 0).any():
             render_comparison(scene.points, [("ground truth", scene.instance), ("prediction", pred)],

@@ -19,20 +19,9 @@ from src.core.device import to_numpy
 from src.core.paths import scene_file
 from src.data.datasets import iter_scenes
 from src.data.render import render_comparison
-from src.data.scene import Scene
-from src.data.viewer import AP_COLUMNS, write_view
+from src.data.viewer import write_view
 from src.evaluation.metrics import METRIC_COLUMNS, InstanceEvaluator, format_table
 from src.evaluation.prediction_outputs import masks_to_instance
-
-def scene_ap(scene: Scene, masks: np.ndarray, scores: np.ndarray, min_points: int = 100) -> dict:
-    """Class-agnostic AP_COLUMNS of one scene's masks (K, N) bool and scores (K,); {} for an unlabelled scene."""
-    if not (scene.instance > 0).any():
-        return {}
-    evaluator = InstanceEvaluator(min_points=min_points, void_semantic_ids=(0,))
-    evaluator.add(masks, scores, scene.instance, scene.semantic)
-    result = evaluator.compute()
-    return {c: result[c] for c in AP_COLUMNS}
-
 
 def method_label(targets: str) -> str:
     """Table row name of a segmentation model trained on `targets` (pseudo | gt)."""
