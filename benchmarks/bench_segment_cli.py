@@ -10,7 +10,7 @@ for `--help` and `import torch`, which it is compared with):
   answer needs; pictures are their own choice);
 - large scans: one scan of each size, its time and the process's peak memory (max RSS).
 Scans are a synthetic test room (20000 points) made denser: every point becomes `n / 20000` points
-jittered by 5 mm, as a finer scan of the same room would be. Writes `segment_cli.json` and `.md`.
+jittered by half the room's point spacing, as a finer scan of the same room would sample it. Writes `segment_cli.json` and `.md`.
 """
 from __future__ import annotations
 
@@ -46,17 +46,19 @@ def run(args: list[str]) -> tuple[float, float, int]:
 
 
 def dense_scan(path: Path, n_points: int, seed: int = 0) -> None:
-    """A synthetic test room (20000 points) with every point replaced by n_points / 20000 jittered copies."""
+    """A synthetic test room (20000 points) with every point replaced by n_points / 20000 copies, jittered."""
     from src.core.config import load_config
     from src.data.object_store import ObjectStore
     from src.data.rooms import generate_room
+    from scipy.spatial import cKDTree
 
     cfg = load_config(["experiment=quick"]).data
     room = generate_room(ObjectStore(cfg, 0), cfg, "test", 50_000)
     copies = int(np.ceil(n_points / room.num_points))
     rng = np.random.default_rng(seed)
+    spacing = float(np.median(cKDTree(room.points).query(room.points, 2)[0][:, 1]))
     points = np.repeat(room.points, copies, axis=0)[:n_points]
-    points = (points + rng.normal(0.0, 0.005, points.shape)).astype(np.float32)
+    points = (points + rng.normal(0.0, spacing / 2, points.shape)).astype(np.float32)   # fills the gaps between samples
     np.savez(path, points=points)
 
 

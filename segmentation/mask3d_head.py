@@ -18,6 +18,7 @@ from src.core.device import CPU
 from src.core.errors import GrabsError
 
 OBJECT, NO_OBJECT = 0, 1
+POINT_CHUNK = 262144   # points whose mask features inference makes at once (the last stage)
 
 
 class FourierEncoding(nn.Module):
@@ -143,18 +144,24 @@ class Mask3DHead(nn.Module):
             inside, lo, hi = robust_box(p)
             unit.append((p - lo) / (hi - lo).clamp_min(1e-6))
             near.append(inside)
-        mask_feats = [self.mask_feats(f) for f in feats]
-        if self.mask_pos is not None:
-            mask_feats = [m + self.mask_pos(u) for m, u in zip(mask_feats, unit)]
+        def point_masks(i: int, rows) -> torch.Tensor:
+            """Mask features (R, H) of scene i's points `rows` (an index tensor or a slice)."""
+            m = self.mask_feats(feats[i][rows])
+            return m if self.mask_pos is None else m + self.mask_pos(unit[i][rows])
 
+        # Inference reads only the last stage: the earlier ones are predicted on the attended subsets
+        # alone (the masks of masked attention), the last over every point in chunks, and no `aux` is returned.
+        inference = torch.is_inference_mode_enabled()
         gen = None if self.training else torch.Generator().manual_seed(self.eval_seed)
         subsets = [self._subset(p, n, gen) for p, n in zip(xyz, near)]
+        mask_feats = None if inference else [point_masks(i, slice(None)) for i in range(b)]
+        on_subsets = [point_masks(i, s) if inference else mask_feats[i][s] for i, s in enumerate(subsets)]
         m = max(len(s) for s in subsets)
-        keys = feats[0].new_zeros(b, m, mask_feats[0].shape[1])
+        keys = feats[0].new_zeros(b, m, on_subsets[0].shape[1])
         k_pos = torch.zeros_like(keys)
         pad = torch.ones(b, m, dtype=torch.bool, device=dev)  # True = padding slot
         for i, s in enumerate(subsets):
-            keys[i, :len(s)] = mask_feats[i][s]
+            keys[i, :len(s)] = on_subsets[i]
             k_pos[i, :len(s)] = self.pos_enc(unit[i][s])
             pad[i, :len(s)] = False
 
@@ -165,11 +172,7 @@ class Mask3DHead(nn.Module):
             q_pos = torch.stack([self.pos_enc(u[n][farthest_point_sample(u[n][None], self.n_queries)[0]])
                                  for u, n in zip(unit, near)])
 
-        # Inference reads only the last stage: the earlier ones are predicted on the attended
-        # subsets alone (the masks of masked attention), not over every point, and no `aux` is returned.
-        inference = torch.is_inference_mode_enabled()
-        on_subsets = [f[s] for f, s in zip(mask_feats, subsets)] if inference and len(self.layers) else None
-        stages = [self._predict(q, on_subsets or mask_feats)]
+        stages = [self._predict(q, on_subsets if inference else mask_feats)]
         for layer in self.layers:
             block = pad.unsqueeze(1).expand(b, self.n_queries, m).clone()  # (B, Q, M)
             if self.masked_attention:
@@ -179,9 +182,19 @@ class Mask3DHead(nn.Module):
                     off[off.all(dim=1)] = False  # an empty mask would leave nothing to attend to
                     block[i, :, :len(s)] = off
             q = layer(q, q_pos, keys, k_pos, block)
-            last = layer is self.layers[-1]
-            stages.append(self._predict(q, mask_feats if last or not inference else on_subsets))
+            if not inference or layer is not self.layers[-1]:
+                stages.append(self._predict(q, on_subsets if inference else mask_feats))
+        if inference:
+            return self._predict_every_point(q, point_masks, [f.shape[0] for f in feats])
         out = stages[-1]
-        if not inference:
-            out["aux"] = stages[:-1]
+        out["aux"] = stages[:-1]
         return out
+
+    def _predict_every_point(self, q: torch.Tensor, point_masks, sizes: list[int]) -> dict:
+        """`_predict` over every point of each scene, its mask features made `POINT_CHUNK` points at a
+        time: memory stays that of the (Q, N_i) logits on scans of millions of points."""
+        q = self.out_norm(q)
+        emb = self.mask_embed(q)
+        logits = [torch.cat([e @ point_masks(i, slice(start, start + POINT_CHUNK)).T for start in range(0, n, POINT_CHUNK)],
+                            dim=1) for i, (e, n) in enumerate(zip(emb, sizes))]
+        return {"class_logits": self.class_head(q), "mask_logits": logits}

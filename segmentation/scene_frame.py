@@ -11,9 +11,10 @@ the bounding box's; a stray point far outside it moves nothing, and the head doe
 it (it is still given a mask score like every point).
 
 Limits, each a one-line error before any work on the scene (docs/safety.md):
-- `MAX_POINTS` points per scene: memory grows with the points. Segmenting with the shipped
-  network on the CPU peaked at 0.86 GB for 250k points, 1.9 GB for 1M and 5.6 GB for 4M (about
-  1.3 kB a point; 10 million points had passed 8 GB); subsample larger scans first.
+- `MAX_POINTS` points per scene: memory grows with the points. Inference makes its per-point
+  mask features in chunks (segmentation/mask3d_head.py), so segmenting a dense 10-million-point
+  scan with the shipped network on the CPU peaked at 4.7 GB (about 0.45 kB a point;
+  benchmarks/bench_segment_cli.py); subsample larger scans first.
 - `MAX_EXTENT` metres along any axis of that robust box: indoor scans span 5–50 m; a larger
   extent is a scene in other units (millimetres?) or not a room, where the 5 cm voxels of the
   network see only isolated points.
@@ -26,7 +27,7 @@ from src.core.errors import GrabsError
 
 QUANTILE = 0.01          # the window's percentiles: 1st and 99th
 MARGIN = 0.1             # the window widened by this share of its width on each side
-MAX_POINTS = 4_000_000
+MAX_POINTS = 12_000_000
 MAX_EXTENT = 200.0       # metres
 
 

@@ -10,6 +10,7 @@ from omegaconf import OmegaConf
 
 from segmentation.build import build_criterion, build_model
 from segmentation.criterion import SetCriterion
+from segmentation import mask3d_head
 from segmentation.mask3d_head import Mask3DHead
 from segmentation.matcher import hungarian_match, match_cost
 from segmentation.postprocess import postprocess
@@ -338,12 +339,13 @@ def test_model_takes_nms_from_config_and_old_bundles_keep_the_paper_postprocessi
             build_model(OmegaConf.create({**seg, "inference": {**seg["inference"], "mask_threshold": bad}}), cfg.data)
 
 
-@pytest.mark.parametrize("masked_attention", [True, False])
-def test_inference_mode_gives_the_last_stage_alone_with_the_same_logits(masked_attention):
-    """Under inference_mode the earlier stages are predicted on the attended subsets only: the last
-    stage is the one of the full forward, and no `aux` comes back."""
+@pytest.mark.parametrize("masked_attention,chunk", [(True, 262144), (False, 262144), (True, 37)])
+def test_inference_mode_gives_the_last_stage_alone_with_the_same_logits(monkeypatch, masked_attention, chunk):
+    """Under inference_mode the earlier stages are predicted on the attended subsets only and the last
+    over every point in chunks: it is the last stage of the full forward, and no `aux` comes back."""
+    monkeypatch.setattr(mask3d_head, "POINT_CHUNK", chunk)
     torch.manual_seed(0)
-    head = small_head(masked_attention=masked_attention).eval()
+    head = small_head(masked_attention=masked_attention, mask_position=True).eval()
     feats, xyz = scenes([500, 90])
     with torch.no_grad():
         full = head(feats, xyz)
