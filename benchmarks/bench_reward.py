@@ -27,11 +27,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import machine, write_results  # noqa: E402
-from priors.build import bundle_verdict_settings  # noqa: E402
 from priors.coarse_to_fine import sdf_volume_coarse_to_fine  # noqa: E402
 from priors.bundle import load_prior_bundle  # noqa: E402
 from priors.service import VERDICT_STEPS, PriorService  # noqa: E402
 from priors.verdict_cache import VerdictCache  # noqa: E402
+from priors.verdict_settings import VerdictSettings  # noqa: E402
 from src.core.config import load_config  # noqa: E402
 from src.core.device import CPU, resolve_device  # noqa: E402
 from src.geometry.mesh_extraction import grid_points  # noqa: E402
@@ -63,9 +63,10 @@ def grid_diagnostics(service: PriorService, rooms) -> dict:
     if len(z) == 0:
         return {"candidates": 0, "evaluated_fraction": float("nan"), "lipschitz": service.lipschitz,
                 "max_gradient_median": float("nan"), "max_gradient_max": float("nan")}
+    r, e = service.settings.grid_resolution, service.settings.grid_extent
     _, stats = sdf_volume_coarse_to_fine(service.prior.sdf_from_condition, service.prior.sdf_condition(z),
-                                         service.grid_resolution, service.grid_extent, lipschitz=service.lipschitz)
-    nodes = torch.from_numpy(grid_points(service.grid_resolution, service.grid_extent)[0]).float().to(z.device)
+                                         r, e, lipschitz=service.lipschitz)
+    nodes = torch.from_numpy(grid_points(r, e)[0]).float().to(z.device)
     grads = []
     for i in range(len(z)):
         q = nodes[None].clone().requires_grad_(True)
@@ -95,7 +96,7 @@ def main(argv: list[str] | None = None) -> dict:
     for r in range(args.rooms):
         scene = generate_room(store, data_cfg, "test", 60_000 + r)
         rooms.append((scene.scene_id, *containers_of(scene, rng, args.per_room, args.points)))
-    settings = bundle_verdict_settings(bundle)
+    settings = VerdictSettings.from_bundle(bundle)
     n = args.rooms * args.per_room
 
     # the scorers take turns, `--repeats` times (machine drift hits both alike); each reports its

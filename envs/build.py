@@ -9,13 +9,8 @@ from torchrl.envs import Compose, StepCounter, TransformedEnv
 from envs.container_env import ContainerEnv, VisitPlan
 from envs.prior_reward import PriorReward
 from envs.structure import StructurePlanes
+from src.core.config import container_max_height
 from src.data.scene import Scene
-
-
-def container_max_height(cfg) -> float | None:
-    """`rl.container.max_height`, or the dataset's cap when that is null (1.05 synthetic, 1.8 real)."""
-    h = cfg.rl.container.max_height
-    return cfg.data.container_max_height if h is None else h
 
 
 def build_structure_planes(cfg) -> StructurePlanes | None:
@@ -33,7 +28,7 @@ def make_container_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], seed:
     return ContainerEnv(scenes, n_agents=int(rl.n_agents), n_points=int(cfg.policy.n_points),
                         block_radius=float(rl.block_radius), init_radius=float(c.init_radius),
                         min_radius=float(c.min_radius), max_radius=float(c.max_radius),
-                        max_height=container_max_height(cfg), min_points=int(c.min_points),
+                        max_height=container_max_height(rl, cfg.data), min_points=int(c.min_points),
                         move_step=float(rl.move_step), resize_ratio=float(rl.resize_ratio),
                         seed=int(cfg.seed if seed is None else seed),
                         floor_margin=None if c.floor_margin is None else float(c.floor_margin),
@@ -46,6 +41,5 @@ def make_env(cfg, scenes: Sequence[Scene | Callable[[], Scene]], service, seed: 
     `rl.max_steps` steps per episode; `visits` as `ContainerEnv`'s (None: every visit in turn)."""
     rl = cfg.rl
     base = make_container_env(cfg, scenes, seed, visits)
-    reward = PriorReward(service, positive=float(rl.reward.positive), negative=float(rl.reward.negative),
-                         superpoint_vote=bool(rl.reward.superpoint_vote))
+    reward = PriorReward(service, positive=float(rl.reward.positive), negative=float(rl.reward.negative))
     return TransformedEnv(base, Compose(reward, StepCounter(max_steps=int(rl.max_steps))))

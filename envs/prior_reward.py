@@ -7,7 +7,8 @@ Writes into the step's "next" data:
     candidate        (A, K) bool     the service's candidate mask over the observation's slots
     candidate_score  (A, 1) float32  10 - Chamfer for positives, 0 otherwise
     chamfer          (A, 1) float32  the verdict's Chamfer distance (inf: nothing reconstructed)
-The scene (id, superpoints, and for the oracle the instance labels) comes from the base env.
+The scene (id, superpoints, and for the oracle the instance labels) comes from the base env; every
+check of the verdict is the service's (`priors/verdict_settings.py`).
 """
 from __future__ import annotations
 
@@ -19,10 +20,9 @@ from torchrl.envs import Transform
 
 
 class PriorReward(Transform):
-    def __init__(self, service, positive: float = 10.0, negative: float = -1.0, superpoint_vote: bool = True):
+    def __init__(self, service, positive: float = 10.0, negative: float = -1.0):
         super().__init__(in_keys=[], out_keys=[])
         self.service, self.positive, self.negative = service, float(positive), float(negative)
-        self.superpoint_vote = bool(superpoint_vote)
         self.scored = 0      # containers scored (for logs)
 
     @property
@@ -44,9 +44,8 @@ class PriorReward(Transform):
         if hasattr(self.service, "register"):                  # the oracle (diagnostics only); a dict entry, cheap
             self.service.register(scene.scene_id, scene.instance, scene.points)
         index = next_tensordict["point_index"].numpy()
-        superpoints = None
-        if self.superpoint_vote and scene.superpoints is not None:
-            superpoints = scene.superpoints[index]
+        # the scene's superpoints, for the service's vote (`rl.reward.superpoint_vote`: its settings decide)
+        superpoints = None if scene.superpoints is None else scene.superpoints[index]
         scores = self.service.score(next_tensordict["points"], next_tensordict["valid"], scene_id=scene.scene_id,
                                     states=next_tensordict["state"].numpy(), superpoints=superpoints, point_index=index)
         self.scored += len(scores.positive)

@@ -5,9 +5,7 @@ from priors.diffusion import LatentDiffusion
 from priors.encoder import PointEncoder
 from priors.orientation import OrientationNet
 from priors.shape_prior import ShapePrior
-from priors.verdict_settings import VerdictSettings
 from priors.voxel_encoder import VoxelEncoder
-from src.core.errors import GrabsError
 
 
 def build_encoder(encoder_cfg) -> PointEncoder:
@@ -50,28 +48,3 @@ def build_diffusion(prior_cfg) -> LatentDiffusion:
     return LatentDiffusion(build_encoder(prior_cfg.encoder), int(prior_cfg.latent_dim), int(d.denoiser_width),
                            int(d.denoiser_layers), int(d.time_embedding_dim), int(d.timesteps), float(d.beta_start),
                            float(d.beta_end))
-
-
-def input_scale(value) -> float | str:
-    """`prior.objectness.input_scale`: null (1.0), a positive number or "extent"; else a one-line error."""
-    if value is None:
-        return 1.0
-    if isinstance(value, str) and value == "extent":
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise GrabsError(f"prior.objectness.input_scale is {value!r}: expected a positive number or \"extent\"")
-    return float(value)
-
-
-def build_verdict_settings(prior_cfg, chamfer_threshold: float) -> VerdictSettings:
-    """From a `prior` config section and δ_c (`data.chamfer_threshold`)."""
-    o, m = prior_cfg.objectness, prior_cfg.mesh
-    return VerdictSettings(float(o.sdf_threshold), float(chamfer_threshold), bool(o.reweight_rounds),
-                           int(o.min_candidate_points), int(m.grid_resolution), float(m.grid_extent),
-                           int(m.n_surface_samples), int(prior_cfg.diffusion.ddim_steps),
-                           input_scale(o.input_scale))
-
-
-def bundle_verdict_settings(bundle: dict) -> VerdictSettings:
-    """The settings a prior bundle was trained and evaluated with (its own config)."""
-    return build_verdict_settings(bundle["prior_cfg"], float(bundle["data_cfg"]["chamfer_threshold"]))

@@ -3,7 +3,9 @@
 Per class: median and 90th-percentile yaw error of f_R on rotated, cluttered inputs; two-sided
 Chamfer of reconstructions (inputs in the true canonical pose) from full surfaces and from
 cluttered inputs; and the objectness verdict's acceptance rate. For non-objects (floor/wall,
-two objects, half an object, a mixed scene crop): the verdict's acceptance rate.
+two objects, half an object, a mixed scene crop): the verdict's acceptance rate. The verdict is the
+prior's own (`VerdictSettings.from_config` without the `rl` section): the reward's checks judge a
+candidate inside a container of a scene, and are off for an object judged alone.
 """
 from __future__ import annotations
 
@@ -15,7 +17,6 @@ import torch
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from priors.build import build_verdict_settings
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
 from src.geometry.chamfer import chamfer_distance
@@ -23,6 +24,7 @@ from src.geometry.mesh_extraction import surface_of_volume
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.symmetry import symmetric_yaw_error, yaw_matrix, yaw_symmetries
 from priors.training_data import PriorBatchSampler
+from priors.verdict_settings import VerdictSettings
 from src.core.atomic import write_json, write_text
 from src.data.object_store import ObjectKey
 from src.data.render import render_gallery
@@ -94,9 +96,9 @@ def evaluate_prior(bundle: dict, out_dir: Path, objects_per_class: int | None = 
     data_cfg = without_cut(data_cfg)
     sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, split, cache_dir or data_cfg.cache_dir, n_objects_per_class=n_obj)
     reference = bundle.get("latent_reference")
-    judge = ObjectnessJudge(bundle["orientation"], bundle["shape_prior"],
-                            build_verdict_settings(prior_cfg, float(data_cfg.chamfer_threshold)), bundle["diffusion"],
-                            reference, latent_gate=False)
+    # the prior's own verdict on single objects: the reward's checks (container, floor, superpoints) are off
+    judge = ObjectnessJudge(bundle["orientation"], bundle["shape_prior"], VerdictSettings.from_config(prior_cfg, data_cfg),
+                            bundle["diffusion"], reference, latent_gate=False)
     rng = np.random.default_rng(derive_seed(seed, "prior-eval"))
     gen = torch.Generator().manual_seed(derive_seed(seed, "prior-eval-torch"))
     n_points, mesh = int(prior_cfg.encoder.n_points), prior_cfg.mesh

@@ -36,8 +36,8 @@ class ObjectnessJudge:
 
     def __init__(self, orientation: OrientationNet, prior: ShapePrior, settings: VerdictSettings,
                  diffusion: LatentDiffusion | None = None, latent_reference=None, latent_gate: bool = True):
-        self.service = PriorService(orientation, prior, diffusion=diffusion, latent_reference=latent_reference,
-                                    latent_gate=latent_gate, **settings.service_kwargs())
+        self.service = PriorService(orientation, prior, settings, diffusion=diffusion, latent_reference=latent_reference,
+                                    latent_gate=latent_gate)
 
     def latent(self, points: torch.Tensor, seed: int = 0) -> torch.Tensor:
         """Canonical centred points (1, M, 3) -> z (1, L), as the verdict encodes them."""

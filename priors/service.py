@@ -14,10 +14,10 @@ option) reads their radius C_d: the points are then relative to (C_x, C_y, floor
 Steps per container (docs/design.md §2), all batched: centre the valid
 points -> f_R -> canonicalise -> f_G encodes and queries the SDF at the points, with the authors'
 two re-weighting rounds (re-encode the points the shape explains) -> candidate |sdf| < δ_d ->
-optional superpoint vote, size checks and [our options] cap, side, flatness and split checks -> encode the
-candidate -> [our option: its latent must be typical of single objects, `priors/latent_reference.py`]
--> SDF volume on the exact grid
-(coarse-to-fine, only for candidates that passed the cheap checks) -> marching cubes -> dense
+optional superpoint vote, size checks and [our options] cap, side, flatness and split checks (every
+setting in one `VerdictSettings`, priors/verdict_settings.py) -> encode the candidate -> [our option:
+its latent must be typical of single objects, `priors/latent_reference.py`] -> SDF volume on the exact
+grid (coarse-to-fine, only for candidates that passed the cheap checks) -> marching cubes -> dense
 surface samples -> two-sided Chamfer < δ_c: positive. Empty, tiny (< min points) and non-finite
 containers are negative without touching the networks. The service gives verdicts, not rewards:
 the env's reward transform turns them into `rl.reward.positive` / `negative`.
@@ -32,7 +32,6 @@ import numpy as np
 import torch
 import trimesh
 
-from priors.build import bundle_verdict_settings
 from priors.coarse_to_fine import ROWS_PER_CALL, sdf_volume_coarse_to_fine, sdf_volume_dense
 from priors.latent_reference import LatentReference
 from src.geometry.pieces import second_piece_share
@@ -90,40 +89,17 @@ def superpoint_vote(mask: np.ndarray, valid: np.ndarray, superpoints: np.ndarray
 class PriorService:
     """In-process service over frozen networks; see the module docstring for the interface."""
 
-    def __init__(self, orientation, prior, *, sdf_threshold: float, chamfer_threshold: float,
-                 reweight_rounds: bool = True, min_candidate_points: int = 50, grid_resolution: int = 32,
-                 grid_extent: float = 1.0, n_surface_samples: int = 4096, coarse_to_fine: bool = True,
-                 lipschitz: float = 2.0, size_bounds: dict | None = None, diffusion=None, ddim_steps: int = 20,
+    def __init__(self, orientation, prior, settings: VerdictSettings, *, diffusion=None,
                  latent_reference: LatentReference | None = None, latent_gate: bool = True,
-                 cut_height: float | None = None, min_height: float | None = None,
-                 split_share: float | None = None, split_gap: float = 3.0,
-                 side_margin: float | None = None, side_share: float = 0.05,
-                 cache: VerdictCache | None = None, seed: int = 0, input_scale: float | str = 1.0):
+                 coarse_to_fine: bool = True, lipschitz: float = 2.0, cache: VerdictCache | None = None, seed: int = 0):
+        """`settings`: the verdict and every check (`priors/verdict_settings.py`); the rest are the
+        engine's: the networks, the coarse-to-fine grid (`prior.service`), the cache and the seed."""
         self.orientation, self.prior = orientation.eval(), prior.eval()
         self.diffusion = None if diffusion is None else diffusion.eval()
-        self.sdf_threshold, self.chamfer_threshold = float(sdf_threshold), float(chamfer_threshold)
-        self.rounds = REWEIGHT_ROUNDS if reweight_rounds else ()
-        self.min_points = int(min_candidate_points)
-        self.grid_resolution, self.grid_extent, self.n_surface = int(grid_resolution), float(grid_extent), int(n_surface_samples)
+        self.settings = settings
+        self.rounds = REWEIGHT_ROUNDS if settings.reweight_rounds else ()
         self.coarse_to_fine, self.lipschitz = bool(coarse_to_fine), float(lipschitz)
-        self.size_bounds = dict(size_bounds) if size_bounds else None
-        # our option: with the points' z the height above the floor (as the env passes them), a
-        # candidate reaching `cut_height` (the container's cap minus a margin) is cut by the
-        # container, so it is not a whole object inside it: negative, like a failed size check
-        self.cut_height = None if cut_height is None else float(cut_height)
-        # our option: a candidate whose vertical extent is below `min_height` is flat (a floor patch)
-        self.min_height = None if min_height is None else float(min_height)
-        # our option: a candidate whose second-largest connected piece (`src/geometry/pieces.py`, gaps of
-        # `split_gap` median spacings) holds at least `split_share` of its points is several objects
-        self.split_share = None if split_share is None else float(split_share)
-        self.split_gap = float(split_gap)
-        # our option: a candidate with at least `side_share` of its points within `side_margin` of the
-        # container's side (`priors/side_cut.py`) is cut by it: negative; needs the containers' states
-        self.side_margin = None if side_margin is None else float(side_margin)
-        self.side_share = float(side_share)
-        self.ddim_steps, self.cache, self.seed = int(ddim_steps), cache, int(seed)
-        # our option: the centred points' scale as the networks see them (priors/verdict_settings.py)
-        self.input_scale = input_scale
+        self.cache, self.seed = cache, int(seed)
         # our option: candidates must also have a typical latent. latent_gate=False only measures
         # `typicality` (every candidate is reconstructed, positives are the paper's), so one pass
         # can report the verdict with and without the check (evaluation)
@@ -139,13 +115,13 @@ class PriorService:
                     cache: VerdictCache | None = None, **options) -> "PriorService":
         """From `load_prior_bundle(...)`: the verdict `settings` (default: the bundle's own), the
         engine options of `prior.service` and any further keyword `options` of the constructor."""
-        settings = settings or bundle_verdict_settings(bundle)
-        kwargs = dict(settings.service_kwargs(), diffusion=bundle.get("diffusion"), seed=int(bundle.get("seed", 0)),
+        kwargs = dict(diffusion=bundle.get("diffusion"), seed=int(bundle.get("seed", 0)),
                       latent_reference=bundle.get("latent_reference"))
         if service_cfg is not None:
             kwargs.update(coarse_to_fine=bool(service_cfg.coarse_to_fine), lipschitz=float(service_cfg.lipschitz))
         kwargs.update(options)
-        return cls(bundle["orientation"], bundle["shape_prior"], cache=cache, **kwargs)
+        return cls(bundle["orientation"], bundle["shape_prior"], settings or VerdictSettings.from_bundle(bundle),
+                   cache=cache, **kwargs)
 
     @property
     def device(self) -> torch.device:
@@ -163,7 +139,8 @@ class PriorService:
     # --- the interface -----------------------------------------------------------------------
     @torch.no_grad()
     def score(self, points, valid, scene_id=None, states=None, superpoints=None, point_index=None) -> ContainerScores:
-        """points (B, K, 3), valid (B, K) bool [, states (B, 3), superpoints (B, K) int] -> ContainerScores.
+        """points (B, K, 3), valid (B, K) bool [, states (B, 3), superpoints (B, K) int: voted on with
+        `settings.superpoint_vote`, else unused] -> ContainerScores.
         `point_index` (the points' scene indices) is part of the interface for the oracle; unused here."""
         return self.score_many([dict(points=points, valid=valid, scene_id=scene_id, states=states,
                                      superpoints=superpoints)])[0]
@@ -183,7 +160,7 @@ class PriorService:
             b, k = valid.shape
             out = ContainerScores.negative(b, k)
             scene_id, states = req.get("scene_id"), req.get("states")
-            if self.side_margin is not None and states is None:
+            if self.settings.side_margin is not None and states is None:
                 raise GrabsError("the side check (rl.reward.side) needs the containers' states (C_x, C_y, C_d)")
             use_cache = self.cache is not None and scene_id is not None and states is not None
             todo = []
@@ -194,7 +171,7 @@ class PriorService:
                 else:
                     self._set(out, i, hit)
             outs.append(out)
-            sp = req.get("superpoints")
+            sp = req.get("superpoints") if self.settings.superpoint_vote else None
             group = groups.setdefault((k, sp is None), [])
             group += [(r, i, points[i], valid[i], None if sp is None else np.asarray(sp)[i],
                        states[i] if use_cache else None, None if states is None else float(states[i][2]))
@@ -225,7 +202,7 @@ class PriorService:
             return self.prior.latent(x, m)
         draw = torch.randn(self.diffusion.latent_dim, generator=torch.Generator().manual_seed(self.seed))
         noise = draw.expand(x.shape[0], -1)  # the same draw per row: batching never changes a result
-        return self.diffusion.sample(x, self.ddim_steps, valid=m, noise=noise)
+        return self.diffusion.sample(x, self.settings.ddim_steps, valid=m, noise=noise)
 
     def _sdf_at_points(self, can: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
         """SDF (B, K) at all points, of the shape encoded from the `keep` points (centred on them)."""
@@ -240,8 +217,9 @@ class PriorService:
         """Steps 1-3 on usable rows: -> (rows (b',), mask (b', K) bool, ok (b',) bool candidates that pass
         the cheap checks, can (b', K, 3) canonical centred points). `radius` (B,): the containers' C_d
         for the side check (None: no containers, e.g. single objects; the check is skipped)."""
+        s = self.settings
         finite = torch.isfinite(points).all(-1)
-        usable = ((~finite & valid).sum(1) == 0) & (valid.sum(1) >= self.min_points)
+        usable = ((~finite & valid).sum(1) == 0) & (valid.sum(1) >= s.min_candidate_points)
         rows = torch.nonzero(usable).flatten()
         if len(rows) == 0:
             return rows, None, None, None
@@ -257,7 +235,7 @@ class PriorService:
         active = torch.ones(len(rows), dtype=torch.bool, device=vd.device)
         for sharpness, cut in self.rounds:                                    # re-encode what the shape explains
             new_keep = vd & (torch.exp(-sharpness * sdf.abs()) > cut)
-            active &= new_keep.sum(1) >= self.min_points                      # a round that keeps too few stops
+            active &= new_keep.sum(1) >= s.min_candidate_points              # a round that keeps too few stops
             if not active.any():
                 break
             # rows whose kept points did not change would re-encode the same input: their SDF stands
@@ -266,41 +244,42 @@ class PriorService:
             if len(a):
                 keep[a] = new_keep[a]
                 sdf[a] = self._sdf_at_points(can[a], keep[a])
-        mask = to_numpy(vd & (sdf.abs() < self.sdf_threshold))
+        mask = to_numpy(vd & (sdf.abs() < s.sdf_threshold))
         if superpoints is not None:
             sp = np.asarray(superpoints)[rows.numpy()]
             mask = np.stack([superpoint_vote(mask[j], v[j].numpy(), sp[j]) for j in range(len(rows))])
-        ok = mask.sum(1) >= self.min_points
-        if self.size_bounds is not None:
+        ok = mask.sum(1) >= s.min_candidate_points
+        if s.size_bounds is not None:
             ok &= self._size_ok(pts.numpy(), mask)
-        if self.cut_height is not None or self.min_height is not None:
+        if s.cut_height is not None or s.min_height is not None:
             z, m = pts[..., 2], torch.from_numpy(mask)
             top = torch.where(m, z, torch.tensor(-np.inf)).amax(1)
             bottom = torch.where(m, z, torch.tensor(np.inf)).amin(1)
-            if self.cut_height is not None:
-                ok &= (top < self.cut_height).numpy()
-            if self.min_height is not None:
-                ok &= (top - bottom >= self.min_height).numpy()
-        if self.split_share is not None:
+            if s.cut_height is not None:
+                ok &= (top < s.cut_height).numpy()
+            if s.min_height is not None:
+                ok &= (top - bottom >= s.min_height).numpy()
+        if s.split_share is not None:
             xyz = pts.numpy()
             for j in np.flatnonzero(ok):
-                ok[j] = second_piece_share(xyz[j][mask[j]], self.split_gap) < self.split_share
-        if self.side_margin is not None and radius is not None:
+                ok[j] = second_piece_share(xyz[j][mask[j]], s.split_gap) < s.split_share
+        if s.side_margin is not None and radius is not None:
             xyz, rad = pts.numpy(), [radius[i] for i in rows.tolist()]
             for j in np.flatnonzero(ok):
-                ok[j] = side_share(xyz[j][mask[j]], rad[j], self.side_margin) < self.side_share
+                ok[j] = side_share(xyz[j][mask[j]], rad[j], s.side_margin) < s.side_share
         return rows, mask, ok, can
 
     def _scaled(self, x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         """Centred points (B, K, 3) in scene units -> the networks' units (`input_scale`); the masks the
         verdict returns index points, so only its Chamfer is in these units."""
-        if self.input_scale == "extent":
+        scale = self.settings.input_scale
+        if scale == "extent":
             big = torch.tensor(float("inf"), device=x.device)
             lo = torch.where(valid.unsqueeze(-1), x, big).amin(1)
             hi = torch.where(valid.unsqueeze(-1), x, -big).amax(1)
             side = (hi - lo).amax(-1).clamp_min(1e-6)                         # (B,) largest bbox side
             return torch.where(valid.unsqueeze(-1), x / side[:, None, None], 0.0)
-        return x if self.input_scale == 1.0 else x * float(self.input_scale)
+        return x if scale == 1.0 else x * float(scale)
 
     @torch.no_grad()
     def candidate_latents(self, points, valid) -> torch.Tensor:
@@ -345,12 +324,13 @@ class PriorService:
                 cd = self._chamfer(to_numpy(c[j][m[j]]), vol)
             i = int(rows[r])
             out.chamfer[i] = cd
-            if cd < self.chamfer_threshold:
+            if cd < self.settings.chamfer_threshold:
                 out.positive[i], out.score[i] = True, MASK_SCORE_OFFSET - cd
         return out
 
     def _size_ok(self, pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Candidate sanity checks in scene units: horizontal spread within bounds, height below max."""
+        min_spread, max_spread, max_height = self.settings.size_bounds
         ok = np.zeros(len(mask), bool)
         for j in range(len(mask)):
             if mask[j].sum() == 0:
@@ -358,8 +338,7 @@ class PriorService:
             p = pts[j][mask[j]]
             extent = p.max(0) - p.min(0)
             spread = float(extent[:2].max())
-            ok[j] = (self.size_bounds["min_spread"] <= spread <= self.size_bounds["max_spread"]
-                     and extent[2] <= self.size_bounds["max_height"])
+            ok[j] = min_spread <= spread <= max_spread and extent[2] <= max_height
         return ok
 
     def volumes(self, z: torch.Tensor) -> np.ndarray:
@@ -371,18 +350,19 @@ class PriorService:
             c, fn = self.prior.sdf_condition(z), self.prior.sdf_from_condition
         else:
             c, fn = z, self.prior.sdf
+        r, e = self.settings.grid_resolution, self.settings.grid_extent
         if self.coarse_to_fine:
-            return sdf_volume_coarse_to_fine(fn, c, self.grid_resolution, self.grid_extent, lipschitz=self.lipschitz)[0]
-        return sdf_volume_dense(fn, c, self.grid_resolution, self.grid_extent)
+            return sdf_volume_coarse_to_fine(fn, c, r, e, lipschitz=self.lipschitz)[0]
+        return sdf_volume_dense(fn, c, r, e)
 
     def _chamfer(self, cand: np.ndarray, volume: np.ndarray) -> float:
         """Two-sided Chamfer between candidate points (M, 3) and the surface of an SDF volume (inf: none)."""
         self.reconstructions += 1
         try:
-            mesh = mesh_from_volume(volume, self.grid_extent)
+            mesh = mesh_from_volume(volume, self.settings.grid_extent)
         except ValueError:
             return float("inf")
         if len(mesh.faces) == 0:
             return float("inf")
-        surface, _ = trimesh.sample.sample_surface(mesh, self.n_surface, seed=self.seed)
+        surface, _ = trimesh.sample.sample_surface(mesh, self.settings.n_surface_samples, seed=self.seed)
         return chamfer_distance(cand, np.asarray(surface, dtype=np.float32))

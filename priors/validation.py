@@ -20,13 +20,13 @@ import math
 import numpy as np
 import torch
 
-from priors.build import build_verdict_settings
 from priors.evaluation import verdict_auc, without_cut
 from priors.symmetry import symmetric_yaw_error, yaw_matrix, yaw_symmetries
 from priors.non_objects import NON_OBJECT_KINDS, non_object
 from priors.objectness import ObjectnessJudge
 from priors.rotation import random_angles, rotate, wrap_angle
 from priors.training_data import PriorBatchSampler
+from priors.verdict_settings import VerdictSettings
 from src.data.object_store import ObjectKey
 from src.core.device import module_device, to_numpy
 from src.core.seeding import derive_seed
@@ -37,7 +37,7 @@ class VerdictValidation:
 
     def __init__(self, data_cfg, prior_cfg, seed: int, objects_per_class: int, non_objects_per_kind: int,
                  cache_dir=None, split: str = "val"):
-        self.prior_cfg, self.chamfer_threshold = prior_cfg, float(data_cfg.chamfer_threshold)
+        self.settings = VerdictSettings.from_config(prior_cfg, data_cfg)   # the prior's own: no reward checks
         data_cfg = without_cut(data_cfg)
         sampler = PriorBatchSampler(data_cfg, prior_cfg, seed, split, cache_dir, n_objects_per_class=objects_per_class)
         rng = np.random.default_rng(derive_seed(seed, "prior-validation", split))
@@ -82,8 +82,7 @@ class VerdictValidation:
         the median yaw error, for the given networks (put in eval mode and left there)."""
         orientation.eval()
         shape_prior.eval()
-        judge = ObjectnessJudge(orientation, shape_prior, build_verdict_settings(self.prior_cfg, self.chamfer_threshold),
-                                diffusion, latent_reference)
+        judge = ObjectnessJudge(orientation, shape_prior, self.settings, diffusion, latent_reference)
         judge.service.seed = 0
         valid_obj = np.ones(self.observed.shape[:2], dtype=bool)
         obj = judge.service.score(self.observed.numpy(), valid_obj)

@@ -101,7 +101,7 @@ def cache(tmp_path_factory):
 def test_prior_training_and_its_verdicts_run_on_the_configured_device(name, tmp_path, cache):
     from priors.bundle import load_prior_bundle
     from priors.objectness import ObjectnessJudge
-    from priors.build import bundle_verdict_settings
+    from priors.verdict_settings import VerdictSettings
     from src.stages.prior import train_prior
 
     device = resolve_device(name)
@@ -111,7 +111,7 @@ def test_prior_training_and_its_verdicts_run_on_the_configured_device(name, tmp_
     with placement_check(device) as ran:
         train_prior(cfg, tmp_path / "r")                       # f_R, f_G (with validation), diffusion
         bundle = load_prior_bundle(tmp_path / "r", device)
-        judge = ObjectnessJudge(bundle["orientation"], bundle["shape_prior"], bundle_verdict_settings(bundle),
+        judge = ObjectnessJudge(bundle["orientation"], bundle["shape_prior"], VerdictSettings.from_bundle(bundle),
                                 bundle["diffusion"])
         verdict = judge(np.random.default_rng(0).normal(size=(128, 3)).astype(np.float32) * 0.3)
     assert {"OrientationNet", "ShapePrior", "LatentDiffusion"} & set(ran) or len(ran) > 10

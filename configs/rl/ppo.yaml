@@ -16,7 +16,8 @@ container:
 move_step: 0.3             # Δs
 resize_ratio: 0.75         # ×0.75 / ÷0.75
 max_steps: 8
-reward:                    # the verdict itself: prior.objectness and data.chamfer_threshold
+reward:                    # the verdict itself: prior.objectness and data.chamfer_threshold; every check of it
+                           # (those below, data.object_size_bounds): one VerdictSettings, priors/verdict_settings.py
   positive: 10.0
   negative: -1.0
   size_checks: true        # the dataset's data.object_size_bounds (real scans: spread 0.15–0.6 m, height <= 1.8 m; synthetic: none)

@@ -28,11 +28,11 @@ def build_baseline(name: str, cfg, service=None, rl_run: str | Path | None = Non
 
         service = build_reward_service(cfg, cfg.rl.prior_checkpoint)
     if name == "efem":
-        from envs.build import container_max_height
+        from src.core.config import container_max_height
         from src.baselines.efem_search import EFEMSearch
 
         c = cfg.rl.container
-        return EFEMSearch(service, cfg.baselines.efem, int(cfg.policy.n_points), container_max_height(cfg),
+        return EFEMSearch(service, cfg.baselines.efem, int(cfg.policy.n_points), container_max_height(cfg.rl, cfg.data),
                           float(c.min_radius), float(c.max_radius), float(cfg.rl.masks.merge_iou),
                           float(cfg.rl.masks.containment), int(cfg.seed))
     from src.evaluation.rl import DiscoveryOnly

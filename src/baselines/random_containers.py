@@ -66,7 +66,7 @@ def verdict_budget(cfg) -> dict:
 def run_random_containers(cfg, run_dir, service=None) -> dict:
     """`python -m src.train random_masks`: the random containers of `baselines.random_containers.mode`
     -> `<run_dir>/pseudo_masks` (train the segmentation branch on it)."""
-    from envs.build import container_max_height
+    from src.core.config import container_max_height
     from src.core.errors import GrabsError
     from src.data.datasets import iter_scenes
 
@@ -96,6 +96,6 @@ def run_random_containers(cfg, run_dir, service=None) -> dict:
         c = cfg.rl.container
         counts = write_random_container_masks(
             service, iter_scenes(cfg.data, "train", int(cfg.seed)), buffer, int(cfg.baselines.random_containers.per_scene),
-            int(cfg.policy.n_points), container_max_height(cfg), int(cfg.seed), float(c.init_radius),
+            int(cfg.policy.n_points), container_max_height(cfg.rl, cfg.data), int(cfg.seed), float(c.init_radius),
             float(c.min_radius), float(cfg.rl.resize_ratio))
     return counts | {"pseudo_masks": str(root), "mode": mode}

@@ -205,3 +205,9 @@ def repo_path(path: str) -> Path:
 def config_to_yaml(cfg: DictConfig) -> str:
     """The resolved configuration as YAML text (what every run directory stores)."""
     return OmegaConf.to_yaml(cfg, resolve=True)
+
+
+def container_max_height(rl_cfg, data_cfg) -> float | None:
+    """`rl.container.max_height`, or the dataset's cap when that is null (1.05 synthetic, 1.8 real)."""
+    h = rl_cfg.container.max_height
+    return data_cfg.container_max_height if h is None else h

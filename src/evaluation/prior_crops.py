@@ -17,9 +17,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from priors.build import bundle_verdict_settings, input_scale
 from priors.evaluation import verdict_auc
 from priors.objectness import ObjectnessJudge
+from priors.verdict_settings import VerdictSettings, input_scale
 from src.core.atomic import write_json, write_text
 from src.core.errors import GrabsError
 from src.core.seeding import make_rng
@@ -65,7 +65,7 @@ def evaluate_prior_on_scans(bundle: dict, scans: str | Path, out_dir: Path, per_
                             scale=None, class_ids=SCANNET_INSTANCE_IDS, seed: int = 0, progress: bool = True) -> dict:
     """The verdict (the bundle's settings; `scale` replaces `prior.objectness.input_scale`) on at most
     `per_kind` crops of each kind -> summary dict, also written as `<out_dir>/prior_scans.{json,md}`."""
-    settings = bundle_verdict_settings(bundle)
+    settings = VerdictSettings.from_bundle(bundle)
     if scale is not None:
         settings = dataclasses.replace(settings, input_scale=input_scale(scale))
     judge = ObjectnessJudge(bundle["orientation"], bundle["shape_prior"], settings, bundle["diffusion"])

@@ -36,6 +36,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from priors.verdict_settings import OUR_REWARD_CHECKS
 from src.core.atomic import write_json, write_text
 from src.core.config import config_to_yaml, repo_path
 from src.baselines.random_containers import verdict_budget
@@ -48,11 +49,10 @@ PAPER_SYNTHETIC = {   # paper, synthetic rooms, class-agnostic (AP, AP50, AP25);
     "GrabS (ours)": (58.7, 85.0, 90.6), "EFEM-style search": (20.7, 34.1, 46.6),
     "HDBSCAN": (7.6, 12.5, 23.4), "Supervised upper bound (GT masks)": (84.1, 96.0, 96.7)}
 
-# Our options of the agent's containers, reward and pseudo masks (configs/rl/ppo.yaml), each with the paper's value.
+# Our options of the agent's containers, reward (the verdict's checks: priors/verdict_settings.py) and
+# pseudo masks (configs/rl/ppo.yaml), each with the paper's value.
 OUR_AGENT_OPTIONS = {"rl.container.floor_margin": None, "rl.container.structure.distance": None,
-                     "rl.reward.cap_margin": None, "rl.reward.min_height": None, "rl.reward.split.share": None,
-                     "rl.reward.side.margin": None,
-                     "rl.masks.min_hits": 1}
+                     **OUR_REWARD_CHECKS, "rl.masks.min_hits": 1}
 
 
 def paper_agent_overrides(cfg: DictConfig) -> dict:

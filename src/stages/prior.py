@@ -20,13 +20,14 @@ from omegaconf import DictConfig, OmegaConf
 from torch import nn
 from tqdm import tqdm
 
-from priors.build import build_diffusion, build_orientation, build_shape_prior, build_verdict_settings
+from priors.build import build_diffusion, build_orientation, build_shape_prior
 from priors.bundle import PRIOR_FORMAT, bundle_path, read_prior_payload, save_prior_bundle
 from priors.orientation import angles_from_sin_cos, orientation_loss
 from priors.symmetry import symmetric_targets
 from priors.rotation import canonicalise, euler_to_matrix, wrap_angle
 from priors.shape_prior import kl_divergence, sdf_loss
 from priors.training_data import PriorBatchSampler
+from priors.verdict_settings import VerdictSettings
 from src.core import distributed
 from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from src.core.config import repo_path
@@ -328,9 +329,8 @@ class PriorTrainer:
         from priors.latent_reference import fit_reference
         from priors.objectness import ObjectnessJudge
 
-        judge = ObjectnessJudge(self.orientation, self.shape_prior,
-                                build_verdict_settings(self.cfg.prior, float(self.cfg.data.chamfer_threshold)),
-                                self.diffusion)
+        judge = ObjectnessJudge(self.orientation, self.shape_prior,   # the prior's own verdict: no reward checks
+                                VerdictSettings.from_config(self.cfg.prior, self.cfg.data), self.diffusion)
         judge.service.seed = int(self.cfg.seed)
         return fit_reference(judge.service, self.sampler, int(lc.objects_per_class), int(self.cfg.seed),
                              float(self.cfg.prior.orientation.max_tilt_deg), int(lc.k), float(lc.quantile))

@@ -70,11 +70,13 @@ def test_bundle_carries_the_reference_to_evaluation_and_reward(tmp_path):
     reward = build_reward_service(load_config(["experiment=smoke", "rl.reward.cap_margin=0.03", "rl.reward.min_height=0.05",
                                               "rl.reward.split.share=0.2", "rl.reward.split.gap=4",
                                               "rl.reward.side.margin=0.04"]), tmp_path / "r")
-    assert reward.latent_reference is not None and reward.cut_height == pytest.approx(1.05 - 0.03)
-    assert reward.min_height == pytest.approx(0.05) and (reward.split_share, reward.split_gap) == (0.2, 4.0)
-    assert (reward.side_margin, reward.side_share) == (0.04, 0.05)
+    s = reward.settings
+    assert reward.latent_reference is not None and s.cut_height == pytest.approx(1.05 - 0.03)
+    assert s.min_height == pytest.approx(0.05) and (s.split_share, s.split_gap) == (0.2, 4.0)
+    assert (s.side_margin, s.side_share) == (0.04, 0.05)
     plain = build_reward_service(load_config(["experiment=smoke"]), tmp_path / "r")
-    assert plain.cut_height is None and plain.min_height is None and plain.split_share is None and plain.side_margin is None
+    s = plain.settings
+    assert s.cut_height is None and s.min_height is None and s.split_share is None and s.side_margin is None
     with pytest.raises(GrabsError, match=r"rl.reward.split needs share in \(0, 0.5\]"):
         build_reward_service(load_config(["experiment=smoke", "rl.reward.split.share=0.8"]), tmp_path / "r")
     with pytest.raises(GrabsError, match=r"rl.reward.side.margin=-0.1 is out of range: expects a finite number > 0, or null"):

@@ -8,7 +8,7 @@ from priors.build import build_diffusion, build_orientation, build_shape_prior
 from priors.diffusion import time_embedding
 from priors.objectness import ObjectnessJudge
 from priors.service import PriorService
-from priors.verdict_settings import VerdictSettings
+from priors.verdict_settings import CHECKS_OFF, VerdictSettings
 from priors.orientation import orientation_loss
 from src.geometry.chamfer import chamfer_distance
 from src.geometry.mesh_extraction import surface_of_volume
@@ -128,8 +128,10 @@ class IdentityOrientation(torch.nn.Module):
 
 def test_reconstruction_grid_is_exact():
     def service(resolution, **kw):
-        return PriorService(IdentityOrientation(), SpherePrior(), sdf_threshold=0.02, chamfer_threshold=0.05,
-                            grid_resolution=resolution, grid_extent=1.0, **kw)
+        settings = VerdictSettings(sdf_threshold=0.02, chamfer_threshold=0.05, reweight_rounds=True, min_candidate_points=50,
+                                   grid_resolution=resolution, grid_extent=1.0, n_surface_samples=4096, ddim_steps=20,
+                                   input_scale=1.0, **CHECKS_OFF)
+        return PriorService(IdentityOrientation(), SpherePrior(), settings, **kw)
 
     vol = service(9, coarse_to_fine=False).volumes(torch.zeros(1, 1))[0]
     axis = np.linspace(-1, 1, 9)
@@ -142,7 +144,8 @@ def test_reconstruction_grid_is_exact():
 
 def test_objectness_accepts_the_shape_and_rejects_others():
     settings = VerdictSettings(sdf_threshold=0.02, chamfer_threshold=0.05, reweight_rounds=True, min_candidate_points=50,
-                               grid_resolution=33, grid_extent=1.0, n_surface_samples=2000, ddim_steps=20)
+                               grid_resolution=33, grid_extent=1.0, n_surface_samples=2000, ddim_steps=20, input_scale=1.0,
+                               **CHECKS_OFF)
     judge = ObjectnessJudge(IdentityOrientation(), SpherePrior(), settings)
     rng = np.random.default_rng(0)
     d = rng.normal(size=(800, 3))

@@ -1,13 +1,17 @@
 """Priors service mechanics with an analytic prior (a sphere whose radius is the points' mean
 distance from their centre): every step of the real pipeline runs, with known answers."""
+from dataclasses import fields, replace
+
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 from torch import nn
 
 from priors.oracle import OraclePrior
 from priors.service import PriorService, superpoint_vote
 from priors.verdict_cache import VerdictCache
+from priors.verdict_settings import CHECKS_OFF, VerdictSettings
 
 
 class UprightOrientation(nn.Module):
@@ -24,11 +28,19 @@ class SpherePrior(nn.Module):
         return queries.norm(dim=-1) - z  # (B, Q)
 
 
+# the prior's own verdict at the analytic prior's scale, every reward check off
+SETTINGS = VerdictSettings(sdf_threshold=0.02, chamfer_threshold=0.05, reweight_rounds=True, min_candidate_points=50,
+                           grid_resolution=24, grid_extent=0.6, n_surface_samples=2048, ddim_steps=20, input_scale=1.0,
+                           **CHECKS_OFF)
+
+
 def _service(**kw):
-    args = dict(sdf_threshold=0.02, chamfer_threshold=0.05, grid_resolution=24, grid_extent=0.6,
-                n_surface_samples=2048, min_candidate_points=50)
-    args.update(kw)
-    return PriorService(UprightOrientation(), SpherePrior(), **args)
+    """The service on the analytic prior: verdict settings in `kw` replace those of SETTINGS, the rest
+    are the constructor's engine options."""
+    names = {f.name for f in fields(VerdictSettings)}
+    engine = {k: v for k, v in kw.items() if k not in names}
+    settings = replace(SETTINGS, **{k: v for k, v in kw.items() if k in names})
+    return PriorService(UprightOrientation(), SpherePrior(), settings, **engine)
 
 
 def _sphere(rng, n, r=0.35, centre=(2.0, 1.0, 0.5)):
@@ -99,11 +111,44 @@ def test_empty_tiny_and_nan_containers_are_negative():
 
 
 def test_size_checks_and_superpoint_vote(containers):
-    s = _service(size_bounds={"min_spread": 0.15, "max_spread": 0.6, "max_height": 1.8}).score(*containers)
+    s = _service(size_bounds=(0.15, 0.6, 1.8)).score(*containers)
     assert not s.positive[0] and s.positive[2]  # the 0.7-wide sphere is too large, the 0.5-wide one passes
     mask = np.array([1, 1, 0, 0, 1, 0], bool)
     sp = np.array([0, 0, 0, 1, 1, 2])
     assert superpoint_vote(mask, np.ones(6, bool), sp).tolist() == [True, True, True, False, False, False]
+    pts, valid = containers
+    sp = np.broadcast_to(np.arange(pts.shape[1]) // 50, valid.shape)          # superpoints of 50 points
+    plain = _service().score(pts, valid)
+    voted = _service(superpoint_vote=True).score(pts, valid, superpoints=sp)
+    for i in range(len(pts)):                                              # the vote on the plain candidate
+        np.testing.assert_array_equal(voted.mask[i], superpoint_vote(plain.mask[i], valid[i], sp[i]))
+    unvoted = _service(superpoint_vote=False).score(pts, valid, superpoints=sp)   # the setting off: ignored
+    for a, b in zip(unvoted.row(0), plain.row(0)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_verdict_settings_hold_every_check_and_the_prior_alone_has_none():
+    """`VerdictSettings.from_config`: the reward's checks from `rl` (and the data's size bounds and
+    container cap); without `rl` (the prior judged alone) they are off."""
+    from src.core.config import load_config
+    from priors.verdict_settings import OUR_REWARD_CHECKS, REWARD_CHECKS
+
+    cfg = load_config(["experiment=smoke", "data=scans", "rl.reward.cap_margin=0.03", "rl.reward.min_height=0.05",
+                       "rl.reward.split.share=0.2", "rl.reward.side.margin=0.04"])
+    reward = VerdictSettings.from_config(cfg.prior, cfg.data, cfg.rl)
+    assert reward.superpoint_vote and reward.size_bounds == (0.15, 2.0, 1.8) and reward.cut_height == pytest.approx(1.77)
+    assert (reward.min_height, reward.split_share, reward.split_gap, reward.side_margin, reward.side_share) == (
+        0.05, 0.2, 3.0, 0.04, 0.05)
+    alone = VerdictSettings.from_config(cfg.prior, cfg.data)
+    assert alone == reward.without_reward_checks() and {getattr(alone, k) for k in REWARD_CHECKS} == {False, None}
+    assert "rl.reward.cap_margin: None -> 1.77" in reward.differences(alone)
+    sizes_off = load_config(["experiment=smoke", "data=scans", "rl.reward.size_checks=false"])
+    assert VerdictSettings.from_config(sizes_off.prior, sizes_off.data, sizes_off.rl).size_bounds is None
+    # the switches of our checks, off in the paper's config (the paper-reward row sets them so)
+    assert list(OUR_REWARD_CHECKS) == ["rl.reward.cap_margin", "rl.reward.min_height", "rl.reward.split.share",
+                                       "rl.reward.side.margin"]
+    paper = load_config(["experiment=paper"])
+    assert all(OmegaConf.select(paper, k) is None for k in OUR_REWARD_CHECKS)
 
 
 def test_oracle_prior():
@@ -164,10 +209,10 @@ def test_reward_verdict_follows_the_config_and_says_where_it_differs_from_the_bu
     base = ["experiment=quick", "prior.objectness.latent_check.enabled=true",   # as the fixture was trained
             "prior.mesh.grid_resolution=32", "prior.mesh.grid_extent=1.0"]
     same = build_reward_service(load_config(base), fixture, log=lines.append)
-    assert lines == [] and same.grid_resolution == 32 and same.sdf_threshold == pytest.approx(0.02)
+    assert lines == [] and same.settings.grid_resolution == 32 and same.settings.sdf_threshold == pytest.approx(0.02)
     changed = build_reward_service(load_config(base + ["prior.mesh.grid_resolution=40", "prior.objectness.sdf_threshold=0.03"]),
                                    fixture, log=lines.append)
-    assert changed.grid_resolution == 40 and changed.sdf_threshold == pytest.approx(0.03)
+    assert changed.settings.grid_resolution == 40 and changed.settings.sdf_threshold == pytest.approx(0.03)
     assert len(lines) == 1 and "prior.mesh.grid_resolution: 32 -> 40" in lines[0]
     assert "prior.objectness.sdf_threshold: 0.02 -> 0.03" in lines[0]
     off = build_reward_service(load_config(base[:1] + base[2:]), fixture, log=lines.append)
@@ -218,10 +263,10 @@ def test_split_check_rejects_two_objects_apart_and_keeps_one():
 
     rng = np.random.default_rng(5)
     one = _sphere(rng, 400, centre=(0.0, 0.0, 0.5))
-    assert _service(split_share=0.2).score(*_batch([one])).positive[0]
+    assert _service(split_share=0.2, split_gap=3.0).score(*_batch([one])).positive[0]
     caps = _sphere(rng, 1000, centre=(0.0, 0.0, 0.5))
     caps = caps[np.abs(caps[:, 2] - 0.5) > 0.2]                 # two caps of one sphere, 0.4 apart: two pieces
-    plain, split = _service(), _service(split_share=0.2)
+    plain, split = _service(), _service(split_share=0.2, split_gap=3.0)
     plain.score(*_batch([caps]))
     assert plain.reconstructions == 1                           # a candidate for the Chamfer test ...
     s = split.score(*_batch([caps]))
@@ -248,14 +293,11 @@ def test_input_scale_maps_scene_units_to_the_priors(rng):
 
 
 def test_input_scale_is_validated():
-    from omegaconf import OmegaConf
-
-    from priors.build import build_verdict_settings
     from src.core.config import load_config
     from src.core.errors import GrabsError
 
-    prior = load_config([]).prior
-    assert build_verdict_settings(prior, 0.1).input_scale == 1.0
+    cfg = load_config([])
+    assert VerdictSettings.from_config(cfg.prior, cfg.data).input_scale == 1.0
     for bad in (0, -1.0, "metres", True):
         with pytest.raises(GrabsError, match="input_scale"):
-            build_verdict_settings(OmegaConf.merge(prior, {"objectness": {"input_scale": bad}}), 0.1)
+            VerdictSettings.from_config(OmegaConf.merge(cfg.prior, {"objectness": {"input_scale": bad}}), cfg.data)

@@ -5,6 +5,7 @@
 synthetic objects' train split. The objects scored here are unseen test objects; the floor and
 wall crops come from test rooms.
 """
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from priors.bundle import load_prior_bundle
 from priors.symmetry import yaw_matrix
 from priors.non_objects import floor_or_wall
 from priors.service import PriorService
+from priors.verdict_settings import VerdictSettings
 from src.core.config import load_config
 from src.data.object_store import ObjectKey, ObjectStore
 
@@ -29,8 +31,9 @@ def trained(tmp_path_factory):
     return bundle, data_cfg, store
 
 
-def _service(bundle, **kw):
-    return PriorService.from_bundle(bundle, **kw)
+def _service(bundle, **checks):
+    """The bundle's own verdict, with the reward checks `checks` on."""
+    return PriorService.from_bundle(bundle, replace(VerdictSettings.from_bundle(bundle), **checks))
 
 
 def _objects(store, rng):

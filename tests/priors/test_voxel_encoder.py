@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from priors.build import build_orientation, build_shape_prior, bundle_verdict_settings
+from priors.build import build_orientation, build_shape_prior
+from priors.verdict_settings import VerdictSettings
 from priors.encoder import PointEncoder
 from priors.bundle import load_prior_bundle
 from priors.grid_decoder import GridSDFDecoder
@@ -62,5 +63,5 @@ def test_smoke_training_with_both_options_gives_a_bundle_that_scores(tmp_path):
     points = np.random.default_rng(0).uniform(-0.4, 0.4, (128, 3))
     z = f_g.latent(torch.from_numpy(points[None]).float())
     assert z.shape == (1, 16) and torch.isfinite(z).all()
-    verdict = ObjectnessJudge(bundle["orientation"], f_g, bundle_verdict_settings(bundle))(points)
+    verdict = ObjectnessJudge(bundle["orientation"], f_g, VerdictSettings.from_bundle(bundle))(points)
     assert verdict.mask.shape == (128,) and isinstance(verdict.positive, bool)
