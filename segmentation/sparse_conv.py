@@ -1,14 +1,11 @@
 """Sparse 3D convolutions on `SparseTensor`: submanifold, strided (down) and transposed (up).
 
-Two evaluations of the same sum over a cached `KernelMap`:
-- training (autograd): gather -> per-offset matmul -> scatter-add; the only Python loop is over
-  kernel offsets (27 or 8), never over voxels, and autograd differentiates `index_select` / `mm` /
-  `index_add_` directly;
-- under `torch.inference_mode` (segmentation inference): gather-GEMM, each output row's K
-  neighbours gathered into one (rows, K * c_in) block times the weight as one (K * c_in, c_out)
-  matrix, in chunks of `GATHER_ROWS` rows; a transposed conv's outputs each have one parent, so it
-  is one (M', c_in) x (c_in, K * c_out) product read at (parent, offset). The sums are the same up
-  to float rounding (tests/segmentation/test_sparse_conv.py compares both).
+Every convolution is gather → per-offset matmul → scatter-add over a cached `KernelMap`; the only
+Python loop is over kernel offsets (27 or 8), never over voxels, and autograd differentiates
+`index_select` / `mm` / `index_add_` directly. (A gather-GEMM over each output's full neighbour
+table measured 1.3-7x slower at every level of the paper-size network on 2 cores: surface voxels
+have 7-11 of their 27 neighbours, so the dense product does about three times the work;
+docs/benchmarks.md.)
 
 Weight layout and the dense equivalent (dense `conv3d` is cross-correlation):
   weight (K^3, c_in, c_out); index k = (a * K + b) * K + c for kernel cell (a, b, c).
@@ -32,19 +29,8 @@ from segmentation.sparse_tensor import KernelMap, SparseTensor
 from src.core.errors import GrabsError
 
 
-# output rows per gather-GEMM chunk: bounds the gathered block at GATHER_ROWS x K x c_in floats
-GATHER_ROWS = 32768
-
-
 def apply_kernel_map(feats: torch.Tensor, weight: torch.Tensor, kmap: KernelMap) -> torch.Tensor:
     """Sum over pairs of feats[in] @ weight[k] into rows `out`: (M_in, c_in) -> (n_out, c_out)."""
-    if torch.is_inference_mode_enabled():
-        return gather_gemm(feats, weight, kmap)
-    return scatter_products(feats, weight, kmap)
-
-
-def scatter_products(feats: torch.Tensor, weight: torch.Tensor, kmap: KernelMap) -> torch.Tensor:
-    """`apply_kernel_map` one kernel offset at a time, scattered into the outputs (autograd's path)."""
     if kmap.identity >= 0:
         out = feats @ weight[kmap.identity]          # (M, c_out): each site is its own centre
     else:
@@ -59,23 +45,6 @@ def scatter_products(feats: torch.Tensor, weight: torch.Tensor, kmap: KernelMap)
             out = out.index_add_(0, kmap.out_idx[b[k]:b[k + 1]],
                                  (feats.index_select(0, kmap.in_idx[b[k]:b[k + 1]]) @ weight[k]).to(out.dtype))
     return out
-
-
-def gather_gemm(feats: torch.Tensor, weight: torch.Tensor, kmap: KernelMap) -> torch.Tensor:
-    """`apply_kernel_map` as dense products over each output's neighbour table (inference's path)."""
-    k, c_in, c_out = weight.shape
-    if kmap.single:        # one input row per output (a transposed conv): one product, read per output
-        parent, offset = kmap.sources()
-        products = (feats @ weight.permute(1, 0, 2).reshape(c_in, k * c_out)).reshape(-1, c_out)
-        zero = products.new_zeros(1, c_out)
-        rows = torch.where(parent >= 0, parent * k + offset, products.shape[0])
-        return torch.cat([products, zero]).index_select(0, rows)
-    table = kmap.neighbour_table(feats.shape[0])                      # (n_out, K), M_in = no neighbour
-    padded = torch.cat([feats, feats.new_zeros(1, c_in)])
-    flat = weight.reshape(k * c_in, c_out)
-    chunks = [padded.index_select(0, rows.reshape(-1)).reshape(rows.shape[0], k * c_in) @ flat
-              for rows in torch.split(table, GATHER_ROWS)]
-    return chunks[0] if len(chunks) == 1 else torch.cat(chunks)
 
 
 class _SparseConvBase(nn.Module):

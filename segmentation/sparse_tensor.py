@@ -31,40 +31,12 @@ class KernelMap:
     n_out: number of output rows.
     identity: a kernel index whose pairs are (i, i) for every row (the submanifold centre), left
         out of the pair list and applied as one dense matmul; -1 if none.
-    single: every output has at most one pair (a transposed conv's child -> its parent).
     """
     in_idx: torch.Tensor
     out_idx: torch.Tensor
     bounds: tuple[int, ...]
     n_out: int
     identity: int = -1
-    single: bool = False
-    dense: dict = field(default_factory=dict, repr=False, compare=False)   # the tables below, built once
-
-    def offsets_of_pairs(self) -> torch.Tensor:
-        """Kernel index (P,) of each pair."""
-        counts = torch.tensor([b - a for a, b in zip(self.bounds[:-1], self.bounds[1:])], device=self.in_idx.device)
-        return torch.repeat_interleave(torch.arange(len(counts), device=self.in_idx.device), counts)
-
-    def neighbour_table(self, n_in: int) -> torch.Tensor:
-        """(n_out, K) int64: the input row at each kernel offset of each output, `n_in` where none."""
-        if "table" not in self.dense:
-            k = len(self.bounds) - 1
-            table = torch.full((self.n_out, k), n_in, dtype=torch.int64, device=self.in_idx.device)
-            table[self.out_idx, self.offsets_of_pairs()] = self.in_idx
-            if self.identity >= 0:
-                table[:, self.identity] = torch.arange(self.n_out, device=self.in_idx.device)
-            self.dense["table"] = table
-        return self.dense["table"]
-
-    def sources(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """For a `single` map: each output's input row and kernel index, (n_out,) each (-1, 0 where none)."""
-        if "sources" not in self.dense:
-            parent = torch.full((self.n_out,), -1, dtype=torch.int64, device=self.in_idx.device)
-            offset = torch.zeros(self.n_out, dtype=torch.int64, device=self.in_idx.device)
-            parent[self.out_idx], offset[self.out_idx] = self.in_idx, self.offsets_of_pairs()
-            self.dense["sources"] = (parent, offset)
-        return self.dense["sources"]
 
 
 def linearise(coords: torch.Tensor, lo: torch.Tensor, extent: torch.Tensor) -> torch.Tensor:
@@ -257,7 +229,7 @@ class SparseTensor:
         cached = self.cache.get(("coarse", stride))
         if cached is not None and cached.coords is coarse.coords:
             _, down = self.downsample_map(stride)
-            return KernelMap(down.out_idx, down.in_idx, down.bounds, len(self), single=True)
+            return KernelMap(down.out_idx, down.in_idx, down.bounds, len(self))
         xyz = torch.div(self.coords[:, 1:], stride, rounding_mode="floor")
         parent = coarse.lookup(torch.cat([self.coords[:, :1], xyz], dim=1))
         child = self.coords[:, 1:] - stride * xyz
@@ -267,7 +239,7 @@ class SparseTensor:
         counts = torch.bincount(k_sorted, minlength=stride ** 3 + 1)[: stride ** 3]
         bounds = (0, *torch.cumsum(counts, 0).tolist())
         perm = perm[: bounds[-1]]
-        return KernelMap(parent[perm], perm, bounds, len(self), single=True)
+        return KernelMap(parent[perm], perm, bounds, len(self))
 
     def parents(self, stride: int) -> torch.Tensor:
         """Row (M,) in the coarse tensor of `downsample_map(stride)` holding each voxel."""

@@ -3,7 +3,6 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from segmentation import sparse_conv
 from segmentation.sparse_conv import SparseConv3d, SparseConvTranspose3d, SubmanifoldConv3d
 from segmentation.sparse_tensor import SparseTensor, delinearise, linearise
 from segmentation.voxelize import (batch_index_from_offset, collate, devoxelize, split_by_offset,
@@ -121,40 +120,6 @@ def test_transposed_conv_matches_dense(c_in, c_out, reuse):
     ref = read_dense(dense, coords)
     params = [coarse_feats, up.weight, up.bias]
     assert_matches_dense(out.feats, ref, params, g)
-
-
-@pytest.mark.parametrize("rows", [7, 32768])      # gather-GEMM chunks: several, or one
-@pytest.mark.parametrize("kind", ["submanifold", "strided", "transposed", "transposed_orphans"])
-def test_inference_mode_gather_gemm_matches_dense(monkeypatch, rows, kind):
-    """Under torch.inference_mode every conv takes the gather-GEMM path; it matches dense torch as the
-    autograd path does (float64), in one chunk of output rows or many."""
-    monkeypatch.setattr(sparse_conv, "GATHER_ROWS", rows)
-    g = torch.Generator().manual_seed(rows + len(kind))
-    size, c_in, c_out = 8, 5, 6
-    coords = random_sites(g, 2, size)
-    feats = torch.randn(len(coords), c_in, generator=g, dtype=torch.float64)
-    fine = SparseTensor(coords, feats)
-    with torch.inference_mode():
-        if kind == "submanifold":
-            conv = SubmanifoldConv3d(c_in, c_out, 3, bias=True).double()
-            out, w = conv(fine), conv.weight.reshape(3, 3, 3, c_in, c_out).permute(4, 3, 0, 1, 2)
-            ref = read_dense(F.conv3d(to_dense(coords, feats, 2, size), w, conv.bias, padding=1), coords)
-        elif kind == "strided":
-            conv = SparseConv3d(c_in, c_out, bias=True).double()
-            out, w = conv(fine), conv.weight.reshape(2, 2, 2, c_in, c_out).permute(4, 3, 0, 1, 2)
-            ref = read_dense(F.conv3d(to_dense(coords, feats, 2, size), w, conv.bias, stride=2), out.coords)
-        else:
-            coarse_coords, _ = fine.downsample_map(2)
-            if kind == "transposed_orphans":
-                coarse_coords = coarse_coords[torch.rand(len(coarse_coords), generator=g) < 0.7]
-            coarse_feats = torch.randn(len(coarse_coords), c_in, generator=g, dtype=torch.float64)
-            coarse = (fine.downsample(2, coarse_feats) if kind == "transposed"
-                      else SparseTensor(coarse_coords, coarse_feats, stride=2))
-            conv = SparseConvTranspose3d(c_in, c_out, bias=True).double()
-            out, w = conv(coarse, fine), conv.weight.reshape(2, 2, 2, c_in, c_out).permute(3, 4, 0, 1, 2)
-            ref = read_dense(F.conv_transpose3d(to_dense(coarse_coords, coarse_feats, 2, size // 2), w, conv.bias,
-                                                stride=2), coords)
-    torch.testing.assert_close(out.feats, ref, rtol=1e-10, atol=1e-10)
 
 
 def test_conv_rejects_bad_input():
