@@ -30,7 +30,7 @@ from tqdm import tqdm
 from segmentation.augment import augment_points
 from segmentation.backbone import with_colour_inputs
 from segmentation.bundle import SEG_FORMAT, read_seg_payload, write_seg_bundle
-from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core.checkpoint import load_weights
 from src.core.config import repo_path
 from src.core import distributed
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
@@ -40,6 +40,7 @@ from src.core.errors import GrabsError
 from src.masks.store import PseudoMaskStore
 from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
+from src.core.train_state import resume_train_state, save_train_state
 from src.core.seeding import derive_seed
 from src.evaluation.seg import evaluate_model, method_label, write_seg_eval
 
@@ -149,21 +150,15 @@ class SegTrainer:
             state = with_colour_inputs(state, self.model.backbone.in_dim)
         load_weights(self.model, state, path, "segmentation (seg.init_from)")
 
+    def _state(self) -> dict:
+        return {"model": self.model, "optimiser": self.optimiser, "scaler": self.scaler}
+
     def _save(self, epoch: int, step: int) -> None:
-        save_checkpoint(self.ckpt_dir / "seg_last.pt", {
-            "format": f"{SEG_FORMAT}-state", "epoch": epoch, "step": step, "model": self.model.state_dict(),
-            "optimiser": self.optimiser.state_dict(), "scaler": self.scaler.state_dict()})
+        save_train_state(self.ckpt_dir / "seg_last.pt", f"{SEG_FORMAT}-state", self._state(), epoch=epoch, step=step)
 
     def _resume(self) -> tuple[int, int]:
-        path = self.ckpt_dir / "seg_last.pt"
-        if not path.exists():
-            return 0, 0
-        state = load_checkpoint(path, f"{SEG_FORMAT}-state", ("epoch", "step", "model", "optimiser"))
-        load_weights(self.model, state["model"], path, "segmentation")  # CPU tensors copied to the model's device
-        self.optimiser.load_state_dict(state["optimiser"])              # its state follows the parameters' device
-        if self.scaler.is_enabled() and state.get("scaler"):
-            self.scaler.load_state_dict(state["scaler"])
-        return int(state["epoch"]), int(state["step"])
+        state = resume_train_state(self.ckpt_dir / "seg_last.pt", f"{SEG_FORMAT}-state", self._state(), ("epoch", "step"))
+        return (0, 0) if state is None else (int(state["epoch"]), int(state["step"]))
 
     def train(self) -> dict:
         s = self.cfg.seg
