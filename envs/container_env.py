@@ -13,6 +13,10 @@ Observation (per agent):
     visit        (A,)      int64    the current scene's visit number (full resets since the run began)
     scene_index  (A,)      int64    the current scene's index into `scenes`
     full_resets  (A,)      int64    full resets of this env so far (a visit may be shown twice, see `VisitPlan`)
+    blocks       (A,)      nested   what makes the agents' blocks: anchors, radius, floor, height cap,
+                                    floor margin, structure planes (envs/blocks.py)
+`visit` and `scene_index` are how a policy learns its scene (`policies.scene_policy.SceneFeed`),
+and with "blocks" and the scene's points they give back a rollout's blocks (`envs.blocks.read_blocks`).
 Action: ("action", "move") in {pause, +x, -x, +y, -y} by Δs, ("action", "size") in {keep, reduce,
 enlarge} by ×ratio / ÷ratio, radius clamped to [min_radius, max_radius]. An action whose centre
 leaves the block or whose container would hold <= `min_points` points is rejected (the container
@@ -39,8 +43,9 @@ from tensordict import TensorDict
 from torchrl.data import Binary, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from envs.container_geometry import block_anchors, block_members, container_slots, in_container
-from envs.structure import StructurePlanes
+from envs.blocks import blocks_entry, blocks_spec, holdable_points, scene_blocks
+from envs.container_geometry import block_anchors, container_slots, in_container
+from envs.structure import StructurePlanes, plane_mask
 from src.data.scene import Scene
 from src.core.errors import GrabsError
 from src.core.seeding import derive_seed
@@ -84,13 +89,12 @@ class ContainerEnv(EnvBase):
         self.max_height = None if max_height is None else float(max_height)
         self.floor_margin = None if floor_margin is None else float(floor_margin)  # our option: no floor points
         self.structure = structure  # our option: no points of the room's large planes (envs/structure.py)
-        self._structure_masks: dict[str, np.ndarray] = {}  # scene id -> (N,) bool, ~N bytes a scene
+        self._structure_planes: dict[str, np.ndarray] = {}  # scene id -> (P, 4) planes
         self.min_points, self.move_step, self.ratio = int(min_points), float(move_step), float(resize_ratio)
         self.scene: Scene | None = None
         self.scenes_started = 0            # full resets so far (without a plan: the cursor of the seeded order)
         self.visits = visits
         self.visit, self.scene_index = -1, -1
-        self._listeners: list[Callable[[Scene], None]] = []
         self._set_seed(seed)
         self._make_specs()
 
@@ -106,6 +110,7 @@ class ContainerEnv(EnvBase):
             visit=Unbounded((a,), dtype=torch.int64),
             scene_index=Unbounded((a,), dtype=torch.int64),
             full_resets=Unbounded((a,), dtype=torch.int64),
+            blocks=blocks_spec(a, 0 if self.structure is None else self.structure.max_planes),
             shape=(a,))
         self.action_spec = Composite(
             action=Composite(move=Categorical(5, shape=(a,)), size=Categorical(3, shape=(a,)), shape=(a,)),
@@ -120,28 +125,17 @@ class ContainerEnv(EnvBase):
         self.seed = 0 if seed is None else int(seed)
         self._gen = torch.Generator().manual_seed(derive_seed(self.seed, "container-env"))
 
-    def add_scene_listener(self, fn: Callable[[Scene], None]) -> None:
-        """`fn(scene)` runs on every scene change (e.g. the policy's backbone features, the oracle)."""
-        self._listeners.append(fn)
-
     def scene_order_index(self, visit: int) -> int:
         """Which scene the `visit`-th full reset shows: a seeded permutation per pass over the scenes."""
         n = len(self.scenes)
         perm = np.random.default_rng(derive_seed(self.seed, "scene-order", visit // n)).permutation(n)
         return int(perm[visit % n])
 
-    def load_visit(self, visit: int) -> Scene:
-        """Show the scene of global visit `visit` (its blocks and listeners too), without agents'
-        state: how the trainer reads a rollout that a collector worker made."""
-        self._load_scene(int(visit))
-        return self.scene
-
-    def _load_scene(self, visit: int | None = None) -> None:
-        if visit is None:
-            visit = self.scenes_started if self.visits is None else self.visits.visit(self.scenes_started)
-            self.scenes_started += 1
-            if self.visits is not None:   # this visit's own stream, whichever process shows it
-                self._gen.manual_seed(derive_seed(self.seed, "container-env", visit))
+    def _load_scene(self) -> None:
+        visit = self.scenes_started if self.visits is None else self.visits.visit(self.scenes_started)
+        self.scenes_started += 1
+        if self.visits is not None:   # this visit's own stream, whichever process shows it
+            self._gen.manual_seed(derive_seed(self.seed, "container-env", visit))
         self.visit, self.scene_index = int(visit), self.scene_order_index(int(visit))
         item = self.scenes[self.scene_index]
         scene = item() if callable(item) else item
@@ -149,28 +143,29 @@ class ContainerEnv(EnvBase):
         self.floor = float(self.xyz[:, 2].min())
         # the points a container can hold: blocks (and so containers, and the masks expanded over
         # them) never include the others
-        holdable = torch.ones(len(self.xyz), dtype=torch.bool)
-        if self.floor_margin is not None:
-            holdable &= self.xyz[:, 2] - self.floor > self.floor_margin
+        planes = None
         if self.structure is not None:  # seeded per scene, so a revisit reuses the first answer
-            if scene.scene_id not in self._structure_masks:
-                self._structure_masks[scene.scene_id] = self.structure.mask(
+            if scene.scene_id not in self._structure_planes:
+                self._structure_planes[scene.scene_id] = self.structure.fit(
                     scene.points, seed=derive_seed(self.seed, "structure", scene.scene_id))
-            holdable &= torch.from_numpy(~self._structure_masks[scene.scene_id])
+            planes = self._structure_planes[scene.scene_id]
+        on_planes = None if planes is None else plane_mask(scene.points, planes, self.structure.distance)
+        holdable = holdable_points(self.xyz, self.floor, self.floor_margin, on_planes)
         if int(holdable.sum()) <= self.min_points:
             raise GrabsError(f"scene {scene.scene_id}: {int(holdable.sum())} of its {scene.num_points} points can be held "
                              f"(floor margin and structure planes leave out the rest), a container needs > {self.min_points}")
         self.scene, self.holdable = scene, holdable
         members = torch.nonzero(holdable).flatten()
         self.anchors = block_anchors(self.xyz[members, :2], self.n_agents)
-        local, self.block_valid = block_members(self.xyz[members, :2], self.anchors, self.block_radius)
-        self.block_index = members[local]                # (A, Nb) scene indices (padding: masked by valid)
+        # (A, Nb) scene indices (padding: masked by valid)
+        self.block_index, self.block_valid = scene_blocks(self.xyz, holdable, self.anchors, self.block_radius)
         self.block_xyz = self.xyz[self.block_index]     # (A, Nb, 3), for the move checks
+        s = self.structure
+        self._blocks = blocks_entry(self.anchors, self.block_radius, self.floor, self.max_height, self.floor_margin,
+                                    planes, 0 if s is None else s.max_planes, None if s is None else s.distance)
         self.cur_state = torch.zeros(self.n_agents, 3)
         self._obs = {"points": torch.zeros(self.n_agents, self.k, 3), "valid": torch.zeros(self.n_agents, self.k, dtype=torch.bool),
                      "point_index": torch.zeros(self.n_agents, self.k, dtype=torch.long)}
-        for fn in self._listeners:
-            fn(scene)
 
     # --- dynamics ------------------------------------------------------------------------------
     def _initial_state(self, rows: torch.Tensor) -> torch.Tensor:
@@ -190,6 +185,7 @@ class ContainerEnv(EnvBase):
                    visit=torch.full((a,), self.visit, dtype=torch.int64),
                    scene_index=torch.full((a,), self.scene_index, dtype=torch.int64),
                    full_resets=torch.full((a,), self.scenes_started, dtype=torch.int64),
+                   blocks={k: v.clone() for k, v in self._blocks.items()},
                    done=torch.zeros(a, 1, dtype=torch.bool), terminated=torch.zeros(a, 1, dtype=torch.bool),
                    truncated=torch.zeros(a, 1, dtype=torch.bool))
         if reward is not None:
@@ -230,6 +226,12 @@ class ContainerEnv(EnvBase):
     def checkpoint_state(self) -> dict:
         """What a resumed run needs to continue the same scene order and sampling."""
         return {"scenes_started": self.scenes_started, "generator": self._gen.get_state(), "seed": self.seed}
+
+    @staticmethod
+    def initial_state(seed: int) -> dict:
+        """`checkpoint_state()` of an env built with `seed`, before its first reset."""
+        generator = torch.Generator().manual_seed(derive_seed(int(seed), "container-env"))
+        return {"scenes_started": 0, "generator": generator.get_state(), "seed": int(seed)}
 
     def restore_state(self, state: dict) -> None:
         self.seed, self.scenes_started = int(state["seed"]), int(state["scenes_started"])

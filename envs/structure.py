@@ -45,33 +45,41 @@ class StructurePlanes:
 
     def mask(self, points: np.ndarray, seed: int = 0) -> np.ndarray:
         """points (N, 3) -> (N,) bool, True on the structure planes."""
+        return plane_mask(points, self.fit(points, seed), self.distance)
+
+    def fit(self, points: np.ndarray, seed: int = 0) -> np.ndarray:
+        """points (N, 3) -> the structure planes (P, 4) float64, P <= max_planes, rows (n_x, n_y,
+        n_z, offset): a point p is on a plane when |n . p + offset| < distance (`plane_mask`)."""
         points = np.asarray(points, dtype=np.float64)
         if points.ndim != 2 or points.shape[1] != 3 or not np.isfinite(points).all():
             raise ValueError(f"structure planes need finite (N, 3) points, got shape {points.shape}")
         structure = np.zeros(len(points), dtype=bool)
         rest = np.arange(len(points))
         rng = np.random.default_rng(int(seed))
+        planes = []
         for _ in range(self.max_planes):
             if len(rest) < max(3, self.min_fraction * len(points)):
                 break
-            inliers = rest[self._plane_inliers(points[rest], rng)]
+            found, plane = self._plane_inliers(points[rest], rng)
+            inliers = rest[found]
             span = float(np.ptp(points[inliers, :2], axis=0).max()) if len(inliers) else 0.0
             if len(inliers) < self.min_fraction * len(points) or span < self.min_extent:
                 break
             structure[inliers] = True
+            planes.append(plane)
             rest = rest[~structure[rest]]
-        return structure
+        return np.asarray(planes, dtype=np.float64).reshape(-1, 4)
 
-    def _plane_inliers(self, points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """points (M, 3) -> (M,) bool: the inliers of the best of `ransac_iterations` planes through
-        three random points, refitted by least squares on its inliers."""
+    def _plane_inliers(self, points: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """points (M, 3) -> (M,) bool, the inliers of the best of `ransac_iterations` planes through
+        three random points, refitted by least squares on its inliers; and that plane (4,)."""
         scored = points[rng.choice(len(points), size=min(len(points), self.score_points), replace=False)]
         triples = points[rng.integers(0, len(points), size=(self.ransac_iterations, 3))]  # (K, 3, 3)
         normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
         length = np.linalg.norm(normals, axis=1)
         keep = length > 1e-12                       # three collinear or repeated points: no plane
         if not keep.any():
-            return np.zeros(len(points), dtype=bool)
+            return np.zeros(len(points), dtype=bool), np.zeros(4)
         normals = normals[keep] / length[keep, None]
         offsets = -(normals * triples[keep, 0]).sum(axis=1)
         counts = np.zeros(len(normals), dtype=np.int64)
@@ -82,8 +90,18 @@ class StructurePlanes:
         inliers = _plane_distance(points, normals[best:best + 1], offsets[best:best + 1])[:, 0] < self.distance
         centre = points[inliers].mean(axis=0)
         normal = np.linalg.eigh(np.cov((points[inliers] - centre).T))[1][:, :1].T   # least-variance axis
-        refit = _plane_distance(points, normal, -(normal @ centre))[:, 0] < self.distance
-        return refit if refit.sum() >= inliers.sum() else inliers
+        offset = -(normal @ centre)
+        refit = _plane_distance(points, normal, offset)[:, 0] < self.distance
+        if refit.sum() >= inliers.sum():
+            return refit, np.r_[normal[0], offset]
+        return inliers, np.r_[normals[best], offsets[best]]
+
+
+def plane_mask(points: np.ndarray, planes: np.ndarray, distance: float) -> np.ndarray:
+    """points (N, 3), planes (P, 4) of `StructurePlanes.fit` -> (N,) bool: within `distance` of a
+    plane. Each point's test is the fit's own, so this is the mask the fit took out, point for point."""
+    points, planes = np.asarray(points, dtype=np.float64), np.asarray(planes, dtype=np.float64).reshape(-1, 4)
+    return (_plane_distance(points, planes[:, :3], planes[:, 3]) < distance).any(axis=1)
 
 
 def _plane_distance(points: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:

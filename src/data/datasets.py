@@ -11,9 +11,11 @@
 """
 from __future__ import annotations
 
+import uuid
+import weakref
+from collections.abc import Callable, Iterator, Sequence
 from functools import partial
 from pathlib import Path
-from typing import Iterator
 
 from src.data.loaders import list_s3dis_rooms, list_scannet_scenes, load_s3dis_room, load_scannet_scene
 from src.data.loaders.scans import load_scan, scan_sources
@@ -70,6 +72,47 @@ def load_source(data_cfg, source: Path, split: str | None = None) -> Scene:
         label_map = data_cfg.label_map or Path(data_cfg.root) / "scannetv2-labels.combined.tsv"
         return load_scannet_scene(source, label_map)
     return load_s3dis_room(source)
+
+
+class _Kept:
+    """The last scene loaded by the copies of one `SceneSequence` in this process."""
+
+    __slots__ = ("index", "scene", "__weakref__")
+
+    def __init__(self) -> None:
+        self.index: int | None = None
+        self.scene: Scene | None = None
+
+
+_KEPT: weakref.WeakValueDictionary[str, _Kept] = weakref.WeakValueDictionary()   # sequence token -> its kept scene
+
+
+class SceneSequence(Sequence):
+    """Scenes by index over `Scene`s or zero-argument loaders (`training_scenes`), the last one loaded
+    kept: the env, the policy's `SceneFeed` and the trainer that share one load each visit's scene
+    once. Pickled without the scene; the copies of one sequence in a process (a collector worker's
+    env and policy) share the scene they keep."""
+
+    def __init__(self, items: Sequence[Scene | Callable[[], Scene]]) -> None:
+        self.__setstate__({"items": list(items), "token": uuid.uuid4().hex})
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, index: int) -> Scene:
+        kept = self._kept
+        if kept.index != index:
+            item = self.items[index]
+            kept.scene = item() if callable(item) else item
+            kept.index = index
+        return kept.scene
+
+    def __getstate__(self) -> dict:
+        return {"items": self.items, "token": self.token}
+
+    def __setstate__(self, state: dict) -> None:
+        self.items, self.token = state["items"], state["token"]
+        self._kept = _KEPT.setdefault(self.token, _Kept())
 
 
 def iter_scenes(data_cfg, split: str, seed: int = 0, limit: int | None = None) -> Iterator[Scene]:

@@ -10,8 +10,11 @@ import numpy as np
 import torch
 
 from envs.build import make_env
+from policies.scene_policy import SceneFeed
 from src.baselines.containers import merged_masks
 from src.core.device import precision
+from src.data.datasets import SceneSequence
+from src.data.scene import Scene
 from src.masks.store import PseudoMaskStore
 from src.rl.rollout import RolloutStats, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
 
@@ -33,35 +36,36 @@ def store_precision(store: PseudoMaskStore, instances: dict[str, np.ndarray],
 
 
 @torch.no_grad()
-def discover(env, actor, cfg) -> tuple[RolloutStats, np.ndarray, np.ndarray]:
+def discover(env, feed: SceneFeed, actor, cfg) -> tuple[RolloutStats, Scene, np.ndarray, np.ndarray]:
     """Reset `env` to its next scene, roll out `rl.max_steps` steps (actions sampled, as in
-    training; the actor's networks run where its parameters are, under the config's `amp`)
-    -> (stats, merged masks (K, N) bool, scores (K,))."""
-    rollout = rollout_scene(env, actor, int(cfg.rl.max_steps), amp=precision(cfg.amp))
-    masks, scores = merged_masks(positive_masks(rollout, env.base_env), env.base_env.scene.num_points,
+    training; the actor's networks run where its parameters are, under the config's `amp`; `feed`
+    shows them the scene) -> (stats, the scene, merged masks (K, N) bool, scores (K,))."""
+    rollout = rollout_scene(env, actor, feed, int(cfg.rl.max_steps), amp=precision(cfg.amp))
+    scene = feed.show(rollout)
+    masks, scores = merged_masks(positive_masks(rollout, scene), scene.num_points,
                                  float(cfg.rl.masks.merge_iou), float(cfg.rl.masks.containment),
                                  int(cfg.rl.masks.min_hits))
-    return rollout_stats(rollout), masks, scores
+    return rollout_stats(rollout), scene, masks, scores
 
 
 def _env_for(cfg, scenes, service, encoder, seed):
-    env = make_env(cfg, scenes, service, seed=seed)
-    env.base_env.add_scene_listener(lambda s: encoder.set_scene(torch.from_numpy(s.points)))
-    return env
+    """The env over `scenes` and the feed that shows `encoder` its scenes (a fresh pair: visits count from 0)."""
+    scenes = SceneSequence(scenes)
+    return make_env(cfg, scenes, service, seed=seed), SceneFeed(scenes, encoder)
 
 
 def evaluate_policy(cfg, actor, encoder, service, scenes: list, seed: int = 0) -> dict:
     """One rollout per scene: success rate of the ended episodes, mean reward, and the precision of
     the positive masks after merging them per scene (what a buffer would hold)."""
-    env = _env_for(cfg, scenes, service, encoder, seed)
+    env, feed = _env_for(cfg, scenes, service, encoder, seed)
     episodes = successes = kept = matched = 0
     rewards = []
     for _ in range(len(scenes)):
-        stats, masks, _ = discover(env, actor, cfg)
+        stats, scene, masks, _ = discover(env, feed, actor, cfg)
         episodes, successes = episodes + stats.episodes, successes + stats.successes
         rewards.append(stats.mean_reward)
         kept += len(masks)
-        matched += sum(mask_matches_gt(np.flatnonzero(m), env.base_env.scene.instance) for m in masks)
+        matched += sum(mask_matches_gt(np.flatnonzero(m), scene.instance) for m in masks)
     return {"scenes": len(scenes), "episodes": episodes, "successes": successes,
             "success_rate": successes / max(episodes, 1), "mean_reward": float(np.mean(rewards)),
             "masks": kept, "masks_matching_gt": matched, "mask_precision": matched / kept if kept else 0.0}
@@ -74,5 +78,6 @@ class DiscoveryOnly:
         self.cfg, self.actor, self.encoder, self.service, self.seed = cfg, actor, encoder, service, int(seed)
 
     def __call__(self, scene) -> tuple[np.ndarray, np.ndarray]:
-        _, masks, scores = discover(_env_for(self.cfg, [scene], self.service, self.encoder, self.seed), self.actor, self.cfg)
+        env, feed = _env_for(self.cfg, [scene], self.service, self.encoder, self.seed)
+        _, _, masks, scores = discover(env, feed, self.actor, self.cfg)
         return masks, scores

@@ -8,11 +8,13 @@
                goes to submitit's executor; `pip install submitit`). docs/stage2.md has the launch.
 
 Each of the N workers is a process holding its own
-`ContainerEnv` over the training scenes, its own in-process priors service (the frozen prior, or
-the oracle) and its copy of the actor (`policies.ScenePolicy`). Worker w shows the global visits
-first + w, first + w + N, ... (`envs.VisitPlan`), so one batch is N consecutive visits, each a
-[A, T] rollout exactly like the single-process `rollout_scene`. The trainer reads the rollouts in
-visit order, writes their positives into its one pseudo-mask buffer, updates PPO on each, then
+`ContainerEnv` over the trainer's scenes, its own in-process priors service (the frozen prior, or
+the oracle) and its copy of the actor (`policies.ScenePolicy`, which learns each scene from the
+observations' `visit` and `scene_index`). Worker w shows the global visits first + w,
+first + w + N, ... (`envs.VisitPlan`), so one batch is N consecutive visits, each a [A, T]
+rollout exactly like the single-process `rollout_scene`, naming its scene and carrying its
+blocks. The trainer reads the rollouts in visit order, loads each one's scene once (its
+`SceneFeed`), writes their positives into its one pseudo-mask buffer, updates PPO on each, then
 sends the new weights to the workers with torchrl's `update_policy_weights_`.
 
 Every visit's draws (container slots, actions) are seeded by the visit, so with a fixed policy a
@@ -32,10 +34,9 @@ from envs.build import make_env
 from src.rl.reward import build_reward_service
 from envs.container_env import VisitPlan
 from policies.build import DevicePolicy
-from policies.scene_policy import ScenePolicy
+from policies.scene_policy import SceneFeed, ScenePolicy
 from src.core.device import CPU, precision, resolve_device
 from src.core.errors import GrabsError
-from src.data.datasets import training_scenes
 
 
 def priors_host(cfg) -> str:
@@ -49,8 +50,8 @@ def priors_host(cfg) -> str:
     return socket.gethostname() if str(c.backend) == "distributed" and str(c.launcher) == "submitit" else "localhost"
 
 
-def worker_env(cfg: dict, worker: int, workers: int, first_visit: int):
-    """Worker `worker` of `workers`: the training env over all training scenes, showing the visits
+def worker_env(cfg: dict, scenes, worker: int, workers: int, first_visit: int):
+    """Worker `worker` of `workers`: the training env over `scenes` (the trainer's), showing the visits
     first_visit + worker + k * workers, with its own priors service (built in the worker process),
     or with `rl.collector.priors=shared` a client of the trainer's."""
     cfg = OmegaConf.create(cfg)
@@ -62,7 +63,7 @@ def worker_env(cfg: dict, worker: int, workers: int, first_visit: int):
         service = connect_priors(worker, workers, priors_host(cfg), int(cfg.rl.collector.priors_port))
     else:
         service = build_reward_service(cfg, cfg.rl.prior_checkpoint, log=lambda _: None)
-    return make_env(cfg, training_scenes(cfg), service, visits=plan)
+    return make_env(cfg, scenes, service, visits=plan)
 
 
 BACKENDS, LAUNCHERS, PRIORS = ("process", "distributed"), ("mp", "submitit"), ("local", "shared")
@@ -71,9 +72,10 @@ BACKENDS, LAUNCHERS, PRIORS = ("process", "distributed"), ("mp", "submitit"), ("
 class SceneCollection:
     """Batches of `workers` consecutive visits from `first_visit` on, up to `last_visit` (exclusive;
     rounded up to whole batches): `next_batch()` -> [(visit, rollout [A, T])], in visit order;
-    `sync_weights()` after each update; `close()`."""
+    `sync_weights()` after each update; `close()`. `feed` shows the actor's encoder its scenes
+    (None: a policy without one); the workers get copies of it and of `scenes`."""
 
-    def __init__(self, cfg: DictConfig, actor, encoder, scenes, workers: int, first_visit: int,
+    def __init__(self, cfg: DictConfig, actor, feed: SceneFeed | None, scenes, workers: int, first_visit: int,
                  last_visit: int | None = None) -> None:
         from torchrl.collectors import Collector, MultiSyncCollector
         from torchrl.weight_update import SharedMemWeightSyncScheme
@@ -97,9 +99,9 @@ class SceneCollection:
                                        priors_host(cfg), int(c.priors_port)).start()
         a, t = int(cfg.rl.n_agents), int(cfg.rl.max_steps)
         device, amp = resolve_device(cfg.device), precision(cfg.amp)
-        self.policy = ScenePolicy(DevicePolicy(actor, device, amp), encoder, scenes, int(cfg.seed))
+        self.policy = ScenePolicy(DevicePolicy(actor, device, amp), feed, int(cfg.seed))
         plain = OmegaConf.to_container(cfg, resolve=True)
-        envs = [partial(worker_env, plain, w, self.workers, self.first) for w in range(self.workers)]
+        envs = [partial(worker_env, plain, scenes, w, self.workers, self.first) for w in range(self.workers)]
         common = dict(frames_per_batch=self.workers * a * t, total_frames=-1, reset_at_each_iter=True,
                       env_device=CPU, storing_device=CPU)
         self.sync_scheme = None

@@ -1,6 +1,10 @@
 """What the RL loop reads out of one rollout [A, T]: episode statistics, the positive candidate
 masks (as scene point indices), the failed-trajectory drop, and the ground-truth diagnostic.
 
+A rollout and its scene are all the read-out needs: the rollout names its scene (`visit`,
+`scene_index`, which `policies.scene_policy.SceneFeed` turns into the `Scene`) and carries what
+makes its blocks ("blocks", envs/blocks.py), wherever the env that made it ran.
+
 The diagnostic (`mask_matches_gt`) is only logged: nothing in training or selection reads it.
 Devices: the env and so the rollout stay on the CPU; `rollout_scene` runs the actor's networks on
 their device (`policies.DevicePolicy`).
@@ -13,8 +17,10 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 
+from envs.blocks import read_blocks
 from envs.container_geometry import expand_mask
 from policies.build import DevicePolicy
+from policies.scene_policy import SceneFeed, ScenePolicy
 from src.core.device import module_device, to_numpy
 
 
@@ -31,12 +37,14 @@ class RolloutStats:
 
 
 @torch.no_grad()
-def rollout_scene(env, actor, max_steps: int, device: torch.device | None = None, amp: str = "off") -> TensorDictBase:
+def rollout_scene(env, actor, feed: SceneFeed | None, max_steps: int, device: torch.device | None = None,
+                  amp: str = "off") -> TensorDictBase:
     """Reset `env` to its next scene and roll `actor` out for `max_steps` steps (agents that end
-    early restart in place) -> the [A, T] rollout, on the CPU with the env. The actor's networks
-    run on `device` (default: where its parameters are) under `autocast(device, amp)`; its
-    actions are drawn on the CPU and handed to the env there."""
-    policy = DevicePolicy(actor, module_device(actor) if device is None else device, amp)
+    early restart in place) -> the [A, T] rollout, on the CPU with the env. `feed` (over the env's
+    scenes) shows the actor's encoder the scene. The actor's networks run on `device` (default:
+    where its parameters are) under `autocast(device, amp)`; its actions are drawn on the CPU, from
+    the global RNG, and handed to the env there."""
+    policy = ScenePolicy(DevicePolicy(actor, module_device(actor) if device is None else device, amp), feed)
     td = env.reset()
     return env.rollout(int(max_steps), policy=policy, tensordict=td, auto_reset=False, break_when_any_done=False)
 
@@ -55,21 +63,23 @@ def rollout_stats(rollout: TensorDictBase) -> RolloutStats:
                         mean_episode_length=float(steps[done].mean()) if done.any() else float("nan"))
 
 
-def positive_masks(rollout: TensorDictBase, base_env) -> list[tuple[np.ndarray, float]]:
-    """Every positive candidate of the rollout as (scene point indices (M,), score), in (agent, time)
-    order. The mask over the K sampled slots is expanded to all the container's points."""
+def positive_masks(rollout: TensorDictBase, scene) -> list[tuple[np.ndarray, float]]:
+    """Every positive candidate of the rollout [A, T] as (scene point indices (M,), score), in
+    (agent, time) order; `scene` is the rollout's. The mask over the K sampled slots is expanded
+    to all the container's points in the agent's block."""
     out = []
     flags = positive_flags(rollout)
     if not flags.any():
         return out
     nxt = rollout["next"]
-    xyz = base_env.scene.points
+    xyz = scene.points
+    blocks = read_blocks(rollout["blocks"][:, 0], xyz)
     for a, t in torch.nonzero(flags).tolist():
         valid = to_numpy(nxt["valid"][a, t])
         slots = to_numpy(nxt["point_index"][a, t])[valid]
         cand = to_numpy(nxt["candidate"][a, t])[valid]
-        block = to_numpy(base_env.block_index[a][base_env.block_valid[a]])
-        indices = expand_mask(xyz, block, to_numpy(nxt["state"][a, t]), base_env.floor, base_env.max_height, slots, cand)
+        block = to_numpy(blocks.index[a][blocks.valid[a]])
+        indices = expand_mask(xyz, block, to_numpy(nxt["state"][a, t]), blocks.floor, blocks.max_height, slots, cand)
         if len(indices):
             out.append((indices, float(nxt["candidate_score"][a, t])))
     return out

@@ -14,6 +14,10 @@ iteration's positive masks matching a ground-truth instance at IoU 0.5 (`gt_prec
 The buffer is flushed, then the checkpoint written, every `rl.checkpoint_every` iterations; a
 run started again with the same `run.name` resumes from it.
 
+Scenes: the trainer reads each rollout's scene off the rollout (`visit`, `scene_index`) through
+one `SceneFeed`, which loads it once per visit (shared with the env and the actor when they run in
+this process) and shows it to the backbone; the masks come from the rollout and that scene alone.
+
 Devices: the env and its scene data stay on the CPU; the backbone, the actor-critic, PPO and GAE
 run on `device` (forward passes under `autocast(device, amp)`, fp16 with a loss scaler). The
 policy reads its observations there and hands its actions back to the env on the CPU, where they
@@ -29,13 +33,15 @@ from omegaconf import DictConfig, OmegaConf
 from segmentation.build import build_backbone
 from tqdm import tqdm
 
-from envs.build import make_container_env, make_env
+from envs.build import make_env
+from envs.container_env import ContainerEnv
 from src.rl.reward import build_reward_service
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
+from policies.scene_policy import SceneFeed
 from src.core.checkpoint import load_weights
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
-from src.data.datasets import training_scenes
+from src.data.datasets import SceneSequence, training_scenes
 from src.rl.checkpoint import read_rl_state, rl_checkpoint_path, save_rl_state
 from src.core.errors import GrabsError
 from src.masks.buffer import PseudoMaskBuffer
@@ -56,19 +62,17 @@ class RLTrainer:
         check_config(self.run_dir, cfg)                  # a resumed run keeps its config
         self.device, self.amp = resolve_device(cfg.device), precision(cfg.amp)
         torch.manual_seed(derive_seed(int(cfg.seed), "rl-init"))
-        self.scenes = scenes if scenes is not None else training_scenes(cfg)
+        self.scenes = SceneSequence(scenes if scenes is not None else training_scenes(cfg))
         self.workers = int(rl.collector.workers)      # >= 1 (src/core/config_ranges.py)
         if self.workers == 1:
             self.service = service if service is not None else build_reward_service(cfg, rl.prior_checkpoint)
             self.env = make_env(cfg, self.scenes, self.service)
-            self.base = self.env.base_env
-        else:     # the workers hold the envs and services; this one shows each rollout's scene to the trainer
+        else:     # the workers hold the envs and services
             self.service, self.env = None, None
-            self.base = make_container_env(cfg, self.scenes)
         self.collection = None
         self.backbone = to_device(build_backbone(cfg.seg.backbone), self.device)   # initialised on the CPU RNG, then moved
         self.encoder = SceneEncoder(self.backbone, share_grad_pass=True)   # actor + critic: one backbone pass per minibatch
-        self.base.add_scene_listener(lambda s: self.encoder.set_scene(torch.from_numpy(s.points)))
+        self.feed = SceneFeed(self.scenes, self.encoder)   # each rollout's scene, for the encoder and the masks
         self.actor, self.critic = build_actor_critic(cfg.policy, self.encoder)
         self.actor, self.critic = to_device(self.actor, self.device), to_device(self.critic, self.device)
         self.trainable = any(True for _ in self.actor.parameters())   # a parameter-free policy has nothing to train
@@ -93,7 +97,6 @@ class RLTrainer:
             from src.rl.joint import JointSegmentation
 
             self.joint = JointSegmentation(cfg, self.backbone, self.buffer.reader(int(cfg.rl.masks.min_hits)), make_rng(int(cfg.seed), "rl-joint"))
-            self.base.add_scene_listener(self.joint.remember)
         self.logger = RunLogger(self.run_dir, cfg, mode=cfg.run.wandb)
         self.iteration = 0
 
@@ -108,7 +111,9 @@ class RLTrainer:
 
     def save(self) -> None:
         self.buffer.flush()
-        payload = {"iteration": self.iteration, "env": self.base.checkpoint_state(),
+        # with workers the envs are theirs, rebuilt from the iteration count: `env` is then a new env's state
+        env = ContainerEnv.initial_state(int(self.cfg.seed)) if self.env is None else self.env.base_env.checkpoint_state()
+        payload = {"iteration": self.iteration, "env": env,
                    "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
                    "config": OmegaConf.to_container(self.cfg, resolve=True), "buffer_total": self.buffer.total}
         payload.update({k: m.state_dict() for k, m in self._modules().items()})
@@ -135,7 +140,8 @@ class RLTrainer:
             if state.get("seg_scaler"):
                 self.joint.scaler.load_state_dict(state["seg_scaler"])
         self.iteration = int(state["iteration"])
-        self.base.restore_state(state["env"])
+        if self.env is not None:
+            self.env.base_env.restore_state(state["env"])
         self.rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
         self.buffer.rollback(int(state["buffer_total"]))   # a kill between flush and checkpoint
@@ -144,28 +150,27 @@ class RLTrainer:
     # --- one iteration -------------------------------------------------------------------------
     def collect(self):
         """Reset to the next scene and roll out; returns the [A, T] rollout."""
-        return rollout_scene(self.env, self.actor, int(self.cfg.rl.max_steps), self.device, self.amp)
+        return rollout_scene(self.env, self.actor, self.feed, int(self.cfg.rl.max_steps), self.device, self.amp)
 
     def make_collection(self, first_visit: int, workers: int):
         """The collector workers (`src/rl/collection.py`) from global visit `first_visit`."""
         from src.rl.collection import SceneCollection
 
-        return SceneCollection(self.cfg, self.actor, self.encoder if self.trainable else None, self.scenes,
+        return SceneCollection(self.cfg, self.actor, self.feed if self.trainable else None, self.scenes,
                                workers, first_visit, int(self.cfg.rl.iterations))
 
     def collect_batch(self) -> list:
-        """The next rollouts as [(visit or None, rollout [A, T])]: one from the env here, or one per
-        collector worker (the trainer's env then shows each visit's scene before it is read)."""
+        """The next rollouts [A, T], in visit order: one from the env here, or one per collector worker."""
         if self.workers == 1:
-            return [(None, self.collect())]
+            return [self.collect()]
         if self.collection is None:
             self.collection = self.make_collection(self.iteration, self.workers)
-        return self.collection.next_batch()
+        return [rollout for _, rollout in self.collection.next_batch()]
 
-    def store_positives(self, rollout) -> tuple[int, int]:
-        """Positive masks -> buffer; returns (positives, of which match a GT instance)."""
-        scene = self.base.scene
-        found = positive_masks(rollout, self.base)
+    def store_positives(self, rollout, scene) -> tuple[int, int]:
+        """The positive masks of `rollout` on its `scene` -> buffer; returns (positives, of which
+        match a GT instance)."""
+        found = positive_masks(rollout, scene)
         matched = 0
         for indices, score in found:
             self.buffer.add(scene.scene_id, scene.num_points, indices, score, self.iteration)
@@ -211,14 +216,15 @@ class RLTrainer:
         try:
             while self.iteration < total:
                 due = False
-                for visit, rollout in self.collect_batch():     # checkpoints fall between batches
+                for rollout in self.collect_batch():     # checkpoints fall between batches
                     if self.iteration >= total:
                         break
-                    if visit is not None:
-                        self.base.load_visit(visit)
+                    scene = self.feed.show(rollout)         # the rollout's scene, shown to the encoder for the update
+                    if self.joint is not None:
+                        self.joint.remember(scene)
                     stats = rollout_stats(rollout)
-                    found, ok = self.store_positives(rollout)
-                    if not self.base.scene.instance.any():    # an unlabelled scan (data=scans): no diagnostic
+                    found, ok = self.store_positives(rollout, scene)
+                    if not scene.instance.any():    # an unlabelled scan (data=scans): no diagnostic
                         ok = float("nan")
                     positives, matched = positives + found, matched + ok
                     losses = self.update(rollout) if self.trainable else {}
@@ -228,7 +234,7 @@ class RLTrainer:
                     last = dict(mean_reward=stats.mean_reward, success_rate=stats.success_rate,
                                 episode_length=stats.mean_episode_length, positives=found,
                                 gt_precision=ok / found if found else float("nan"), buffer_masks=self.buffer.n_masks(),
-                                buffer_entries=len(self.buffer), scene=self.base.scene.scene_id,
+                                buffer_entries=len(self.buffer), scene=scene.scene_id,
                                 seconds=time.time() - t0, **losses)
                     self.logger.log("rl", self.iteration, **last)
                     bar.update(1)

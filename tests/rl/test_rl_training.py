@@ -136,13 +136,13 @@ def test_one_iteration_on_cuda(amp, cache, tmp_path):
     assert all(p.device.type == "cuda" for p in trainer.actor.parameters())
     assert all(p.device.type == "cuda" for p in trainer.backbone.parameters())
     seen = []
-    step = trainer.base._step
+    step = trainer.env.base_env._step
 
     def recording_step(td):
         seen.append((td["action", "move"].clone(), td["action", "size"].clone()))
         return step(td)
 
-    trainer.base._step = recording_step
+    trainer.env.base_env._step = recording_step
     before = {k: v.clone() for k, v in trainer.actor.state_dict().items()}
     rollout = trainer.collect()
     assert len(seen) == int(cfg.rl.max_steps)

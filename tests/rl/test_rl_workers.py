@@ -75,7 +75,8 @@ def test_two_workers_write_the_masks_of_one_process(smoke_rooms_cache, tmp_path)
 
 def _logits(trainer, visit, rollout):
     """The trainer's own actor on a rollout's observations (its scene shown first) -> move logits."""
-    trainer.base.load_visit(visit)
+    assert int(rollout["visit"][0, 0]) == visit
+    trainer.feed.show(rollout)
     with torch.no_grad():
         return trainer.actor.get_dist_params(rollout.select(*OBS_KEYS).clone())["params", "move", "logits"]
 

@@ -59,3 +59,28 @@ def test_store_precision_counts_matches_and_background_masks(tmp_path):
     store = store.reader()
     assert store_precision(store, {"room": inst}) == (3, 1, 1)
     assert store_precision(store, {"other": inst}) == (0, 0, 0)
+
+
+def test_positive_masks_come_from_the_rollout_and_its_scene_alone():
+    """The blocks the rollout carries expand every positive as the env's own blocks do."""
+    from envs.container_geometry import expand_mask
+    from envs.structure import StructurePlanes
+    from src.rl.rollout import positive_flags, positive_masks
+    from tests.envs.test_container_env import _env
+    from tests.envs.test_structure import _walled_room
+
+    room = _walled_room()
+    env = _env(scenes=[room], floor_margin=0.02, structure=StructurePlanes())
+    torch.manual_seed(0)
+    rollout = env.rollout(8, break_when_any_done=False)
+    base, nxt = env.base_env, rollout["next"]
+    expected = []
+    for a, t in torch.nonzero(positive_flags(rollout)).tolist():
+        valid = nxt["valid"][a, t].numpy()
+        block = base.block_index[a][base.block_valid[a]].numpy()
+        expected.append(expand_mask(room.points, block, nxt["state"][a, t].numpy(), base.floor, base.max_height,
+                                    nxt["point_index"][a, t].numpy()[valid], nxt["candidate"][a, t].numpy()[valid]))
+    got = positive_masks(rollout, room)
+    assert len(got) == len(expected) > 0
+    for (indices, _), ref in zip(got, expected):
+        np.testing.assert_array_equal(indices, ref)
