@@ -58,7 +58,7 @@ def time_steps(cfg, stage: str, device: torch.device, amp: str, steps: int) -> d
         for step in range(steps + 1):
             t0 = time.perf_counter()
             with autocast(device, amp):
-                loss, _ = trainer._loss(stage, batch, generator)  # .item() inside waits for the device
+                loss, _ = trainer.recipe(stage).loss(batch, generator)  # .item() inside waits for the device
             optimiser.zero_grad(set_to_none=True)
             scaled_step(loss, optimiser, scaler, model.parameters(), float(cfg.prior.grad_clip))
             float(next(model.parameters()).detach().sum())  # the step's update finished on the device

@@ -36,5 +36,6 @@ baselines:               # rows of the results table besides the method (python 
   efem: {n_seeds: 20, init_radius: 0.8, iterations: 3, margin: 1.2}      # seeded cylinders refined by the prior's inliers
   random_containers:     # ablation (3), src/baselines/random_containers.py
     mode: cylinders      # cylinders (paper): per_scene random cylinders per training scene | random_policy (ours):
-                         # the agents' env with random actions, the same rooms, checks and verdicts per room
+                         # the agents' env with random actions (whatever policy.kind says), the same rooms, checks
+                         # and verdicts per room
     per_scene: 50        # mode=cylinders: cylinders judged per training scene

@@ -88,18 +88,28 @@ def make_actor(logits_module: nn.Module, in_keys: tuple[str, ...] = OBS_KEYS) ->
     )
 
 
+def _refuse_aggregated_log_probs() -> None:
+    if composite_lp_aggregate(nowarn=True):
+        raise GrabsError("tensordict composite_lp_aggregate is on; the policies write per-head log-probs "
+                         f"{LOG_PROB_KEYS} and need it off (the default)")
+
+
+def random_actor_critic() -> tuple[ProbabilisticActor, ValueOperator]:
+    """The parameter-free uniform actor and a critic that returns 0 (`policy.kind=random`)."""
+    _refuse_aggregated_log_probs()
+    return make_actor(RandomPolicy(), in_keys=("container",)), ValueOperator(ZeroCritic(), in_keys=["container"])
+
+
 def build_actor_critic(policy_cfg: Mapping[str, Any], scene_encoder: SceneEncoder | None
                        ) -> tuple[ProbabilisticActor, ValueOperator]:
     """(actor, critic) for `policy_cfg.kind` in transformer | pointnet | random.
 
-    `random`: parameter-free uniform actor and a critic that returns 0 (scene_encoder unused).
+    `random`: `random_actor_critic()` (scene_encoder unused).
     """
-    if composite_lp_aggregate(nowarn=True):
-        raise GrabsError("tensordict composite_lp_aggregate is on; the policies write per-head log-probs "
-                         f"{LOG_PROB_KEYS} and need it off (the default)")
+    _refuse_aggregated_log_probs()
     net = build_net(policy_cfg, scene_encoder)
     if net is None:
-        return make_actor(RandomPolicy(), in_keys=("container",)), ValueOperator(ZeroCritic(), in_keys=["container"])
+        return random_actor_critic()
     actor = make_actor(_NetHead(net, "policy"))
     critic = ValueOperator(_NetHead(net, "value"), in_keys=list(OBS_KEYS), out_keys=[VALUE_KEY])
     return actor, critic

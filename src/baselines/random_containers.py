@@ -4,9 +4,10 @@ the positives become pseudo masks for the segmentation branch. `baselines.random
   cylinders      (the paper's ablation) `per_scene` cylinders per training scene at random points
                  and lattice radii, each judged once, on the whole scene's points.
   random_policy  (our option) the agents' own environment driven by uniform random actions
-                 (`policy=random`): the same training rooms in the same order, the same containers
-                 (structure planes, floor margin) and reward checks, and exactly the agent's verdict
-                 budget, `rl.n_agents` x `rl.max_steps` verdicts in each of `rl.iterations` rooms.
+                 (the actor of `policy=random`, whatever `policy.kind` says): the same training rooms
+                 in the same order, the same containers (structure planes, floor margin) and reward
+                 checks, and exactly the agent's verdict budget, `rl.n_agents` x `rl.max_steps`
+                 verdicts in each of `rl.iterations` rooms. Its config.yaml is the config as given.
 """
 from __future__ import annotations
 
@@ -73,13 +74,11 @@ def run_random_containers(cfg, run_dir, service=None) -> dict:
     mode = str(cfg.baselines.random_containers.mode)
     if mode not in MODES:
         raise GrabsError(f"baselines.random_containers.mode must be one of {', '.join(MODES)}, got {mode!r}")
-    if mode == "random_policy":
-        from omegaconf import OmegaConf
-
+    if mode == "random_policy":   # the config as given (its policy.kind unread), the actor chosen here
+        from policies.build import random_actor_critic
         from src.rl.trainer import RLTrainer
 
-        random_cfg = OmegaConf.merge(cfg, {"policy": {"kind": "random"}})
-        return RLTrainer(random_cfg, run_dir, service=service).train() | {"mode": mode}
+        return RLTrainer(cfg, run_dir, service=service, actor_critic=random_actor_critic).train() | {"mode": mode}
     check_config(run_dir, cfg)
     if service is None:
         from src.rl.reward import build_reward_service

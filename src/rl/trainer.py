@@ -54,9 +54,9 @@ from src.core.seeding import derive_seed, make_rng
 
 
 class RLTrainer:
-    """Owns the env, the actor-critic, PPO and the buffer of one run directory."""
+    """Owns the env, the actor-critic (`cfg.policy`'s, or what `actor_critic()` returns), PPO and the buffer of one run directory."""
 
-    def __init__(self, cfg: DictConfig, run_dir: Path, scenes: list | None = None, service=None):
+    def __init__(self, cfg: DictConfig, run_dir: Path, scenes: list | None = None, service=None, actor_critic=None):
         self.cfg, self.run_dir, rl = cfg, Path(run_dir), cfg.rl
         self.ckpt = rl_checkpoint_path(self.run_dir)
         check_config(self.run_dir, cfg)                  # a resumed run keeps its config
@@ -73,7 +73,7 @@ class RLTrainer:
         self.backbone = to_device(build_backbone(cfg.seg.backbone), self.device)   # initialised on the CPU RNG, then moved
         self.encoder = SceneEncoder(self.backbone, share_grad_pass=True)   # actor + critic: one backbone pass per minibatch
         self.feed = SceneFeed(self.scenes, self.encoder)   # each rollout's scene, for the encoder and the masks
-        self.actor, self.critic = build_actor_critic(cfg.policy, self.encoder)
+        self.actor, self.critic = actor_critic() if actor_critic else build_actor_critic(cfg.policy, self.encoder)
         self.actor, self.critic = to_device(self.actor, self.device), to_device(self.critic, self.device)
         self.trainable = any(True for _ in self.actor.parameters())   # a parameter-free policy has nothing to train
         if self.trainable:

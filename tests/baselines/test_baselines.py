@@ -86,3 +86,21 @@ def test_build_baseline_errors():
     with pytest.raises(GrabsError, match="needs a `train rl` run directory"):
         build_baseline("discovery", cfg, rl_run="/nonexistent")
     assert callable(build_baseline("efem", cfg)) and callable(build_baseline("hdbscan", cfg))
+
+
+def test_random_policy_mode_acts_randomly_and_records_the_config_as_given(smoke_rooms_cache, tmp_path):
+    """mode=random_policy: the agents' env with the parameter-free random actor, chosen in code; the
+    run's config.yaml is the config it was given (policy.kind included), nothing trained."""
+    from src.baselines.random_containers import run_random_containers
+    from src.core.config import load_config
+    from src.rl.checkpoint import read_rl_state, rl_checkpoint_path
+
+    cfg = load_config(["experiment=smoke", "prior=oracle", f"data.cache_dir={smoke_rooms_cache}", f"run.root={tmp_path}",
+                       "baselines.random_containers.mode=random_policy"])
+    summary = run_random_containers(cfg, tmp_path / "r")
+    assert summary["mode"] == "random_policy" and summary["iterations"] == 2
+    recorded = OmegaConf.load(tmp_path / "r" / "config.yaml")
+    assert recorded.policy.kind == cfg.policy.kind == "transformer"
+    assert read_rl_state(rl_checkpoint_path(tmp_path / "r"))["actor"] == {}      # no weights: uniform actions
+    header = (tmp_path / "r" / "rl.csv").read_text().splitlines()[0].split(",")
+    assert "loss_objective" not in header                                          # no PPO update

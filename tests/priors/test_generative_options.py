@@ -6,7 +6,7 @@ from priors.build import build_shape_prior
 from priors.training_data import PriorBatchSampler
 from src.data.clutter import cylinder_crop_on_floor, mixture_cloud
 from src.core.config import load_config
-from src.stages.prior import warmup_factor
+from src.stages.prior_recipes import warmup_factor
 
 
 def test_options_default_to_the_paper():
