@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--label-map", default=None, help="ScanNet scannetv2-labels.combined.tsv for labelled scene "
                                                      "folders (default: looked up beside them)")
     p.add_argument("--seed", type=int, default=0, help="torch seed set before each scene (default 0)")
-    p.add_argument("--device", default="cpu", help="where the network runs: cpu | cuda | cuda:N (default cpu)")
+    p.add_argument("--device", default=None, help="where the network runs: cpu | cuda | cuda:N (default cpu)")
     p.add_argument("--no-pictures", action="store_true", help="skip the .png pictures and .html views")
     p.add_argument("--no-progress", action="store_true")
     add_inference_arguments(p)

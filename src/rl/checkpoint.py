@@ -13,9 +13,10 @@ from pathlib import Path
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
 from segmentation.build import build_backbone
-from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core.checkpoint import load_checkpoint, load_weights
 from src.core.device import resolve_device, to_device
 from src.core.errors import GrabsError
+from src.core.train_state import resume_train_state, save_train_state
 
 RL_FORMAT = "grabs-rl-checkpoint-v1"
 RL_KEYS = ("iteration", "env", "rng", "torch_rng", "buffer_total")
@@ -25,9 +26,15 @@ def rl_checkpoint_path(run_dir: str | Path) -> Path:
     return Path(run_dir) / "checkpoints" / "rl_last.pt"
 
 
-def save_rl_state(path: Path, payload: dict) -> Path:
-    """Write a trainer's state (`payload` without its format) atomically."""
-    return save_checkpoint(path, {"format": RL_FORMAT, **payload})
+def save_rl_state(path: Path, parts: dict, **extra) -> Path:
+    """Write a trainer's `parts` (networks, optimisers, scalers, generators) and plain `extra` values
+    atomically (src/core/train_state.py)."""
+    return save_train_state(path, RL_FORMAT, parts, **extra)
+
+
+def resume_rl_state(path: Path, parts: dict) -> dict | None:
+    """Read a trainer's checkpoint back into its `parts`; its plain values, or None when there is none."""
+    return resume_train_state(path, RL_FORMAT, parts, RL_KEYS)
 
 
 def read_rl_state(path: Path) -> dict:

@@ -39,15 +39,15 @@ from src.rl.reward import build_reward_service
 from policies.build import build_actor_critic
 from policies.scene_encoder import SceneEncoder
 from policies.scene_policy import SceneFeed
-from src.core.checkpoint import load_weights
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.data.datasets import SceneSequence, training_scenes
-from src.rl.checkpoint import read_rl_state, rl_checkpoint_path, save_rl_state
+from src.rl.checkpoint import resume_rl_state, rl_checkpoint_path, save_rl_state
 from src.core.errors import GrabsError
 from src.masks.buffer import PseudoMaskBuffer
 from src.rl.rollout import keep_transitions, mask_matches_gt, positive_masks, rollout_scene, rollout_stats
 from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
+from src.core.train_state import TORCH_RNG
 from src.core.seeding import derive_seed, make_rng
 
 
@@ -101,49 +101,29 @@ class RLTrainer:
         self.iteration = 0
 
     # --- checkpoints ---------------------------------------------------------------------------
-    def _modules(self) -> dict:
-        mods = {"actor": self.actor}
+    def _state(self) -> dict:
+        """What the checkpoint restores into: the networks, optimisers, scalers and generators."""
+        parts = {"actor": self.actor}
         if self.trainable:
-            mods.update(critic=self.critic)
+            parts.update(critic=self.critic, optimiser=self.optimiser, scaler=self.scaler)
         if self.joint is not None:
-            mods.update(seg_model=self.joint.model)
-        return mods
+            parts.update(seg_model=self.joint.model, seg_optimiser=self.joint.optimiser, seg_scaler=self.joint.scaler)
+        return parts | {"rng": self.rng, "torch_rng": TORCH_RNG}
 
     def save(self) -> None:
         self.buffer.flush()
         # with workers the envs are theirs, rebuilt from the iteration count: `env` is then a new env's state
         env = ContainerEnv.initial_state(int(self.cfg.seed)) if self.env is None else self.env.base_env.checkpoint_state()
-        payload = {"iteration": self.iteration, "env": env,
-                   "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-                   "config": OmegaConf.to_container(self.cfg, resolve=True), "buffer_total": self.buffer.total}
-        payload.update({k: m.state_dict() for k, m in self._modules().items()})
-        if self.trainable:
-            payload["optimiser"], payload["scaler"] = self.optimiser.state_dict(), self.scaler.state_dict()
-        if self.joint is not None:
-            payload["seg_optimiser"], payload["seg_scaler"] = self.joint.optimiser.state_dict(), self.joint.scaler.state_dict()
-        save_rl_state(self.ckpt, payload)
+        save_rl_state(self.ckpt, self._state(), iteration=self.iteration, env=env,
+                      config=OmegaConf.to_container(self.cfg, resolve=True), buffer_total=self.buffer.total)
 
     def resume(self) -> bool:
-        if not self.ckpt.exists():
+        state = resume_rl_state(self.ckpt, self._state())
+        if state is None:
             return False
-        state = read_rl_state(self.ckpt)
-        for k, m in self._modules().items():
-            if k not in state:
-                raise GrabsError(f"{self.ckpt}: no {k} weights (was it written with another policy kind?)")
-            load_weights(m, state[k], self.ckpt, k)
-        if self.trainable:
-            self.optimiser.load_state_dict(state["optimiser"])
-            if state.get("scaler"):                       # fp16's loss scale (empty when the scaler is off)
-                self.scaler.load_state_dict(state["scaler"])
-        if self.joint is not None:
-            self.joint.optimiser.load_state_dict(state["seg_optimiser"])
-            if state.get("seg_scaler"):
-                self.joint.scaler.load_state_dict(state["seg_scaler"])
         self.iteration = int(state["iteration"])
         if self.env is not None:
             self.env.base_env.restore_state(state["env"])
-        self.rng.bit_generator.state = state["rng"]
-        torch.set_rng_state(state["torch_rng"])
         self.buffer.rollback(int(state["buffer_total"]))   # a kill between flush and checkpoint
         return True
 

@@ -25,12 +25,13 @@ from priors.rotation import canonicalise
 from priors.training_data import PriorBatchSampler
 from priors.verdict_settings import VerdictSettings
 from src.core import distributed
-from src.core.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from src.core.checkpoint import load_checkpoint, load_weights
 from src.core.config import repo_path
 from src.core.device import autocast, grad_scaler, precision, resolve_device, scaled_step, to_device
 from src.core.errors import GrabsError
 from src.core.run_dir import check_config, record_config
 from src.core.run_logger import RunLogger
+from src.core.train_state import resume_train_state, save_train_state
 from src.core.seeding import derive_seed
 from src.stages.prior_recipes import StageLoss, StageRecipe, TrainClock, due, recipe_for, stage_hooks
 
@@ -126,14 +127,9 @@ class PriorTrainer:
         rng = np.random.default_rng(derive_seed(int(self.cfg.seed), "prior", stage))
         generator = torch.Generator().manual_seed(derive_seed(int(self.cfg.seed), "prior-torch", stage))
         path = self.ckpt_dir / f"{stage}.pt"
-        start, state = 0, {}
-        if path.exists():  # resume
-            state = load_checkpoint(path, STAGE_FORMAT, STAGE_KEYS)
-            load_weights(model, state["model"], path, stage)
-            optimiser.load_state_dict(state["optimiser"])
-            rng.bit_generator.state = state["numpy_rng"]
-            generator.set_state(state["torch_rng"])
-            start = int(state["iteration"])
+        parts = {"model": model, "optimiser": optimiser, "numpy_rng": rng, "torch_rng": generator}
+        state = resume_train_state(path, STAGE_FORMAT, parts, STAGE_KEYS) or {}
+        start = int(state.get("iteration", 0))
         for other in STAGES[: STAGES.index(stage)]:  # earlier stages are frozen inputs
             if self.model_of(other) is not None:
                 self.model_of(other).eval().requires_grad_(False)
@@ -171,10 +167,8 @@ class PriorTrainer:
             for hook in hooks:
                 hook.after_step(step)
             if self.ranks.is_main and due(step, every, iterations):
-                save_checkpoint(path, {"format": STAGE_FORMAT, "stage": stage, "iteration": step,
-                                       "model": model.state_dict(), "optimiser": optimiser.state_dict(),
-                                       "numpy_rng": rng.bit_generator.state, "torch_rng": generator.get_state(),
-                                       "train_seconds": clock.lap(), **{k: v for h in hooks for k, v in h.state().items()}})
+                save_train_state(path, STAGE_FORMAT, parts, stage=stage, iteration=step, train_seconds=clock.lap(),
+                                 **{k: v for h in hooks for k, v in h.state().items()})
         if start >= iterations and path.exists():
             load_weights(model, load_checkpoint(path, STAGE_FORMAT, STAGE_KEYS)["model"], path, stage)
         ended = {k: v for hook in hooks for k, v in hook.end().items()}   # the average, then the best validated
