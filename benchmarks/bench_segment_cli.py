@@ -5,9 +5,10 @@
 
 Every number is a wall-clock time of a fresh `python -m src.segment` process (median of `--repeats`
 for `--help` and `import torch`, which it is compared with):
-- start-up: one scan costs T1 and the same scan twice T2, so the start-up before the first scan is
-  2 T1 - T2 and a scan after start-up T2 - T1 (100k points, `--no-pictures`: the files the network's
-  answer needs; pictures are their own choice);
+- start-up: a run whose only scan is missing (T0: the model is loaded, then the scan is not found);
+  one 100k-point scan costs T1 and the same scan twice T2, so the first scan takes T1 - T0 after
+  start-up (its one-time costs included) and a further one T2 - T1 (`--no-pictures`: the files the
+  network's answer needs; pictures are their own choice);
 - large scans: one scan of each size, its time and the process's peak memory (max RSS).
 Scans are a synthetic test room (20000 points) made denser: every point becomes `n / 20000` points
 jittered by half the room's point spacing, as a finer scan of the same room would sample it. Writes `segment_cli.json` and `.md`.
@@ -82,10 +83,12 @@ def main() -> None:
         dense_scan(small, 100_000)
         twin = Path(tmp) / "scan_100k_twin.npz"
         twin.symlink_to(small)
+        missing = Path(tmp) / "missing.npz"          # the model is loaded, then the only scan is not there
+        t0 = statistics.median(run([*segment, str(missing), "--out", f"{tmp}/o0"])[0] for _ in range(args.repeats))
         t1 = statistics.median(run([*segment, str(small), "--out", f"{tmp}/o1"])[0] for _ in range(args.repeats))
         t2 = statistics.median(run([*segment, str(small), str(twin), "--out", f"{tmp}/o2"])[0]
                                for _ in range(args.repeats))
-        result.update(one_scan_s=t1, two_scans_s=t2, startup_s=2 * t1 - t2, scan_100k_s=t2 - t1)
+        result.update(startup_s=t0, one_scan_s=t1, two_scans_s=t2, scan_100k_s=t1 - t0, next_scan_100k_s=t2 - t1)
         result["startup_over_torch_s"] = result["startup_s"] - result["import_torch_s"]
         for n in args.sizes:
             scan = Path(tmp) / f"scan_{n}.npz"
@@ -101,7 +104,7 @@ def main() -> None:
              "| measure | seconds | target | met |", "|---|---|---|---|"]
     rows = [("`python -m src.segment --help`", "help_s"), ("`import torch` alone", "import_torch_s"),
             ("start-up before the first scan", "startup_s"), ("start-up beyond torch's import", "startup_over_torch_s"),
-            ("a 100k-point scan after start-up", "scan_100k_s")]
+            ("the first 100k-point scan after start-up", "scan_100k_s"), ("a further 100k-point scan", "next_scan_100k_s")]
     for text, key in rows:
         target = TARGETS.get(key)
         lines.append(f"| {text} | {result[key]:.3f} | {'-' if target is None else f'<= {target:g}'} | "

@@ -7,7 +7,9 @@ turns whatever building from the contents raises into one line naming the file.
 """
 from __future__ import annotations
 
+import copy
 from contextlib import contextmanager
+from functools import lru_cache
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -39,15 +41,28 @@ def stored_section(path: Path, payload: dict, key: str, group: str, required: It
     if missing:
         raise GrabsError(f"{path}: broken bundle: {key} has no {', '.join(missing)}")
     choice = stored.get(choice_key) if choice_key else choice
-    defaults = load_config([f"{group}={choice}"] if choice in group_choices(group) else [])[group]
     try:
-        section = OmegaConf.merge(OmegaConf.to_container(defaults), stored)
+        section = OmegaConf.merge(group_defaults(group, choice), stored)
         check_ranges(_flatten(section, f"{group}."))
     except GrabsError as exc:
         raise GrabsError(f"{path}: broken bundle: {key}: {exc}") from None
     except OmegaConfBaseException as exc:
         raise GrabsError(f"{path}: broken bundle: {key}: {_first_line(exc)}") from None
     return section
+
+
+@lru_cache(maxsize=None)
+def _defaults(choices: tuple[str, ...]) -> dict:
+    return OmegaConf.to_container(load_config(list(choices)))
+
+
+def group_defaults(group: str, choice: str | None) -> dict:
+    """The current defaults (a plain copy) of `group=choice`, or of the group's default choice when
+    `choice` is none of its choices; the configs are read once a process (a bundle has several sections)."""
+    base = _defaults(())
+    if choice in group_choices(group) and choice != base["choices"][group]:
+        base = _defaults((f"{group}={choice}",))
+    return copy.deepcopy(base[group])
 
 
 @contextmanager

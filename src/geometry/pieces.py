@@ -12,14 +12,15 @@ piece. scipy's k-d tree and connected components do the work; only the rules on 
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 
 def piece_labels(points: np.ndarray, gap: float) -> np.ndarray:
     """points (M, 3), M >= 3 -> piece label (M,) int, pieces being linked by neighbours closer than
     `gap` x the median nearest-neighbour spacing (all 0 when the points share one location)."""
+    from scipy.sparse import coo_matrix           # here: scipy's import is most of a segment run's start-up
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(points)
     spacing = float(np.median(tree.query(points, 2)[0][:, 1]))
     if spacing <= 0:                                        # duplicated points: one location, one piece
