@@ -123,7 +123,7 @@ class ContainerEnv(EnvBase):
     # --- seeding and scenes --------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
         self.seed = 0 if seed is None else int(seed)
-        self._gen = torch.Generator().manual_seed(derive_seed(self.seed, "container-env"))
+        self._gen = self._first_generator(self.seed)
 
     def scene_order_index(self, visit: int) -> int:
         """Which scene the `visit`-th full reset shows: a seeded permutation per pass over the scenes."""
@@ -228,10 +228,13 @@ class ContainerEnv(EnvBase):
         return {"scenes_started": self.scenes_started, "generator": self._gen.get_state(), "seed": self.seed}
 
     @staticmethod
-    def initial_state(seed: int) -> dict:
+    def _first_generator(seed: int) -> torch.Generator:
+        return torch.Generator().manual_seed(derive_seed(int(seed), "container-env"))
+
+    @classmethod
+    def initial_state(cls, seed: int) -> dict:
         """`checkpoint_state()` of an env built with `seed`, before its first reset."""
-        generator = torch.Generator().manual_seed(derive_seed(int(seed), "container-env"))
-        return {"scenes_started": 0, "generator": generator.get_state(), "seed": int(seed)}
+        return {"scenes_started": 0, "generator": cls._first_generator(seed).get_state(), "seed": int(seed)}
 
     def restore_state(self, state: dict) -> None:
         self.seed, self.scenes_started = int(state["seed"]), int(state["scenes_started"])

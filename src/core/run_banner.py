@@ -7,6 +7,8 @@ a promise: it leaves out what changes the cost of one unit (wider networks, a GP
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 # experiment=quick's stage on 2 CPU cores, measured (docs/pipeline.md, docs/stage1.md): seconds, words
 QUICK_MEASURED = {
     "data": (18 * 60, "quick's 960 objects and 270 rooms took 18 min"),
@@ -74,7 +76,9 @@ def _seg(s, d) -> str:
             f"{int(s.network_seeds)} network(s) a row")
 
 
+@lru_cache(maxsize=1)
 def _quick():
+    """experiment=quick's resolved config (read-only), read once a process."""
     from src.core.config import load_config
 
     return load_config(["experiment=quick"])
